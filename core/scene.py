@@ -1,0 +1,363 @@
+"""Scenes: TOML files in SI units, loaded into frozen attrs classes and validated.
+
+A scene has a few core tables and one table per component kind::
+
+    [units]        scales and discretisation (core.units.UnitSystem), SI
+    [components]   which component of each kind: flow_solver = "lbm-d3q19", collision = "trt", ...
+    [run]          stop conditions and warm-up (RunConfig)
+    [output]       what is recorded and how often (OutputConfig)
+    [fluid]        options of the chosen flow_solver (the kind's table is named "fluid")
+    [<kind>]       options of the chosen component of that kind (e.g. [collision], [geometry])
+
+Every error names the TOML path, the value and what is allowed (core.errors.SceneError).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+import types
+import typing
+from pathlib import Path
+
+import attrs
+
+from core.errors import FieldError, SceneError
+from core.units import SI_UNIT, UnitSystem
+
+# --------------------------------------------------------------------------------------------------
+# Field helpers: units and checks live in the field metadata, so messages and docs can show them.
+
+
+def quantity(default, unit: str | None = None, doc: str = "", check=None, **kw):
+    """An attrs field carrying its physical quantity (a key of core.units.DIMENSIONS) and a doc."""
+    validators = []
+    if check is not None:
+        validators.append(check)
+    return attrs.field(default=default, validator=validators or None,
+                       metadata={"quantity": unit, "doc": doc}, **kw)
+
+
+def positive(instance, attribute, value):
+    if not (math.isfinite(value) and value > 0):
+        raise FieldError(attribute.name, value, "must be a finite number > 0")
+
+
+def non_negative(instance, attribute, value):
+    if not (math.isfinite(value) and value >= 0):
+        raise FieldError(attribute.name, value, "must be a finite number >= 0")
+
+
+def finite(instance, attribute, value):
+    vals = value if isinstance(value, tuple) else (value,)
+    if not all(math.isfinite(v) for v in vals):
+        raise FieldError(attribute.name, value, "must be finite")
+
+
+def in_range(lo, hi, lo_open=False, hi_open=False):
+    def check(instance, attribute, value):
+        ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and (
+            value < hi if hi_open else value <= hi)
+        if not ok:
+            lb = "(" if lo_open else "["
+            rb = ")" if hi_open else "]"
+            raise FieldError(attribute.name, value, f"must lie in {lb}{lo}, {hi}{rb}")
+    return check
+
+
+def one_of(*choices):
+    def check(instance, attribute, value):
+        if value not in choices:
+            raise FieldError(attribute.name, value, "must be one of " + ", ".join(map(repr, choices)))
+    return check
+
+
+# --------------------------------------------------------------------------------------------------
+# Core tables.
+
+
+@attrs.frozen(kw_only=True)
+class WarmupConfig:
+    """Warm-up of the flow without cells until steady (the study's Fig. 2)."""
+
+    enabled: bool = quantity(True, doc="run a warm-up before the main run")
+    tolerance: float = quantity(1e-6, None, "steady when |U(t) - U(t - check_interval)| <= tolerance |U(t)|",
+                                check=positive)
+    check_interval: float = quantity(2e-6, "time", "time between two steadiness checks", check=positive)
+    max_time: float = quantity(5e-3, "time", "give up (error) after this much simulated warm-up time",
+                               check=positive)
+
+
+@attrs.frozen(kw_only=True)
+class RunConfig:
+    """Stop conditions of the main run (after the warm-up). The first one reached stops it."""
+
+    duration: float = quantity(0.0, "time", "simulated time of the main run (0: none)", check=non_negative)
+    steps: int = quantity(0, None, "time steps of the main run (0: none)", check=non_negative)
+    until_steady: bool = quantity(False, doc="stop the main run when the flow is steady")
+    progress_interval: float = quantity(5.0, None, "seconds of wall time between log lines off a terminal",
+                                        check=positive)
+    warmup: WarmupConfig = attrs.field(factory=WarmupConfig, metadata={"doc": "warm-up settings"})
+
+
+@attrs.frozen(kw_only=True)
+class OutputConfig:
+    """What is written to the HDF5 file (layout in the README)."""
+
+    series_interval: float = quantity(1e-6, "time", "simulated time between two samples of the time series",
+                                      check=positive)
+    fields: bool = quantity(True, doc="write the final fluid fields (/fluid)")
+    flush_interval: float = quantity(30.0, None, "wall-clock seconds between two complete (atomic) writes",
+                                     check=positive)
+
+
+CORE_TABLES = {"units": UnitSystem, "run": RunConfig, "output": OutputConfig}
+KIND_TABLE = {"flow_solver": "fluid"}
+"""Table name of a component kind, where it is not the kind itself."""
+
+
+def table_of(kind: str) -> str:
+    return KIND_TABLE.get(kind, kind)
+
+
+# --------------------------------------------------------------------------------------------------
+# Structuring dicts into attrs classes.
+
+
+def _type_name(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    if origin is tuple:
+        args = typing.get_args(tp)
+        return f"a list of {len(args)} numbers"
+    if attrs.has(tp):
+        return "a table"
+    return str(tp)
+
+
+def _convert(tp, value, path):
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(args[0], value, path)
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SceneError(path, value, f"must be {_type_name(tp)}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise SceneError(path, value, f"must be {_type_name(tp)}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(path, value, "must be true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(path, value, "must be a string")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)) or len(value) != len(args):
+            raise SceneError(path, value, f"must be {_type_name(tp)}")
+        return tuple(_convert(t, v, f"{path}[{i}]") for i, (t, v) in enumerate(zip(args, value)))
+    if attrs.has(tp):
+        if not isinstance(value, dict):
+            raise SceneError(path, value, "must be a table")
+        return structure(tp, value, path)
+    raise TypeError(f"unsupported config field type {tp!r} at {path}")
+
+
+def structure(cls, data: dict, path: str):
+    """Build the attrs class ``cls`` from a TOML table; errors name ``path.field``."""
+    attrs.resolve_types(cls)
+    fields = {f.name: f for f in attrs.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        key = unknown[0]
+        raise SceneError(f"{path}.{key}" if path else key, data[key],
+                         "unknown key; allowed: " + (", ".join(sorted(fields)) or "none"))
+    kwargs = {}
+    for name, value in data.items():
+        kwargs[name] = _convert(fields[name].type, value, f"{path}.{name}" if path else name)
+    try:
+        return cls(**kwargs)
+    except FieldError as e:
+        full = f"{path}.{e.field}" if path else e.field
+        raise SceneError(full, e.value, e.allowed) from None
+    except ValueError as e:  # validators of foreign classes (UnitSystem)
+        raise SceneError(path, data, str(e)) from None
+
+
+def unstructure(obj) -> dict:
+    """A config object as a plain dict (for storage and --set round trips)."""
+    return attrs.asdict(obj, retain_collection_types=False)
+
+
+def describe(cls) -> list[tuple[str, str, str, str]]:
+    """(field, default, unit, doc) rows of a config class, for docs and `squeezelab plugins`."""
+    attrs.resolve_types(cls)
+    rows = []
+    for f in attrs.fields(cls):
+        q = f.metadata.get("quantity")
+        default = f.default.factory() if isinstance(f.default, attrs.Factory) else f.default
+        rows.append((f.name, repr(default), SI_UNIT.get(q, "") if q else "", f.metadata.get("doc", "")))
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------
+# The scene.
+
+
+@attrs.frozen(kw_only=True)
+class Scene:
+    """A validated scene: core tables, the chosen components and their configs (all SI)."""
+
+    units: UnitSystem
+    run: RunConfig
+    output: OutputConfig
+    components: dict = attrs.field(eq=False)
+    """kind -> component name (normalised)."""
+    configs: dict = attrs.field(eq=False)
+    """kind -> config object of that component."""
+    source: str = ""
+    """The scene as TOML text (after --set overrides), stored in every output file."""
+    raw: dict = attrs.field(factory=dict, eq=False)
+
+
+def parse_override(text: str) -> tuple[str, object]:
+    """``PATH=VALUE`` -> (path, value); VALUE is read as a TOML value, else taken as a string."""
+    if "=" not in text:
+        raise SceneError(text, text, "an override must read PATH=VALUE, e.g. geometry.constriction_width=4.8e-6")
+    path, val = text.split("=", 1)
+    path = path.strip()
+    if not path or any(not p for p in path.split(".")):
+        raise SceneError(path, val, "the path must be dotted TOML keys, e.g. fluid.viscosity")
+    try:
+        value = tomllib.loads(f"v = {val}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = val.strip()
+    return path, value
+
+
+def apply_overrides(raw: dict, overrides: list[str]) -> dict:
+    raw = copy.deepcopy(raw)
+    for text in overrides:
+        path, value = parse_override(text)
+        node = raw
+        keys = path.split(".")
+        for k in keys[:-1]:
+            nxt = node.setdefault(k, {})
+            if not isinstance(nxt, dict):
+                raise SceneError(path, value, f"{k} is not a table")
+            node = nxt
+        node[keys[-1]] = value
+    return raw
+
+
+def _dump_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_dump_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def dump_toml(data: dict, prefix: str = "") -> str:
+    """Minimal TOML writer for scene dicts (tables of scalars, lists and sub-tables)."""
+    lines = []
+    scalars = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    if prefix and scalars:
+        lines.append(f"[{prefix}]")
+    for k, v in scalars.items():
+        lines.append(f"{k} = {_dump_value(v)}")
+    if scalars:
+        lines.append("")
+    for k, v in tables.items():
+        lines.append(dump_toml(v, f"{prefix}.{k}" if prefix else k))
+    return "\n".join(lines)
+
+
+def read_toml(path: str | Path) -> dict:
+    p = Path(path)
+    if not p.exists():
+        raise SceneError("scene", str(path), "file not found")
+    try:
+        return tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError("scene", str(path), f"is not valid TOML: {e}") from None
+
+
+def load_scene(source: str | Path | dict, registry, overrides: list[str] | None = None) -> Scene:
+    """Load and validate a scene from a TOML file (or an already parsed dict).
+
+    Component tables are validated against the config class of the component the scene picks
+    (defaults filled in from what each component requires).
+    """
+    raw = read_toml(source) if not isinstance(source, dict) else copy.deepcopy(source)
+    raw = apply_overrides(raw, overrides or [])
+    known_kinds = registry.kinds()
+    chosen = raw.get("components", {})
+    if not isinstance(chosen, dict):
+        raise SceneError("components", chosen, "must be a table of kind = name")
+    components = {}
+    for kind, name in chosen.items():
+        if kind not in known_kinds:
+            raise SceneError(f"components.{kind}", name,
+                             "unknown component kind; known: " + ", ".join(sorted(known_kinds)))
+        if not isinstance(name, str):
+            raise SceneError(f"components.{kind}", name, "must be a component name (string)")
+        spec = registry.get(kind, name, path=f"components.{kind}")
+        components[kind] = spec.name
+    # Fill in what the chosen components require, with each requirer's default.
+    changed = True
+    while changed:
+        changed = False
+        for kind, name in list(components.items()):
+            for req_kind, default in registry.get(kind, name).requires.items():
+                if req_kind not in components:
+                    components[req_kind] = registry.get(req_kind, default, path=f"components.{req_kind}").name
+                    changed = True
+    table_kinds = {table_of(k): k for k in components}
+    allowed_top = set(CORE_TABLES) | {"components"} | set(table_kinds)
+    for key in raw:
+        if key not in allowed_top:
+            all_tables = sorted(set(CORE_TABLES) | {"components"} | {table_of(k) for k in known_kinds})
+            if key in {table_of(k) for k in known_kinds}:
+                raise SceneError(key, raw[key], "configures no component of this scene; name one in [components]")
+            raise SceneError(key, raw[key], "unknown table; allowed: " + ", ".join(all_tables))
+    core = {}
+    for name, cls in CORE_TABLES.items():
+        table = raw.get(name, {})
+        if not isinstance(table, dict):
+            raise SceneError(name, table, "must be a table")
+        core[name] = structure(cls, table, name)
+    configs = {}
+    for kind, name in components.items():
+        spec = registry.get(kind, name)
+        table = raw.get(table_of(kind), {})
+        if not isinstance(table, dict):
+            raise SceneError(table_of(kind), table, "must be a table")
+        configs[kind] = structure(spec.config_cls, table, table_of(kind)) if spec.config_cls else None
+        if spec.config_cls is None and table:
+            raise SceneError(table_of(kind), table, f"component {name!r} takes no options")
+    full = dict(raw)
+    full["components"] = dict(components)
+    return Scene(units=core["units"], run=core["run"], output=core["output"], components=components,
+                 configs=configs, source=dump_toml(full), raw=full)

@@ -1,0 +1,208 @@
+"""The scheduler: a Simulation owns the built components and runs their operations in a fixed order.
+
+Components are built from the scene through the registry (a BuildContext builds each kind on demand,
+so a scene builds only what it names and what those require). Each built component may offer
+``operations()`` (what runs each step), ``observables()`` (scalars for the time series),
+``fields()`` (grid fields for the output) and ``derived()`` (numbers for the output's attributes).
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import Callable
+
+import attrs
+
+from core.errors import SceneError, SimulationError
+from core.scene import Scene, table_of
+
+ROLES = ("forces", "coupling", "fluid", "integration", "damage", "reporter")
+"""Order of the operations inside one time step (ESPResSo's order):
+
+1. ``forces``      zero vertex forces; membrane internal forces; contact forces (Morse, wall)
+2. ``coupling``    interpolate fluid velocity at vertices, friction force on vertices, -F spread to fluid
+3. ``fluid``       collide + stream with the force field (Guo forcing, bounce-back)
+4. ``integration`` move the vertices (Newton, Eq. 6 of the study)
+5. ``damage``      areal strain -> porosity, every N steps
+6. ``reporter``    record what was asked for (never changes state)
+"""
+
+
+@attrs.frozen
+class Operation:
+    """One thing done every ``interval`` steps (at steps where (step - phase) % interval == 0)."""
+
+    name: str
+    role: str = attrs.field(validator=attrs.validators.in_(ROLES))
+    action: Callable[["Simulation"], None]
+    interval: int = attrs.field(default=1, validator=attrs.validators.ge(1))
+    phase: int = 0
+
+    def due(self, step: int) -> bool:
+        return (step - self.phase) % self.interval == 0
+
+
+@attrs.frozen
+class Observable:
+    """A scalar for the time series: ``value()`` in lattice units and its quantity (core.units)."""
+
+    value: Callable[[], float]
+    quantity: str
+    doc: str = ""
+
+
+@attrs.frozen
+class Field:
+    """A grid field for the output: ``value()`` in SI, shape [nx, ny, nz, ...], with its unit."""
+
+    value: Callable
+    unit: str
+    doc: str = ""
+
+
+class BuildContext:
+    """What a component factory sees: the scene, the units, and the other components by kind."""
+
+    def __init__(self, scene: Scene, registry):
+        self.scene = scene
+        self.units = scene.units
+        self.registry = registry
+        self.built: dict[str, object] = {}
+        self._building: list[str] = []
+
+    def has(self, kind: str) -> bool:
+        return kind in self.scene.components
+
+    def component(self, kind: str):
+        """The component of ``kind``, built on first request."""
+        if kind in self.built:
+            return self.built[kind]
+        if kind not in self.scene.components:
+            raise SceneError(f"components.{kind}", None, f"this scene needs a {kind}; name one in [components]")
+        if kind in self._building:
+            raise SceneError(f"components.{kind}", self.scene.components[kind],
+                             "circular requirement: " + " -> ".join(self._building + [kind]))
+        self._building.append(kind)
+        try:
+            spec = self.registry.get(kind, self.scene.components[kind])
+            self.built[kind] = spec.factory(self.scene.configs[kind], self)
+        finally:
+            self._building.pop()
+        return self.built[kind]
+
+    def path(self, kind: str, field: str | None = None) -> str:
+        """TOML path of a kind's table (or one of its fields), for error messages."""
+        t = table_of(kind)
+        return f"{t}.{field}" if field else t
+
+
+class Simulation:
+    """Built components plus the ordered operations of a time step.
+
+    Use ``Simulation.from_scene(scene)``; ``run()`` advances it.
+    """
+
+    def __init__(self, scene: Scene, registry):
+        self.scene = scene
+        self.units = scene.units
+        self.registry = registry
+        self.context = BuildContext(scene, registry)
+        for kind in scene.components:
+            self.context.component(kind)
+        self.components = dict(self.context.built)
+        self.step = 0
+        self.wall_time = 0.0
+        self.operations: list[Operation] = []
+        for comp in self.components.values():
+            for op in getattr(comp, "operations", lambda: [])():
+                self.add_operation(op)
+
+    @classmethod
+    def from_scene(cls, scene: Scene, registry=None) -> "Simulation":
+        from core.registry import default_registry
+        return cls(scene, registry or default_registry())
+
+    # ------------------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time in s."""
+        return self.step * self.units.time_step
+
+    def steps_for(self, seconds: float) -> int:
+        """Number of time steps in ``seconds`` of simulated time (at least 1)."""
+        return max(1, int(round(seconds / self.units.time_step)))
+
+    def add_operation(self, op: Operation):
+        self.operations.append(op)
+        self.operations.sort(key=lambda o: ROLES.index(o.role))  # stable: insertion order within a role
+
+    def observables(self) -> dict[str, Observable]:
+        out = {}
+        for comp in self.components.values():
+            out.update(getattr(comp, "observables", lambda: {})())
+        return out
+
+    def fields(self) -> dict[str, Field]:
+        out = {}
+        for comp in self.components.values():
+            out.update(getattr(comp, "fields", lambda: {})())
+        return out
+
+    def derived(self) -> dict:
+        out = {}
+        for comp in self.components.values():
+            out.update(getattr(comp, "derived", lambda: {})())
+        return out
+
+    # ------------------------------------------------------------------------------------------
+    def run(self, steps: int | None = None, duration: float | None = None,
+            until: Callable[["Simulation"], bool] | None = None, check_interval: int = 1,
+            roles: tuple[str, ...] = ROLES, max_steps: int | None = None,
+            on_progress: Callable[["Simulation", int, int | None], None] | None = None) -> int:
+        """Advance the simulation; returns the number of steps taken.
+
+        Stops at the first of: ``steps`` steps, ``duration`` seconds of simulated time, ``until(sim)``
+        true (checked every ``check_interval`` steps). ``roles`` restricts which operations run (the
+        warm-up runs only ``fluid``). One step, in order::
+
+            for op in operations (sorted by role: forces, coupling, fluid, integration, damage, reporter):
+                if op.role in roles and op.due(step): op.action(sim)
+            step += 1
+
+        Reporters run after the physics of the step, so what they record belongs to the new state.
+        """
+        target = None
+        if steps:
+            target = int(steps)
+        if duration:
+            n = self.steps_for(duration)
+            target = n if target is None else min(target, n)
+        if max_steps is not None:
+            target = max_steps if target is None else min(target, max_steps)
+        if target is None and until is None:
+            raise SceneError("run", None, "no stop condition: give steps, duration or a steadiness criterion")
+        ops = [op for op in self.operations if op.role in roles]
+        taken = 0
+        t0 = _time.perf_counter()
+        try:
+            while target is None or taken < target:
+                step = self.step
+                for op in ops:
+                    if op.due(step):
+                        op.action(self)
+                self.step += 1
+                taken += 1
+                if on_progress is not None:
+                    on_progress(self, taken, target)
+                if until is not None and taken % check_interval == 0 and until(self):
+                    break
+        finally:
+            self.wall_time += _time.perf_counter() - t0
+        return taken
+
+
+def steps_per_second(steps: int, seconds: float) -> float:
+    return steps / seconds if seconds > 0 else math.inf
+
+
+__all__ = ["ROLES", "Operation", "Observable", "Field", "BuildContext", "Simulation", "SimulationError"]

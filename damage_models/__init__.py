@@ -1,0 +1,1 @@
+"""Areal strain -> pore probability and radius -> porosity -> drug loading (kinds ``pore_model``, ``loading_model``)."""

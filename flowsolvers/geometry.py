@@ -1,0 +1,279 @@
+"""Flow geometries built from physical dimensions: solid mask, wall velocities, signed wall distance.
+
+Axes: x is the flow direction (periodic), y the width, z the depth. Grid nodes sit at cell centres:
+node i along x is at x = (i + 1/2) dx. Walls are one layer of solid nodes outside the fluid, so with
+halfway bounce-back a wall lies exactly on the nominal boundary (y = 0, y = W, ...). Interior solids
+(the constriction) are voxelised: a node is solid when its centre lies inside the solid.
+
+The signed distance is positive in the fluid and negative in solids, in m, computed from the exact
+(not the voxelised) shape; the wall repulsion of the membranes uses it.
+"""
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+
+from core.errors import FieldError, SceneError
+from core.scene import finite, non_negative, positive, quantity
+
+CELL_DIAMETER = 12e-6
+"""D of the study (m)."""
+
+
+@attrs.frozen(kw_only=True, eq=False)
+class LatticeGeometry:
+    """A voxelised geometry, physical axes [nx, ny, nz]."""
+
+    shape: tuple[int, int, int]
+    spacing: float
+    """dx in m."""
+    origin: tuple[float, float, float]
+    """Position (m) of the centre of node (0, 0, 0)."""
+    solid: np.ndarray
+    """bool [nx, ny, nz]."""
+    wall_velocity: np.ndarray
+    """[3, nx, ny, nz] in m/s (non-zero only on solid nodes of moving walls)."""
+    signed_distance: object
+    """callable(points [N, 3] in m) -> distance to the nearest wall in m, > 0 in the fluid."""
+    characteristic_length: float
+    """Length (m) used for the Reynolds number (the hydraulic diameter of the narrowest section)."""
+    description: dict = attrs.field(factory=dict)
+
+    def node_positions(self, axis: int) -> np.ndarray:
+        return self.origin[axis] + self.spacing * np.arange(self.shape[axis])
+
+
+def _nodes(length: float, dx: float, path: str, minimum: int = 1) -> int:
+    n = int(round(length / dx))
+    if n < minimum:
+        raise SceneError(path, length, f"resolves to {n} grid nodes at grid spacing {dx:g} m; needs at least "
+                                       f"{minimum} (lower units.grid_spacing)")
+    return n
+
+
+def _grid_mismatch(length: float, dx: float, path: str, tolerance: float = 0.05):
+    n = round(length / dx)
+    if abs(n * dx - length) > tolerance * dx + 1e-15:
+        raise SceneError(path, length, f"must be a multiple of the grid spacing {dx:g} m "
+                                       f"(nearest: {n * dx:g} m)")
+
+
+# --------------------------------------------------------------------------------------------------
+# The study's channel (Fig. 1, Table I, Eq. 1)
+
+
+@attrs.frozen(kw_only=True)
+class ChannelConfig:
+    """The study's microchannel: a constriction of length L_sq and width W_sq centred in x."""
+
+    length: float = quantity(5.4 * CELL_DIAMETER, "length", "total length L (periodic in x); study: 5.4 D",
+                             check=positive)
+    width: float = quantity(CELL_DIAMETER + 3e-6, "length",
+                            "total width W; not given by the study: default W = Z", check=positive)
+    depth: float = quantity(CELL_DIAMETER + 3e-6, "length", "depth Z = D + 3 um", check=positive)
+    constriction_length: float = quantity(0.3 * 5.4 * CELL_DIAMETER, "length",
+                                          "L_sq = 0.15/0.30/0.45 L (L1/L2/L3)", check=positive)
+    constriction_width: float = quantity(0.4 * CELL_DIAMETER, "length", "W_sq = 0.3/0.4/0.5 D (W1/W2/W3)",
+                                         check=positive)
+    taper_length: float = quantity(0.0, "length",
+                                   "length in x over which each edge narrows from W to W_sq (0: sudden "
+                                   "edges, Fig. 4(d); > 0: gradual, Fig. 4(c))", check=non_negative)
+    min_constriction_nodes: int = quantity(3, None, "fewest grid nodes across the constriction width",
+                                           check=positive)
+
+    def __attrs_post_init__(self):
+        if self.constriction_width >= self.width:
+            raise FieldError("constriction_width", self.constriction_width,
+                             f"must be smaller than the channel width {self.width:g} m")
+        if self.constriction_length + 2 * self.taper_length >= self.length:
+            raise FieldError("constriction_length", self.constriction_length,
+                             f"plus twice taper_length ({self.taper_length:g} m) must be shorter than the "
+                             f"channel length {self.length:g} m")
+
+    @property
+    def constriction_start(self) -> float:
+        """x_s (m)."""
+        return 0.5 * (self.length - self.constriction_length)
+
+    @property
+    def constriction_end(self) -> float:
+        """x_e (m)."""
+        return 0.5 * (self.length + self.constriction_length)
+
+
+def _segment_distance(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    ll = dx * dx + dy * dy
+    t = np.clip(((px - ax) * dx + (py - ay) * dy) / ll, 0.0, 1.0) if ll > 0 else np.zeros_like(px)
+    qx, qy = ax + t * dx - px, ay + t * dy - py
+    return np.sqrt(qx * qx + qy * qy)
+
+
+def _polygon_signed_distance(px, py, poly):
+    """Signed distance (negative inside) of points to a closed polygon [(x, y), ...]."""
+    d = np.full(px.shape, np.inf)
+    inside = np.zeros(px.shape, bool)
+    n = len(poly)
+    for k in range(n):
+        ax, ay = poly[k]
+        bx, by = poly[(k + 1) % n]
+        d = np.minimum(d, _segment_distance(px, py, ax, ay, bx, by))
+        cross = ((ay > py) != (by > py)) & (px < (bx - ax) * (py - ay) / (by - ay + 1e-300) + ax)
+        inside ^= cross
+    return np.where(inside, -d, d)
+
+
+def channel_polygons(c: ChannelConfig):
+    """The two constriction blocks as polygons in the x-y plane (they span the whole depth)."""
+    W, T = c.width, c.taper_length
+    xs, xe = c.constriction_start, c.constriction_end
+    y_up = 0.5 * (W + c.constriction_width)
+    big = 10 * W
+    upper = [(xs - T, W + big), (xs - T, W), (xs, y_up), (xe, y_up), (xe + T, W), (xe + T, W + big)]
+    lower = [(x, W - y) for x, y in upper]
+    return upper, lower[::-1]
+
+
+def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
+    dx = context.units.grid_spacing
+    path = lambda f: context.path("geometry", f)  # noqa: E731
+    nx = _nodes(config.length, dx, path("length"), 4)
+    ny = _nodes(config.width, dx, path("width"), 3)
+    nz = _nodes(config.depth, dx, path("depth"), 3)
+    for f in ("length", "width", "depth"):
+        _grid_mismatch(getattr(config, f), dx, path(f))
+    n_sq = config.constriction_width / dx
+    if n_sq < config.min_constriction_nodes:
+        raise SceneError(path("constriction_width"), config.constriction_width,
+                         f"is resolved by only {n_sq:.2g} grid nodes at grid spacing {dx:g} m; needs at least "
+                         f"{config.min_constriction_nodes} (lower units.grid_spacing to at most "
+                         f"{config.constriction_width / config.min_constriction_nodes:.3g} m)")
+    if config.constriction_length / dx < 1:
+        raise SceneError(path("constriction_length"), config.constriction_length,
+                         f"is shorter than one grid spacing ({dx:g} m)")
+    shape = (nx, ny + 2, nz + 2)
+    origin = (0.5 * dx, -0.5 * dx, -0.5 * dx)
+    x = origin[0] + dx * np.arange(shape[0])
+    y = origin[1] + dx * np.arange(shape[1])
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    upper, lower = channel_polygons(config)
+    d_blocks = np.minimum(_polygon_signed_distance(X, Y, upper), _polygon_signed_distance(X, Y, lower))
+    solid2d = d_blocks < 0
+    solid = np.repeat(solid2d[:, :, None], shape[2], axis=2)
+    solid[:, 0, :] = solid[:, -1, :] = True
+    solid[:, :, 0] = solid[:, :, -1] = True
+
+    W, Z = config.width, config.depth
+
+    def signed_distance(points):
+        p = np.atleast_2d(np.asarray(points, float))
+        px, py, pz = np.mod(p[:, 0], config.length), p[:, 1], p[:, 2]
+        d_walls = np.minimum.reduce([py, W - py, pz, Z - pz])
+        d = np.minimum(_polygon_signed_distance(px, py, upper), _polygon_signed_distance(px, py, lower))
+        return np.minimum(d_walls, d)
+
+    wsq, depth = config.constriction_width, config.depth
+    ny_sq = int(np.min(np.sum(~solid[:, 1:-1, 1], axis=1)))
+    return LatticeGeometry(
+        shape=shape, spacing=dx, origin=origin, solid=solid,
+        wall_velocity=np.zeros((3,) + shape), signed_distance=signed_distance,
+        characteristic_length=2 * wsq * depth / (wsq + depth),
+        description={"geometry": "channel", "constriction_start": config.constriction_start,
+                     "constriction_end": config.constriction_end,
+                     "effective_constriction_width": ny_sq * dx})
+
+
+# --------------------------------------------------------------------------------------------------
+# Slab between two plates (plane Poiseuille / Couette) and a rectangular duct
+
+
+@attrs.frozen(kw_only=True)
+class SlabConfig:
+    """Fluid between two plates at y = 0 and y = height; periodic in x and z."""
+
+    length: float = quantity(4e-6, "length", "extent in x (periodic)", check=positive)
+    height: float = quantity(16e-6, "length", "plate gap in y", check=positive)
+    depth: float = quantity(4e-6, "length", "extent in z (periodic)", check=positive)
+    lower_wall_velocity: tuple[float, float, float] = quantity((0.0, 0.0, 0.0), "velocity",
+                                                               "velocity of the plate at y = 0", check=finite)
+    upper_wall_velocity: tuple[float, float, float] = quantity((0.0, 0.0, 0.0), "velocity",
+                                                               "velocity of the plate at y = height",
+                                                               check=finite)
+
+
+def make_slab(config: SlabConfig, context) -> LatticeGeometry:
+    dx = context.units.grid_spacing
+    path = lambda f: context.path("geometry", f)  # noqa: E731
+    nx = _nodes(config.length, dx, path("length"))
+    ny = _nodes(config.height, dx, path("height"), 2)
+    nz = _nodes(config.depth, dx, path("depth"))
+    for f in ("length", "height", "depth"):
+        _grid_mismatch(getattr(config, f), dx, path(f))
+    shape = (nx, ny + 2, nz)
+    solid = np.zeros(shape, bool)
+    solid[:, 0, :] = solid[:, -1, :] = True
+    wall = np.zeros((3,) + shape)
+    for d in range(3):
+        wall[d, :, 0, :] = config.lower_wall_velocity[d]
+        wall[d, :, -1, :] = config.upper_wall_velocity[d]
+    H = config.height
+
+    def signed_distance(points):
+        py = np.atleast_2d(np.asarray(points, float))[:, 1]
+        return np.minimum(py, H - py)
+
+    return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, 0.5 * dx), solid=solid,
+                           wall_velocity=wall, signed_distance=signed_distance, characteristic_length=H,
+                           description={"geometry": "slab"})
+
+
+@attrs.frozen(kw_only=True)
+class DuctConfig:
+    """A straight rectangular duct: walls at y = 0, width and z = 0, depth; periodic in x."""
+
+    length: float = quantity(4e-6, "length", "extent in x (periodic)", check=positive)
+    width: float = quantity(16e-6, "length", "extent in y", check=positive)
+    depth: float = quantity(12e-6, "length", "extent in z", check=positive)
+
+
+def make_duct(config: DuctConfig, context) -> LatticeGeometry:
+    dx = context.units.grid_spacing
+    path = lambda f: context.path("geometry", f)  # noqa: E731
+    nx = _nodes(config.length, dx, path("length"))
+    ny = _nodes(config.width, dx, path("width"), 2)
+    nz = _nodes(config.depth, dx, path("depth"), 2)
+    for f in ("length", "width", "depth"):
+        _grid_mismatch(getattr(config, f), dx, path(f))
+    shape = (nx, ny + 2, nz + 2)
+    solid = np.zeros(shape, bool)
+    solid[:, 0, :] = solid[:, -1, :] = True
+    solid[:, :, 0] = solid[:, :, -1] = True
+    W, Z = config.width, config.depth
+
+    def signed_distance(points):
+        p = np.atleast_2d(np.asarray(points, float))
+        return np.minimum.reduce([p[:, 1], W - p[:, 1], p[:, 2], Z - p[:, 2]])
+
+    return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, -0.5 * dx), solid=solid,
+                           wall_velocity=np.zeros((3,) + shape), signed_distance=signed_distance,
+                           characteristic_length=2 * W * Z / (W + Z), description={"geometry": "duct"})
+
+
+@attrs.frozen(kw_only=True)
+class BoxConfig:
+    """A fully periodic box (no walls)."""
+
+    length: float = quantity(32e-6, "length", "extent in x", check=positive)
+    width: float = quantity(32e-6, "length", "extent in y", check=positive)
+    depth: float = quantity(1e-6, "length", "extent in z", check=positive)
+
+
+def make_box(config: BoxConfig, context) -> LatticeGeometry:
+    dx = context.units.grid_spacing
+    shape = tuple(_nodes(getattr(config, f), dx, context.path("geometry", f)) for f in ("length", "width", "depth"))
+    return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx,) * 3, solid=np.zeros(shape, bool),
+                           wall_velocity=np.zeros((3,) + shape),
+                           signed_distance=lambda p: np.full(np.atleast_2d(p).shape[0], math.inf),
+                           characteristic_length=config.width, description={"geometry": "periodic-box"})

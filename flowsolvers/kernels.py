@@ -1,0 +1,328 @@
+"""Numba kernels of the D3Q19 lattice Boltzmann solver.
+
+The fused stream-collide kernel is *generated* from the method description (velocity set, weights,
+precision, block length) as Python source, written to a cache folder and compiled by numba with
+``cache=True``. The collision itself is the two-relaxation-time form; BGK is the case of equal rates,
+so one kernel serves every collision model that can be written with two rates (Eq. 3 of the study,
+with Guo forcing).
+
+Layout (structure of arrays): ``f[q, a0, a1, a2]`` with ``a2`` contiguous. The solver maps physical
+axes so that a2 = x (the flow direction, periodic, the longest axis), a1 = y and a0 = z. All three axes
+wrap periodically inside the kernel; walls are solid nodes, handled by a halfway bounce-back pre-pass
+that writes the reflected populations into the solid nodes before the pull (so the kernel has no
+branches).
+
+Why it is shaped this way: LLVM does not vectorise a loop that reads 19 streams of one array and
+writes 19 of another, because it cannot prove they do not alias. The kernel therefore copies the 19
+pulled z-line segments into a small scratch block with a compile-time row length ``NB``, collides in
+place there (vectorised: LLVM can prove the rows are disjoint), and copies the block out.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from flowsolvers.lattice import OPPOSITE, PAIRS, VELOCITIES, WEIGHTS
+
+KERNEL_VERSION = "12"
+
+# Scratch rows: 0-18 populations, 19 fluid mask, 20-22 force field, 23-26 rho, ux, uy, uz.
+_ROW_MASK, _ROW_FORCE, _ROW_MACRO = 19, 20, 23
+_ROWS = 27
+
+
+def block_length(n2: int, max_block: int = 128) -> int:
+    """Compile-time row length of the scratch block for lines of ``n2`` nodes (a multiple of 8)."""
+    nblocks = -(-n2 // max_block)
+    per = -(-n2 // nblocks)
+    return -(-per // 8) * 8
+
+
+def _signed(terms):
+    out = []
+    for coef, name in terms:
+        if coef == 0:
+            continue
+        out.append(("+ " if coef > 0 else "- ") + name)
+    if not out:
+        return "ZERO"
+    s = " ".join(out)
+    return s[2:] if s.startswith("+ ") else "-" + s[2:]
+
+
+def _emit_block(a, ind, single):
+    """Emit one z-block: load 19 pulled segments, collide in place, store."""
+    if single:
+        a(ind + "z0 = 0")
+        a(ind + "cnt = n2")
+    else:
+        a(ind + "z0 = blk * NB")
+        a(ind + "cnt = min(NB, n2 - z0)")
+    a(ind + f"for k in range(cnt): s[{_ROW_MASK}, k] = fluid[i0, i1, z0 + k]")
+    a(ind + "if force is not None:")
+    for d in range(3):
+        a(ind + f"    for k in range(cnt): s[{_ROW_FORCE + d}, k] = force[{d}, i0, i1, z0 + k]")
+    for i, (cx, cy, cz) in enumerate(VELOCITIES):
+        # array axes: a0 <- z, a1 <- y, a2 <- x
+        a(ind + f"j0 = i0 - ({cz})")
+        a(ind + "j0 = j0 + n0 if j0 < 0 else (j0 - n0 if j0 >= n0 else j0)")
+        a(ind + f"j1 = i1 - ({cy})")
+        a(ind + "j1 = j1 + n1 if j1 < 0 else (j1 - n1 if j1 >= n1 else j1)")
+        if cx == 0:
+            a(ind + f"for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 + k]")
+        elif cx == 1:
+            a(ind + "if z0 == 0:")
+            a(ind + f"    s[{i}, 0] = src[{i}, j0, j1, n2 - 1]")
+            a(ind + f"    for k in range(1, cnt): s[{i}, k] = src[{i}, j0, j1, k - 1]")
+            a(ind + "else:")
+            a(ind + f"    for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 - 1 + k]")
+        else:
+            a(ind + "if z0 + cnt == n2:")
+            a(ind + f"    for k in range(cnt - 1): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
+            a(ind + f"    s[{i}, cnt - 1] = src[{i}, j0, j1, 0]")
+            a(ind + "else:")
+            a(ind + f"    for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
+    a(ind + "for k in range(NB):")
+    for i in range(19):
+        a(ind + f"    f{i} = s[{i}, k]")
+    a(ind + "    fl = s[19, k]")
+    a(ind + "    if force is not None:")
+    a(ind + "        Fx = fbx + s[20, k]")
+    a(ind + "        Fy = fby + s[21, k]")
+    a(ind + "        Fz = fbz + s[22, k]")
+    a(ind + "    else:")
+    a(ind + "        Fx = fbx")
+    a(ind + "        Fy = fby")
+    a(ind + "        Fz = fbz")
+    a(ind + "    drho = " + " + ".join(f"f{i}" for i in range(19)))
+    a(ind + "    rho = ONE + drho")
+    a(ind + "    inv = ONE / rho")
+    for d, name in enumerate("xyz"):
+        expr = _signed([(int(VELOCITIES[i][d]), f"f{i}") for i in range(19)])
+        a(ind + f"    u{name} = ({expr} + HALF * F{name}) * inv")
+    a(ind + "    usq = ONEHALF * (ux * ux + uy * uy + uz * uz)")
+    a(ind + "    uF = THREE * (ux * Fx + uy * Fy + uz * Fz)")
+    a(ind + "    e0 = W0 * (drho - rho * usq)")
+    a(ind + "    s[0, k] = (f0 - omega_plus * (f0 - e0) - ap * W0 * uF) * fl")
+    for (i, j) in PAIRS:
+        c = VELOCITIES[i]
+        cu = _signed([(int(c[d]), f"u{n}") for d, n in enumerate("xyz")])
+        cF = _signed([(int(c[d]), f"F{n}") for d, n in enumerate("xyz")])
+        a(ind + f"    cu = {cu}")
+        a(ind + f"    cF = {cF}")
+        a(ind + f"    ep = W{i} * (drho + rho * (FOURHALF * cu * cu - usq))")
+        a(ind + f"    em = W{i} * THREE * rho * cu")
+        a(ind + f"    pp = omega_plus * (HALF * (f{i} + f{j}) - ep) - ap * W{i} * (NINE * cu * cF - uF)")
+        a(ind + f"    mm = omega_minus * (HALF * (f{i} - f{j}) - em) - am * W{i} * THREE * cF")
+        a(ind + f"    s[{i}, k] = (f{i} - pp - mm) * fl")
+        a(ind + f"    s[{j}, k] = (f{j} - pp + mm) * fl")
+    a(ind + "    if rho_out is not None:")
+    a(ind + "        s[23, k] = rho * fl + (ONE - fl)")
+    a(ind + "        s[24, k] = ux * fl")
+    a(ind + "        s[25, k] = uy * fl")
+    a(ind + "        s[26, k] = uz * fl")
+    a(ind + "for q in range(19):")
+    a(ind + "    for k in range(cnt): dst[q, i0, i1, z0 + k] = s[q, k]")
+    a(ind + "if rho_out is not None:")
+    a(ind + "    for k in range(cnt): rho_out[i0, i1, z0 + k] = s[23, k]")
+    a(ind + "    for d in range(3):")
+    a(ind + "        for k in range(cnt): u_out[d, i0, i1, z0 + k] = s[24 + d, k]")
+
+
+def generate_source(precision: str, nb: int) -> str:
+    """Python source of the stream-collide kernel for one precision and block length."""
+    dt = {"f64": "np.float64", "f32": "np.float32"}[precision]
+    L: list[str] = []
+    a = L.append
+    a('"""Generated by flowsolvers.kernels; do not edit (regenerated on version change)."""')
+    a("import numpy as np")
+    a("from numba import njit, prange")
+    a(f"DT = {dt}")
+    a(f"NB = {nb}")
+    for name, val in [("ZERO", 0.0), ("ONE", 1.0), ("HALF", 0.5), ("ONEHALF", 1.5), ("THREE", 3.0),
+                      ("FOURHALF", 4.5), ("NINE", 9.0)]:
+        a(f"{name} = DT({val!r})")
+    for i in range(19):
+        a(f"W{i} = DT({float(WEIGHTS[i])!r})")
+    a("")
+    a("")
+    a("@njit(parallel=True, fastmath=True, cache=True, boundscheck=False)")
+    a("def stream_collide(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, nthreads):")
+    a('    """Pull-stream then TRT-collide with Guo forcing; lines (a0, a1) are split into nthreads chunks."""')
+    a("    n0 = src.shape[1]")
+    a("    n1 = src.shape[2]")
+    a("    n2 = src.shape[3]")
+    a("    ap = ONE - HALF * omega_plus")
+    a("    am = ONE - HALF * omega_minus")
+    a("    nlines = n0 * n1")
+    a("    nchunks = min(nlines, nthreads)")
+    a("    for chunk in prange(nchunks):")
+    a(f"        s = np.zeros(({_ROWS}, NB), dtype=DT)")
+    a("        lo = chunk * nlines // nchunks")
+    a("        hi = (chunk + 1) * nlines // nchunks")
+    a("        for line in range(lo, hi):")
+    a("            i0 = line // n1")
+    a("            i1 = line - i0 * n1")
+    a("            if n2 <= NB:")
+    _emit_block(a, "                ", single=True)
+    a("            else:")
+    a("                for blk in range((n2 + NB - 1) // NB):")
+    _emit_block(a, "                    ", single=False)
+    return "\n".join(L) + "\n"
+
+
+def cache_dir() -> Path:
+    """Folder of generated kernels: $SQUEEZELAB_CACHE_DIR, else ~/.cache/squeezelab/kernels."""
+    root = os.environ.get("SQUEEZELAB_CACHE_DIR")
+    base = Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "squeezelab"
+    return base / "kernels"
+
+
+_LOADED: dict[tuple[str, int], object] = {}
+
+
+def stream_collide_kernel(precision: str, nb: int):
+    """The compiled stream-collide kernel for ``precision`` ('f64'|'f32') and block length ``nb``."""
+    key = (precision, nb)
+    if key in _LOADED:
+        return _LOADED[key]
+    source = generate_source(precision, nb)
+    digest = hashlib.sha1((KERNEL_VERSION + numba.__version__ + source).encode()).hexdigest()[:10]
+    name = f"_squeezelab_lbm_{precision}_nb{nb}_{digest}"
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.py"
+    if not path.exists():
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    _LOADED[key] = module.stream_collide
+    return module.stream_collide
+
+
+class StreamCollide:
+    """The generated kernel for one lattice shape, run on numba's threads.
+
+    numba's thread count honours NUMBA_NUM_THREADS. (The kernel is one parallel function: in numba's
+    outlined parallel region LLVM vectorises the collision loop, which it does not in a plain njit one.)
+    """
+
+    def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None):
+        n0, n1, n2 = shape
+        self.kernel = stream_collide_kernel(precision, block_length(n2))
+        self.threads = max(1, min(threads or numba.get_num_threads(), n0 * n1))
+
+    def __call__(self, src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force=None, rho_out=None,
+                 u_out=None):
+        self.kernel(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, self.threads)
+
+
+@numba.njit(cache=True, boundscheck=False)
+def apply_bounce_back(f, link_dst, link_src, link_term):
+    """Halfway bounce-back (with moving-wall term) as a pre-pass over the boundary links.
+
+    For a fluid node x whose pull neighbour s = x - c_i is solid, the population that will stream
+    from s is set to the reflected one, f_i(s) <- f_opp(i)(x) + 6 w_i rho_0 c_i.u_wall (Ladd), so the
+    pull kernel needs no branches.
+    """
+    flat = f.reshape(-1)
+    for n in range(link_dst.shape[0]):
+        flat[link_dst[n]] = flat[link_src[n]] + link_term[n]
+
+
+@numba.njit(cache=True)
+def boundary_links(solid, wall_velocity):
+    """Boundary links of a solid mask (array axes a0=z, a1=y, a2=x, all periodic).
+
+    Returns (dst, src, i, wall_term_coeff) where dst is the flat index of population i at the solid
+    node s, src the flat index of population opp(i) at the fluid node x = s + c_i, and the last array is
+    6 w_i c_i.u_wall(s) in lattice units (u_wall given per node, [3, a0, a1, a2], zero for fixed walls).
+    """
+    n0, n1, n2 = solid.shape
+    N = n0 * n1 * n2
+    count = 0
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                if solid[i0, i1, i2]:
+                    continue
+                for q in range(1, 19):
+                    s0 = (i0 - VELOCITIES[q, 2]) % n0
+                    s1 = (i1 - VELOCITIES[q, 1]) % n1
+                    s2 = (i2 - VELOCITIES[q, 0]) % n2
+                    if solid[s0, s1, s2]:
+                        count += 1
+    dst = np.empty(count, np.int64)
+    src = np.empty(count, np.int64)
+    dirs = np.empty(count, np.int64)
+    term = np.empty(count, np.float64)
+    n = 0
+    for i0 in range(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                if solid[i0, i1, i2]:
+                    continue
+                x = (i0 * n1 + i1) * n2 + i2
+                for q in range(1, 19):
+                    s0 = (i0 - VELOCITIES[q, 2]) % n0
+                    s1 = (i1 - VELOCITIES[q, 1]) % n1
+                    s2 = (i2 - VELOCITIES[q, 0]) % n2
+                    if solid[s0, s1, s2]:
+                        s = (s0 * n1 + s1) * n2 + s2
+                        dst[n] = q * N + s
+                        src[n] = OPPOSITE[q] * N + x
+                        dirs[n] = q
+                        cu = (VELOCITIES[q, 0] * wall_velocity[0, s0, s1, s2]
+                              + VELOCITIES[q, 1] * wall_velocity[1, s0, s1, s2]
+                              + VELOCITIES[q, 2] * wall_velocity[2, s0, s1, s2])
+                        term[n] = 6.0 * WEIGHTS[q] * cu
+                        n += 1
+    return dst, src, dirs, term
+
+
+@numba.njit(cache=True, parallel=True, fastmath=False)
+def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out):
+    """Density and velocity of the stored (post-collision) populations.
+
+    With Guo forcing the collision adds the force F to the momentum, so the physical velocity of the
+    step is rho u = sum_i c_i f*_i - F/2: the same value the stream-collide kernel computed from the
+    pre-collision populations (+ F/2).
+    """
+    n0, n1, n2 = fluid.shape
+    for i0 in numba.prange(n0):
+        for i1 in range(n1):
+            for i2 in range(n2):
+                if not fluid[i0, i1, i2]:
+                    rho_out[i0, i1, i2] = 1.0
+                    u_out[0, i0, i1, i2] = 0.0
+                    u_out[1, i0, i1, i2] = 0.0
+                    u_out[2, i0, i1, i2] = 0.0
+                    continue
+                r = 1.0
+                jx = -0.5 * fbx
+                jy = -0.5 * fby
+                jz = -0.5 * fbz
+                if force is not None:
+                    jx -= 0.5 * force[0, i0, i1, i2]
+                    jy -= 0.5 * force[1, i0, i1, i2]
+                    jz -= 0.5 * force[2, i0, i1, i2]
+                for q in range(19):
+                    v = f[q, i0, i1, i2]
+                    r += v
+                    jx += VELOCITIES[q, 0] * v
+                    jy += VELOCITIES[q, 1] * v
+                    jz += VELOCITIES[q, 2] * v
+                rho_out[i0, i1, i2] = r
+                u_out[0, i0, i1, i2] = jx / r
+                u_out[1, i0, i1, i2] = jy / r
+                u_out[2, i0, i1, i2] = jz / r

@@ -1,0 +1,1 @@
+"""Triangulated spring-network membranes (cell and nucleus) and their force models (kind ``membrane_model``)."""
