@@ -46,18 +46,12 @@ class LatticeGeometry:
 
 
 def _nodes(length: float, dx: float, path: str, minimum: int = 1) -> int:
+    """Grid nodes along a length (rounded: the effective length n dx is reported in the output)."""
     n = int(round(length / dx))
     if n < minimum:
         raise SceneError(path, length, f"resolves to {n} grid nodes at grid spacing {dx:g} m; needs at least "
                                        f"{minimum} (lower units.grid_spacing)")
     return n
-
-
-def _grid_mismatch(length: float, dx: float, path: str, tolerance: float = 0.05):
-    n = round(length / dx)
-    if abs(n * dx - length) > tolerance * dx + 1e-15:
-        raise SceneError(path, length, f"must be a multiple of the grid spacing {dx:g} m "
-                                       f"(nearest: {n * dx:g} m)")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -139,11 +133,6 @@ def channel_polygons(c: ChannelConfig):
 def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
-    nx = _nodes(config.length, dx, path("length"), 4)
-    ny = _nodes(config.width, dx, path("width"), 3)
-    nz = _nodes(config.depth, dx, path("depth"), 3)
-    for f in ("length", "width", "depth"):
-        _grid_mismatch(getattr(config, f), dx, path(f))
     n_sq = config.constriction_width / dx
     if n_sq < config.min_constriction_nodes:
         raise SceneError(path("constriction_width"), config.constriction_width,
@@ -153,6 +142,11 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     if config.constriction_length / dx < 1:
         raise SceneError(path("constriction_length"), config.constriction_length,
                          f"is shorter than one grid spacing ({dx:g} m)")
+    nx = _nodes(config.length, dx, path("length"), 4)
+    ny = _nodes(config.width, dx, path("width"), 3)
+    nz = _nodes(config.depth, dx, path("depth"), 3)
+    # The grid fixes the periodic length and the channel cross-section; the constriction is centred in it.
+    config = attrs.evolve(config, length=nx * dx, width=ny * dx, depth=nz * dx)
     shape = (nx, ny + 2, nz + 2)
     origin = (0.5 * dx, -0.5 * dx, -0.5 * dx)
     x = origin[0] + dx * np.arange(shape[0])
@@ -182,7 +176,8 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
         characteristic_length=2 * wsq * depth / (wsq + depth),
         description={"geometry": "channel", "constriction_start": config.constriction_start,
                      "constriction_end": config.constriction_end,
-                     "effective_constriction_width": ny_sq * dx})
+                     "effective_constriction_width": ny_sq * dx,
+                     "effective_length": nx * dx, "effective_width": ny * dx, "effective_depth": nz * dx})
 
 
 # --------------------------------------------------------------------------------------------------
@@ -209,8 +204,6 @@ def make_slab(config: SlabConfig, context) -> LatticeGeometry:
     nx = _nodes(config.length, dx, path("length"))
     ny = _nodes(config.height, dx, path("height"), 2)
     nz = _nodes(config.depth, dx, path("depth"))
-    for f in ("length", "height", "depth"):
-        _grid_mismatch(getattr(config, f), dx, path(f))
     shape = (nx, ny + 2, nz)
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True
@@ -244,8 +237,6 @@ def make_duct(config: DuctConfig, context) -> LatticeGeometry:
     nx = _nodes(config.length, dx, path("length"))
     ny = _nodes(config.width, dx, path("width"), 2)
     nz = _nodes(config.depth, dx, path("depth"), 2)
-    for f in ("length", "width", "depth"):
-        _grid_mismatch(getattr(config, f), dx, path(f))
     shape = (nx, ny + 2, nz + 2)
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True

@@ -120,6 +120,25 @@ class LatticeBoltzmannSolver:
     def nu_lattice(self) -> float:
         return (self.tau - 0.5) * CS2
 
+    def initialize(self, velocity=None, density=None):
+        """Set the populations to the equilibrium of a velocity field [nx, ny, nz, 3] (m/s) and a density
+        field [nx, ny, nz] (kg/m^3); defaults: fluid at rest at the scene's density."""
+        from flowsolvers.lattice import VELOCITIES, WEIGHTS
+        shape = self.solid.shape
+        u = np.zeros((3,) + shape)
+        if velocity is not None:
+            u = np.transpose(self.units.to_lattice(np.asarray(velocity, float), "velocity"), (3, 2, 1, 0)).copy()
+        rho = np.ones(shape)
+        if density is not None:
+            rho = np.transpose(np.asarray(density, float), (2, 1, 0)) / self.config.density
+        u[:, self.solid] = 0.0
+        usq = (u * u).sum(axis=0)
+        for q in range(19):
+            cu = VELOCITIES[q, 0] * u[0] + VELOCITIES[q, 1] * u[1] + VELOCITIES[q, 2] * u[2]
+            feq = WEIGHTS[q] * ((rho - 1.0) + rho * (3.0 * cu + 4.5 * cu * cu - 1.5 * usq))
+            self.f[q] = np.where(self.solid, 0.0, feq)
+        self._moments_step = -1
+
     def request_force_field(self) -> np.ndarray:
         """Per-node force density [3, z, y, x] (lattice units) that couplings add into; zeroed after each step."""
         if self.force_field is None:

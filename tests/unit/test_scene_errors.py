@@ -1,0 +1,97 @@
+"""Every class of bad input gets one clear message naming the TOML path, the value and what is allowed."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from core.errors import SceneError
+from core.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def channel(**geometry):
+    return {"components": {"flow_solver": "lbm-d3q19", "collision": "trt", "geometry": "channel"},
+            "geometry": geometry}
+
+
+def error_of(registry, scene, overrides=()):
+    from core.simulation import Simulation
+    with pytest.raises(SceneError) as e:
+        Simulation(load_scene(scene, registry, list(overrides)), registry)
+    return e.value
+
+
+@pytest.mark.parametrize("scene, path, words", [
+    ({"fluid": {"viscosity": -1e-3}}, "fluid.viscosity", "> 0"),
+    ({"fluid": {"viscositty": 1e-3}}, "fluid.viscositty", "unknown key"),
+    ({"fluid": {"density": "water"}}, "fluid.density", "a number"),
+    ({"fluid": {"precision": "f16"}}, "fluid.precision", "'f64', 'f32'"),
+    ({"fluid": {"driving": {"mode": "pressure"}}}, "fluid.driving.mode", "one of"),
+    ({"fluid": {"driving": {"body_force": [1.0, 2.0]}}}, "fluid.driving.body_force", "list of 3"),
+    ({"geometry": {"constriction_width": 20e-6}}, "geometry.constriction_width", "smaller than the channel width"),
+    ({"geometry": {"constriction_length": 70e-6}}, "geometry.constriction_length", "shorter than the channel"),
+    ({"units": {"grid_spacing": 2e-6}}, "geometry.constriction_width", "resolved by only"),
+    ({"units": {"time_step": -1.0}}, "units.time_step", "> 0"),
+    ({"components": {"collision": "mrt"}}, "components.collision", "available: bgk, trt"),
+    ({"components": {"flux_capacitor": "x"}}, "components.flux_capacitor", "unknown component kind"),
+    ({"gemoetry": {}}, "gemoetry", "unknown table"),
+    ({"run": {"warmup": {"tolerance": 0}}}, "run.warmup.tolerance", "> 0"),
+    ({"collision": {"magic_parameter": -1}}, "collision.magic_parameter", "must lie in"),
+])
+def test_bad_input_names_path_value_and_allowed(registry, scene, path, words):
+    base = channel()
+    for k, v in scene.items():
+        base.setdefault(k, {}).update(v) if isinstance(v, dict) else base.__setitem__(k, v)
+    err = error_of(registry, base)
+    assert err.path == path
+    assert words in str(err)
+    assert path in str(err)
+
+
+def test_relaxation_time_at_or_below_one_half_is_refused(registry):
+    # nu -> tiny viscosity: tau -> 1/2
+    err = error_of(registry, channel(), ["fluid.viscosity=1e-9"])
+    assert err.path == "fluid.viscosity" and "1/2" in str(err)
+
+
+def test_table_for_a_component_not_in_the_scene(registry):
+    scene = {"components": {"geometry": "slab", "flow_solver": "lbm-d3q19", "collision": "bgk"},
+             "collision": {"magic_parameter": 0.25}}
+    err = error_of(registry, scene)
+    assert err.path == "collision" and "takes no options" in str(err)
+
+
+def test_override_is_validated_like_the_file(registry):
+    err = error_of(registry, channel(), ["geometry.constriction_width=-4.8e-6"])
+    assert err.path == "geometry.constriction_width"
+    err = error_of(registry, channel(), ["geometry.constriction_width"])
+    assert "PATH=VALUE" in str(err)
+
+
+def test_override_changes_the_scene(registry):
+    sc = load_scene(channel(), registry, ["geometry.constriction_width=6e-6", "fluid.precision=f32"])
+    assert sc.configs["geometry"].constriction_width == 6e-6
+    assert sc.configs["flow_solver"].precision == "f32"
+    assert "constriction_width = 6e-06" in sc.source
+
+
+def test_missing_and_malformed_files(registry, tmp_path):
+    with pytest.raises(SceneError, match="file not found"):
+        load_scene(tmp_path / "nope.toml", registry)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[fluid\nviscosity = 1")
+    with pytest.raises(SceneError, match="not valid TOML"):
+        load_scene(bad, registry)
+
+
+def test_cli_exits_2_without_traceback(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text((ROOT / "scenes" / "channel.toml").read_text())
+    r = subprocess.run([sys.executable, "-m", "core.cli", "run", str(scene), "-o", str(tmp_path / "o.h5"),
+                        "--set", "geometry.constriction_width=30e-6"], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert "geometry.constriction_width = 3e-05" in r.stderr and "smaller than the channel width" in r.stderr
+    assert not (tmp_path / "o.h5").exists()
