@@ -91,6 +91,8 @@ class LatticeBoltzmannSolver:
         self.nb = kernels.block_length(solid.shape[2])
         self.kernel = kernels.StreamCollide(config.precision, solid.shape)
         self.force_field = None
+        self.force_applied = None
+        """Force field of the last step (lattice units), for the half-force velocity correction."""
         self.steps = 0
         self._moments_step = -1
         self._rho = np.ones(solid.shape)
@@ -143,6 +145,7 @@ class LatticeBoltzmannSolver:
         """Per-node force density [3, z, y, x] (lattice units) that couplings add into; zeroed after each step."""
         if self.force_field is None:
             self.force_field = np.zeros((3,) + self.solid.shape, self.dtype)
+            self.force_applied = np.zeros_like(self.force_field)
         return self.force_field
 
     # ------------------------------------------------------------------------------------------
@@ -155,6 +158,9 @@ class LatticeBoltzmannSolver:
                     self.dtype(self.omega_minus), fb[0], fb[1], fb[2], self.force_field)
         self.f, self.f_next = self.f_next, self.f
         if self.force_field is not None:
+            # keep the force of this step for the velocity moments; the field (a stable array that
+            # couplings hold on to) accumulates the next step's force from zero
+            np.copyto(self.force_applied, self.force_field)
             self.force_field[...] = 0.0
         self.steps += 1
 
@@ -162,7 +168,8 @@ class LatticeBoltzmannSolver:
         """(rho, u) in lattice units, internal axes; computed on demand from the stored populations."""
         if self._moments_step != self.steps:
             fb = self.body_force_lattice
-            kernels.fluid_moments(self.f, ~self.solid, fb[0], fb[1], fb[2], self.force_field, self._rho, self._u)
+            kernels.fluid_moments(self.f, ~self.solid, fb[0], fb[1], fb[2], self.force_applied, self._rho,
+                                  self._u)
             self._moments_step = self.steps
         return self._rho, self._u
 
