@@ -68,8 +68,7 @@ def cmd_run(args) -> int:
     out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
     sim = Simulation(scene, registry)
     series = SeriesRecorder(sim, sim.steps_for(scene.output.series_interval))
-    sim.add_operation(Operation("series", "reporter", series.sample, interval=series.interval,
-                                phase=series.interval - 1))
+    sim.add_operation(Operation("series", "reporter", series.sample, interval=series.interval))
     out = OutputFile(out_path, sim, series)
     solver = sim.components.get("flow_solver")
     run_cfg = scene.run

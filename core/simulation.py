@@ -165,11 +165,14 @@ class Simulation:
         true (checked every ``check_interval`` steps). ``roles`` restricts which operations run (the
         warm-up runs only ``fluid``). One step, in order::
 
-            for op in operations (sorted by role: forces, coupling, fluid, integration, damage, reporter):
+            for op in operations (sorted by role: forces, coupling, fluid, integration, damage):
                 if op.role in roles and op.due(step): op.action(sim)
             step += 1
+            for op in reporters:
+                if op.due(step): op.action(sim)
 
-        Reporters run after the physics of the step, so what they record belongs to the new state.
+        Reporters run after the increment (as HOOMD's writers do), so what they record is labelled
+        with the time of the state it belongs to, and the last step of a run gets recorded.
         """
         target = None
         if steps:
@@ -181,7 +184,8 @@ class Simulation:
             target = max_steps if target is None else min(target, max_steps)
         if target is None and until is None:
             raise SceneError("run", None, "no stop condition: give steps, duration or a steadiness criterion")
-        ops = [op for op in self.operations if op.role in roles]
+        ops = [op for op in self.operations if op.role in roles and op.role != "reporter"]
+        writers = [op for op in self.operations if op.role in roles and op.role == "reporter"]
         taken = 0
         t0 = _time.perf_counter()
         try:
@@ -191,6 +195,9 @@ class Simulation:
                     if op.due(step):
                         op.action(self)
                 self.step += 1
+                for op in writers:
+                    if op.due(self.step):
+                        op.action(self)
                 taken += 1
                 if on_progress is not None:
                     on_progress(self, taken, target)

@@ -27,10 +27,11 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from numba.core.extending import intrinsic
 
 from flowsolvers.lattice import OPPOSITE, PAIRS, VELOCITIES, WEIGHTS
 
-KERNEL_VERSION = "12"
+KERNEL_VERSION = "13"
 
 # Scratch rows: 0-18 populations, 19 fluid mask, 20-22 force field, 23-26 rho, ux, uy, uz.
 _ROW_MASK, _ROW_FORCE, _ROW_MACRO = 19, 20, 23
@@ -56,14 +57,15 @@ def _signed(terms):
     return s[2:] if s.startswith("+ ") else "-" + s[2:]
 
 
-def _emit_block(a, ind, single):
-    """Emit one z-block: load 19 pulled segments, collide in place, store."""
-    if single:
-        a(ind + "z0 = 0")
-        a(ind + "cnt = n2")
-    else:
-        a(ind + "z0 = blk * NB")
-        a(ind + "cnt = min(NB, n2 - z0)")
+def _emit_block(a, ind):
+    """Emit one z-block (z0 = blk * NB): load 19 pulled segments, collide in place, store.
+
+    One code path serves short lines (one block, n2 <= NB) and long ones: the x-wrap of the c_x = +-1
+    populations is handled where the block touches the line ends.
+    """
+    a(ind + "z0 = blk * NB")
+    a(ind + "cnt = min(NB, n2 - z0)")
+    a(ind + "last = z0 + cnt == n2")
     a(ind + f"for k in range(cnt): s[{_ROW_MASK}, k] = fluid[i0, i1, z0 + k]")
     a(ind + "if force is not None:")
     for d in range(3):
@@ -83,11 +85,17 @@ def _emit_block(a, ind, single):
             a(ind + "else:")
             a(ind + f"    for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 - 1 + k]")
         else:
-            a(ind + "if z0 + cnt == n2:")
+            a(ind + "if last:")
             a(ind + f"    for k in range(cnt - 1): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
             a(ind + f"    s[{i}, cnt - 1] = src[{i}, j0, j1, 0]")
             a(ind + "else:")
             a(ind + f"    for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
+    # Collision, factored so that the per-pair work is a few FMAs: with base = op (rho usq - drho) + ap uF,
+    #   pp = op/2 (f_i + f_j) + w base - cu (4.5 op w rho cu + 9 ap w cF)
+    #   mm = om/2 (f_i - f_j) - (3 om w rho cu + 3 am w cF)
+    # which is Eq. 3 (TRT + Guo) rearranged; rest population: f0 (1 - op) - w0 base.
+    wclasses = sorted({float(WEIGHTS[i]) for (i, j) in PAIRS}, reverse=True)
+    wname = {w: f"c{n}" for n, w in enumerate(wclasses)}
     a(ind + "for k in range(NB):")
     for i in range(19):
         a(ind + f"    f{i} = s[{i}, k]")
@@ -108,18 +116,22 @@ def _emit_block(a, ind, single):
         a(ind + f"    u{name} = ({expr} + HALF * F{name}) * inv")
     a(ind + "    usq = ONEHALF * (ux * ux + uy * uy + uz * uz)")
     a(ind + "    uF = THREE * (ux * Fx + uy * Fy + uz * Fz)")
-    a(ind + "    e0 = W0 * (drho - rho * usq)")
-    a(ind + "    s[0, k] = (f0 - omega_plus * (f0 - e0) - ap * W0 * uF) * fl")
+    a(ind + "    base = omega_plus * (rho * usq - drho) + ap * uF")
+    a(ind + "    s[0, k] = (f0 * op1 - W0 * base) * fl")
+    for w in wclasses:
+        c = wname[w]
+        a(ind + f"    C{c} = {c}w * base")
+        a(ind + f"    P{c} = {c}p * rho")
+        a(ind + f"    R{c} = {c}r * rho")
     for (i, j) in PAIRS:
         c = VELOCITIES[i]
+        cl = wname[float(WEIGHTS[i])]
         cu = _signed([(int(c[d]), f"u{n}") for d, n in enumerate("xyz")])
         cF = _signed([(int(c[d]), f"F{n}") for d, n in enumerate("xyz")])
         a(ind + f"    cu = {cu}")
         a(ind + f"    cF = {cF}")
-        a(ind + f"    ep = W{i} * (drho + rho * (FOURHALF * cu * cu - usq))")
-        a(ind + f"    em = W{i} * THREE * rho * cu")
-        a(ind + f"    pp = omega_plus * (HALF * (f{i} + f{j}) - ep) - ap * W{i} * (NINE * cu * cF - uF)")
-        a(ind + f"    mm = omega_minus * (HALF * (f{i} - f{j}) - em) - am * W{i} * THREE * cF")
+        a(ind + f"    pp = hop * (f{i} + f{j}) + C{cl} - cu * (P{cl} * cu + {cl}q * cF)")
+        a(ind + f"    mm = hom * (f{i} - f{j}) - (R{cl} * cu + {cl}s * cF)")
         a(ind + f"    s[{i}, k] = (f{i} - pp - mm) * fl")
         a(ind + f"    s[{j}, k] = (f{j} - pp + mm) * fl")
     a(ind + "    if rho_out is not None:")
@@ -133,6 +145,22 @@ def _emit_block(a, ind, single):
     a(ind + "    for k in range(cnt): rho_out[i0, i1, z0 + k] = s[23, k]")
     a(ind + "    for d in range(3):")
     a(ind + "        for k in range(cnt): u_out[d, i0, i1, z0 + k] = s[24 + d, k]")
+    return wclasses, wname
+
+
+@intrinsic
+def prefer_wide_vectors(typingctx):
+    """Ask LLVM for full-width (512-bit on AVX-512) vectors in the calling function.
+
+    LLVM prefers 256-bit vectors on AVX-512 machines by default ('prefer-vector-width'); the kernel is
+    compute bound, and zmm registers halve its instruction count. The attribute only sets a preference:
+    on a machine without AVX-512 the widest available vectors are used.
+    """
+    def codegen(context, builder, signature, args):
+        # llvmlite's attribute set only accepts its known keywords; a string attribute is written as is.
+        set.add(builder.function.attributes, '"prefer-vector-width"="512"')
+        return context.get_dummy_value()
+    return numba.types.none(), codegen
 
 
 def generate_source(precision: str, nb: int) -> str:
@@ -143,6 +171,7 @@ def generate_source(precision: str, nb: int) -> str:
     a('"""Generated by flowsolvers.kernels; do not edit (regenerated on version change)."""')
     a("import numpy as np")
     a("from numba import njit, prange")
+    a("from flowsolvers.kernels import prefer_wide_vectors")
     a(f"DT = {dt}")
     a(f"NB = {nb}")
     for name, val in [("ZERO", 0.0), ("ONE", 1.0), ("HALF", 0.5), ("ONEHALF", 1.5), ("THREE", 3.0),
@@ -160,20 +189,32 @@ def generate_source(precision: str, nb: int) -> str:
     a("    n2 = src.shape[3]")
     a("    ap = ONE - HALF * omega_plus")
     a("    am = ONE - HALF * omega_minus")
+    a("    op1 = ONE - omega_plus")
+    a("    hop = HALF * omega_plus")
+    a("    hom = HALF * omega_minus")
+    body: list[str] = []
+    wclasses, wname = _emit_block(body.append, "                ")
+    for w in wclasses:
+        c = wname[w]
+        wi = int(np.flatnonzero(WEIGHTS == w)[0])
+        a(f"    {c}w = W{wi}")
+        a(f"    {c}p = FOURHALF * omega_plus * W{wi}")
+        a(f"    {c}q = NINE * ap * W{wi}")
+        a(f"    {c}r = THREE * omega_minus * W{wi}")
+        a(f"    {c}s = THREE * am * W{wi}")
     a("    nlines = n0 * n1")
     a("    nchunks = min(nlines, nthreads)")
+    a("    nblocks = (n2 + NB - 1) // NB")
     a("    for chunk in prange(nchunks):")
+    a("        prefer_wide_vectors()")
     a(f"        s = np.zeros(({_ROWS}, NB), dtype=DT)")
     a("        lo = chunk * nlines // nchunks")
     a("        hi = (chunk + 1) * nlines // nchunks")
     a("        for line in range(lo, hi):")
     a("            i0 = line // n1")
     a("            i1 = line - i0 * n1")
-    a("            if n2 <= NB:")
-    _emit_block(a, "                ", single=True)
-    a("            else:")
-    a("                for blk in range((n2 + NB - 1) // NB):")
-    _emit_block(a, "                    ", single=False)
+    a("            for blk in range(nblocks):")
+    L.extend(body)
     return "\n".join(L) + "\n"
 
 

@@ -1,0 +1,89 @@
+"""`squeezelab run` end to end: the documented HDF5 layout, the XDMF sidecar, failures and the bench JSON."""
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+SCENE = """
+[units]
+time_step = 1e-8
+grid_spacing = 1e-6
+
+[components]
+flow_solver = "lbm-d3q19"
+geometry = "slab"
+
+[fluid.driving]
+mode = "body_force"
+body_force = [3.125e5, 0.0, 0.0]
+
+[geometry]
+length = 4e-6
+height = 16e-6
+depth = 2e-6
+
+[run]
+steps = 300
+
+[run.warmup]
+enabled = false
+
+[output]
+series_interval = 1e-6
+"""
+
+
+def squeezelab(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "core.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_run_writes_the_documented_layout(tmp_path):
+    (tmp_path / "s.toml").write_text(SCENE)
+    r = squeezelab("run", "s.toml", "-o", "out.h5", "--set", "fluid.viscosity=1.2e-3", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "out.h5") as h5:
+        assert h5.attrs["status"] == "finished"
+        assert h5.attrs["steps"] == 300
+        assert h5.attrs["relaxation_time"] == pytest.approx(3 * 1.2e-6 * 1e-8 / 1e-12 + 0.5)
+        for key in ("max_lattice_mach", "reynolds_number", "grid_shape", "wall_time"):
+            assert key in h5.attrs
+        assert list(h5.attrs["grid_shape"]) == [4, 18, 2]
+        v = h5["fluid/velocity"]
+        assert v.shape == (4, 18, 2, 3) and v.attrs["unit"] == "m/s"
+        assert h5["fluid/density"].attrs["unit"] == "kg/m^3"
+        assert h5["fluid/density"][2, 5, 1] == pytest.approx(1000.0, rel=1e-3)
+        solid = h5["fluid/solid"][...]
+        assert solid.dtype == bool and solid[:, 0].all() and not solid[:, 1:-1].any()
+        t = h5["series/time"][...]
+        assert h5["series/time"].attrs["unit"] == "s"
+        assert len(t) == 3 and t[-1] == pytest.approx(3e-6)
+        assert h5["series/mean_velocity"].attrs["unit"] == "m/s"
+        assert np.all(np.diff(h5["series/mean_velocity"][...]) > 0)   # the flow is spinning up
+        assert "viscosity = 0.0012" in h5["scene"][()].decode()
+    xmf = (tmp_path / "out.xmf").read_text()
+    assert "out.h5:/fluid/velocity" in xmf and 'Dimensions="4 18 2"' in xmf
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_blow_up_stops_with_a_message_and_keeps_a_readable_file(tmp_path):
+    (tmp_path / "s.toml").write_text(SCENE)
+    r = squeezelab("run", "s.toml", "-o", "out.h5", "--set", "fluid.driving.body_force=[3e11, 0.0, 0.0]",
+                   "--set", "fluid.stability_check_interval=10", cwd=tmp_path)
+    assert r.returncode == 3
+    assert "Traceback" not in r.stderr and "lattice Mach number" in r.stderr
+    with h5py.File(tmp_path / "out.h5") as h5:
+        assert h5.attrs["status"] == "failed"
+        assert h5.attrs["steps"] < 300
+
+
+def test_bench_lbm_json(tmp_path):
+    r = squeezelab("bench", "lbm", "--shape", "8,4,4", "--repeats", "2", "--steps", "3", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["shape"] == [8, 4, 4] and out["collision"] == "bgk" and out["precision"] == "f64"
+    assert out["mlups"] > 0 and out["threads"] >= 1
+    r = squeezelab("bench", "lbm", "--shape", "8,4", cwd=tmp_path)
+    assert r.returncode == 2 and "--shape" in r.stderr

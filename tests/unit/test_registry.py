@@ -1,0 +1,101 @@
+"""The registry: our own components come through our entry points; a third-party package adds one."""
+import importlib
+import json
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from core import hookspecs
+from core.errors import SceneError
+from core.registry import ComponentSpec, Registry, plugin_manager
+from core.scene import load_scene
+
+PLUGIN_DIR = Path(__file__).resolve().parents[1] / "thirdparty_plugin"
+
+
+@pytest.fixture
+def installed_thirdparty(tmp_path, monkeypatch):
+    """Install the plugin in tests/thirdparty_plugin as a distribution (a .dist-info with its entry points,
+    taken from its own pyproject.toml), so importlib.metadata finds it like any installed package."""
+    meta = tomllib.loads((PLUGIN_DIR / "pyproject.toml").read_text())["project"]
+    dist = tmp_path / f"{meta['name'].replace('-', '_')}-{meta['version']}.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {meta['name']}\nVersion: {meta['version']}\n")
+    eps = meta["entry-points"]["squeezelab"]
+    (dist / "entry_points.txt").write_text("[squeezelab]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items()))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.syspath_prepend(str(PLUGIN_DIR))
+    importlib.invalidate_caches()
+    return tmp_path
+
+
+def test_own_components_come_from_our_entry_points():
+    reg = Registry(plugin_manager())
+    specs = {(s.kind, s.name): s for s in reg.all()}
+    for key in [("flow_solver", "lbm-d3q19"), ("collision", "bgk"), ("collision", "trt"), ("geometry", "channel"),
+                ("geometry", "slab"), ("geometry", "duct"), ("geometry", "periodic-box")]:
+        assert key in specs and specs[key].provider == "squeezelab"
+    assert "lbm" in reg.benchmarks
+
+
+def test_no_components_without_entry_points():
+    assert Registry(plugin_manager(load_entry_points=False)).all() == []
+
+
+def test_thirdparty_plugin_is_discovered_and_selectable(installed_thirdparty, make_sim):
+    reg = Registry(plugin_manager())
+    spec = reg.get("collision", "trt-fixed-minus")
+    assert spec.provider == "squeezelab-extra-collision"
+    scene = {"components": {"flow_solver": "lbm-d3q19", "collision": "trt-fixed-minus", "geometry": "slab"},
+             "collision": {"tau_minus": 0.9}}
+    from core.simulation import Simulation
+    sim = Simulation(load_scene(scene, reg), reg)
+    solver = sim.components["flow_solver"]
+    assert solver.omega_minus == pytest.approx(1 / 0.9)
+    sim.run(steps=5)
+    assert sim.derived()["collision"] == "trt-fixed-minus"
+
+
+def test_autoload_switch_skips_thirdparty(installed_thirdparty, monkeypatch):
+    monkeypatch.setenv("SQUEEZELAB_DISABLE_PLUGIN_AUTOLOAD", "1")
+    reg = Registry(plugin_manager())
+    assert "trt-fixed-minus" not in reg.names("collision")
+    assert "trt" in reg.names("collision")
+
+
+def test_two_providers_of_one_name_is_an_error():
+    class A:
+        @hookspecs.hookimpl
+        def squeezelab_components(self):
+            return [ComponentSpec(kind="collision", name="Dup", factory=lambda c, x: None)]
+
+    class B(A):
+        pass
+
+    with pytest.raises(SceneError, match="registered twice"):
+        Registry(plugin_manager(load_entry_points=False, extra_plugins=[A(), B()]))
+
+
+def test_unknown_name_lists_the_available_ones(registry):
+    with pytest.raises(SceneError) as e:
+        registry.get("geometry", "torus")
+    assert "available: channel, duct, periodic-box, slab" in str(e.value)
+
+
+def test_every_hook_is_documented():
+    hooks = [n for n in dir(hookspecs) if n.startswith("squeezelab_")]
+    assert hooks == ["squeezelab_benchmarks", "squeezelab_commands", "squeezelab_components"]
+    for h in hooks:
+        assert getattr(hookspecs, h).__doc__
+
+
+def test_cli_plugins_json():
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plugins", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0
+    data = json.loads(r.stdout)
+    names = {(c["kind"], c["name"]) for c in data["components"]}
+    assert ("collision", "trt") in names and ("flow_solver", "lbm-d3q19") in names
+    assert all(c["provider"] and c["summary"] for c in data["components"])
