@@ -26,6 +26,8 @@ class Progress:
         self.t0 = time.perf_counter()
         self.last_log = self.t0
         self.bar = None
+        self.taken0 = 0
+        self.eta = True
         if self.stream.isatty():
             try:
                 from tqdm import tqdm
@@ -41,10 +43,13 @@ class Progress:
                 self.bar.set_postfix_str(f"t={sim.time:.3e} s", refresh=False)
             return
         now = time.perf_counter()
+        if taken == 1:  # the first step may include JIT compilation: measure rates from here on
+            self.t0, self.last_log, self.taken0 = now, now, 1
+            return
         if now - self.last_log >= self.log_interval:
             self.last_log = now
-            rate = taken / (now - self.t0)
-            eta = f", ETA {((target - taken) / rate):.0f} s" if target else ""
+            rate = (taken - self.taken0) / (now - self.t0)
+            eta = f", ETA {((target - taken) / rate):.0f} s" if (target and self.eta) else ""
             print(f"[{self.label}] step {sim.step}, t = {sim.time:.4e} s, {rate:.0f} steps/s{eta}",
                   file=self.stream, flush=True)
 
@@ -94,6 +99,7 @@ def cmd_run(args) -> int:
                 return reached["steady"]
 
             prog = Progress("warm-up", None, scene.units, run_cfg.progress_interval)
+            prog.eta = False  # the warm-up ends when the flow is steady: no ETA
             n = sim.run(until=until, check_interval=sim.steps_for(w.check_interval), roles=("fluid", "reporter"),
                         max_steps=sim.steps_for(w.max_time), on_progress=progress_cb(prog))
             prog.close(sim, n)

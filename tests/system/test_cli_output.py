@@ -87,3 +87,45 @@ def test_bench_lbm_json(tmp_path):
     assert out["mlups"] > 0 and out["threads"] >= 1
     r = squeezelab("bench", "lbm", "--shape", "8,4", cwd=tmp_path)
     assert r.returncode == 2 and "--shape" in r.stderr
+
+
+def test_interrupted_run_leaves_a_readable_file(tmp_path):
+    """SIGINT in the middle of a run: exit 130, the file is complete and says 'interrupted'."""
+    import signal
+    import time
+    (tmp_path / "s.toml").write_text(SCENE)
+    p = subprocess.Popen([sys.executable, "-m", "core.cli", "run", "s.toml", "-o", "out.h5", "--set", "run.steps=50000000",
+                          "--set", "output.flush_interval=0.2"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (tmp_path / "out.h5").exists():
+        time.sleep(0.2)
+    time.sleep(1.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    with h5py.File(tmp_path / "out.h5") as h5:
+        assert h5.attrs["status"] == "interrupted"
+        assert 0 < h5.attrs["steps"] < 50000000
+        assert h5["fluid/velocity"].shape == (4, 18, 2, 3)
+        assert len(h5["series/time"]) == h5.attrs["steps"] // 100
+
+
+def test_mean_velocity_driving_hits_the_target(make_sim):
+    """Mode 'mean_velocity': the warm-up rescales the body force until the mean velocity is on target."""
+    from tests.conftest import lattice_units
+    target = 0.02
+    scene = {"units": lattice_units(0.8), "components": {"flow_solver": "lbm-d3q19", "geometry": "duct"},
+             "fluid": {"driving": {"mode": "mean_velocity", "mean_velocity": target, "tolerance": 1e-4}},
+             "geometry": {"length": 1e-6, "width": 8e-6, "depth": 6e-6}}
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    n = sim.run(until=solver.steady_state(1e-9), check_interval=200, roles=("fluid",), max_steps=300_000)
+    assert n < 300_000
+    u = solver.fields()["velocity"].value()[..., 0][~solver.geometry.solid].mean()
+    assert u == pytest.approx(target, rel=1e-4)
+    # and the force is the one the duct series predicts for that mean velocity (within the lattice error)
+    from tests.system.test_flows import white_duct
+    y = (np.arange(8) + 0.5) * 1e-6 - 4e-6
+    z = (np.arange(6) + 0.5) * 1e-6 - 3e-6
+    per_unit_force = white_duct(y[:, None], z[None, :], 4e-6, 3e-6, 1.0, 1e-3).mean()
+    assert sim.derived()["body_force"] == pytest.approx(target / per_unit_force, rel=0.02)

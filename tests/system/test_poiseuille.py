@@ -23,10 +23,10 @@ def slab_scene(n, tau, collision="trt", magic=None, precision="f64", u_max=0.02)
     return scene, f_si
 
 
-def profile_error(make_sim, n, tau, **kw):
+def profile_error(make_sim, n, tau, tolerance=1e-13, **kw):
     scene, f_si = slab_scene(n, tau, **kw)
     sim = make_sim(scene)
-    solver = run_to_steady(sim)
+    solver = run_to_steady(sim, tolerance=tolerance)
     u = solver.fields()["velocity"].value()[0, 1:-1, 0, 0]  # m/s at the fluid nodes
     H = n * 1e-6
     y = (np.arange(n) + 0.5) * 1e-6
@@ -59,5 +59,6 @@ def test_second_order_convergence(make_sim, collision, magic):
 
 
 def test_float32_matches_analytic(make_sim):
-    err, u, exact = profile_error(make_sim, 16, 0.8, precision="f32")
+    # float32 round-off limits how still the steady state gets: a looser steadiness criterion
+    err, u, exact = profile_error(make_sim, 16, 0.8, precision="f32", tolerance=1e-6)
     assert err < 2e-4

@@ -1,0 +1,61 @@
+"""The study's channel: dimensions, voxel mask and signed distance against the exact shape."""
+import numpy as np
+import pytest
+
+from core.scene import load_scene
+from core.simulation import BuildContext
+
+
+def build_geometry(registry, **geometry):
+    scene = load_scene({"components": {"geometry": "channel", "flow_solver": "lbm-d3q19"}, "geometry": geometry},
+                       registry)
+    return BuildContext(scene, registry).component("geometry")
+
+
+def test_default_channel_follows_eq1_and_table_i(registry):
+    g = build_geometry(registry)
+    assert g.shape == (65, 17, 17)            # L = 64.8 um -> 65 nodes; W = Z = 15 um + two wall layers
+    assert g.description["effective_constriction_width"] == pytest.approx(5e-6)   # 4.8 um voxelised
+    xs, xe = g.description["constriction_start"], g.description["constriction_end"]
+    assert xe - xs == pytest.approx(0.3 * 64.8e-6)
+    assert 0.5 * (xs + xe) == pytest.approx(32.5e-6)   # centred; Table I: x_s, x_e = 22.5, 42.5 um
+    # walls are solid, the constriction blocks the sides of the middle section only
+    assert g.solid[:, 0, :].all() and g.solid[:, :, 0].all()
+    mid = g.shape[0] // 2
+    assert g.solid[mid, 1, 5] and not g.solid[mid, 8, 5] and not g.solid[2, 1, 5]
+
+
+def test_signed_distance_is_exact_and_consistent_with_the_mask(registry):
+    g = build_geometry(registry)
+    W, Z = 15e-6, 15e-6
+    xs, xe = g.description["constriction_start"], g.description["constriction_end"]
+    y_edge = 0.5 * (W + 4.8e-6)
+    pts = np.array([[5e-6, 7.5e-6, 7.5e-6],           # wide section, centre: nearest wall 7.5 um
+                    [32.5e-6, 7.5e-6, 7.5e-6],         # constriction centre: 2.4 um to its sides
+                    [32.5e-6, 7.5e-6, 1e-6],           # near the bottom wall
+                    [xs - 1e-6, y_edge + 1e-6, 7.5e-6],  # next to the step's corner
+                    [32.5e-6, 12e-6, 7.5e-6]])         # inside the solid block
+    d = g.signed_distance(pts)
+    np.testing.assert_allclose(d[:4], [7.5e-6, 2.4e-6, 1e-6, 1e-6], rtol=1e-12)
+    assert d[4] == pytest.approx(-(12e-6 - y_edge))
+    # node centres in the interior: solid exactly where the distance is negative
+    X = g.node_positions(0)[:, None, None]
+    Y = g.node_positions(1)[None, :, None]
+    Zc = g.node_positions(2)[None, None, :]
+    P = np.stack(np.broadcast_arrays(X, Y, Zc), -1).reshape(-1, 3)
+    d_nodes = g.signed_distance(P).reshape(g.shape)
+    interior = (slice(None), slice(1, -1), slice(1, -1))
+    assert np.array_equal(g.solid[interior], d_nodes[interior] < 0)
+
+
+def test_tapered_edges_narrow_linearly(registry):
+    g = build_geometry(registry, taper_length=6e-6)
+    xs = g.description["constriction_start"]
+    W, wsq = 15e-6, 4.8e-6
+    for frac in (0.25, 0.5, 0.75):
+        x = xs - 6e-6 * (1 - frac)                 # frac of the way along the taper
+        half = 0.5 * W - frac * 0.5 * (W - wsq)    # half-width of the opening there
+        gap = 0.3e-6                               # a point this far (vertically) below the sloped edge
+        d = g.signed_distance(np.array([[x, 0.5 * W + half - gap, 7.5e-6]]))[0]
+        slope = 0.5 * (W - wsq) / 6e-6
+        assert d == pytest.approx(gap / np.sqrt(1 + slope**2), rel=1e-9)
