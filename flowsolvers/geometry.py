@@ -219,7 +219,9 @@ def make_slab(config: SlabConfig, context) -> LatticeGeometry:
 
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, 0.5 * dx), solid=solid,
                            wall_velocity=wall, signed_distance=signed_distance, characteristic_length=H,
-                           description={"geometry": "slab"})
+                           description={"geometry": "slab", "shear_rate": (config.upper_wall_velocity[0]
+                                                                           - config.lower_wall_velocity[0])
+                                        / (ny * dx)})
 
 
 @attrs.frozen(kw_only=True)

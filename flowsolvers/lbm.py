@@ -92,6 +92,8 @@ class LatticeBoltzmannSolver:
         self.kernel = kernels.StreamCollide(config.precision, solid.shape)
         self.force_field = None
         self.force_applied = None
+        self.velocity_field = None
+        self.density_field = None
         """Force field of the last step (lattice units), for the half-force velocity correction."""
         self.steps = 0
         self._moments_step = -1
@@ -141,6 +143,22 @@ class LatticeBoltzmannSolver:
             self.f[q] = np.where(self.solid, 0.0, feq)
         self._moments_step = -1
 
+    def request_velocity_field(self) -> np.ndarray:
+        """Fluid velocity [3, z, y, x] (lattice units, with the half-force correction), refreshed by every
+        step from then on (the kernel writes it while colliding); couplings interpolate from it."""
+        if self.velocity_field is None:
+            self.velocity_field = np.zeros((3,) + self.solid.shape, self.dtype)
+            self.density_field = np.ones(self.solid.shape, self.dtype)
+            rho, u = self.moments()
+            self.velocity_field[...] = u
+            self.density_field[...] = rho
+        return self.velocity_field
+
+    @property
+    def force_field_scale(self) -> float:
+        """Factor from a lattice force density to the force field's units (the kernel normalises rho to 1)."""
+        return 1.0 / self._density_lattice_factor()
+
     def request_force_field(self) -> np.ndarray:
         """Per-node force density [3, z, y, x] (lattice units) that couplings add into; zeroed after each step."""
         if self.force_field is None:
@@ -155,7 +173,8 @@ class LatticeBoltzmannSolver:
         kernels.apply_bounce_back(self.f, dst, src, term)
         fb = self.body_force_lattice.astype(self.dtype)
         self.kernel(self.f, self.f_next, self.fluid_mask, self.dtype(self.omega_plus),
-                    self.dtype(self.omega_minus), fb[0], fb[1], fb[2], self.force_field)
+                    self.dtype(self.omega_minus), fb[0], fb[1], fb[2], self.force_field, self.density_field,
+                    self.velocity_field)
         self.f, self.f_next = self.f_next, self.f
         if self.force_field is not None:
             # keep the force of this step for the velocity moments; the field (a stable array that

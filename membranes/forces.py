@@ -1,0 +1,193 @@
+"""Spring-network membrane forces (the study's Eq. 7-11), numba kernels over flat arrays.
+
+All kernels *add* into ``force`` [N, 3]. Every term conserves linear momentum exactly (the forces of one
+edge, triangle or wing sum to zero):
+
+* stretching (Eq. 7): F_A = k_s kappa(lambda) (l - l0) n_AB, neo-Hookean kappa(lambda) =
+  (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3); kappa = 1 gives linear springs;
+* local area (Eq. 8): the centroid form used by later OIF work (Jancigova et al.), which conserves momentum:
+  F_i = -k_al (dS/S0) S0 m_i / sum_j |m_j|^2, with m_i the vector from the triangle's centroid to vertex i
+  (the published form with unit vectors w_A does not sum to zero on non-equilateral triangles);
+* global area (Eq. 9): F = -grad E, E = k_ag (S - S0)^2 / (2 S0);
+* bending (Eq. 10): F = -grad E, E = k_b/2 sum_edges (theta - theta0)^2 over the dihedral angles
+  (the energy-consistent form of Eq. 10);
+* volume (Eq. 11): F = -grad E, E = k_v (V - V0)^2 / (2 V0); grad V = sum over triangles of
+  (x_j x x_k)/6, i.e. Eq. 11's S n/3 per vertex.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@numba.njit(cache=True, fastmath=True)
+def neo_hookean_kappa(lam):
+    """kappa(lambda) of Eq. 7."""
+    return (math.sqrt(lam) + lam**-2.5) / (lam + lam**-3)
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_stretching(x, edges, l0, ks, neo_hookean, force):
+    """Eq. 7 on every edge; returns the number of edges stretched beyond 3 l0 (a sign of trouble)."""
+    over = 0
+    for e in range(edges.shape[0]):
+        a, b = edges[e, 0], edges[e, 1]
+        dx = x[b, 0] - x[a, 0]
+        dy = x[b, 1] - x[a, 1]
+        dz = x[b, 2] - x[a, 2]
+        l = math.sqrt(dx * dx + dy * dy + dz * dz)
+        lam = l / l0[e]
+        if lam > 3.0:
+            over += 1
+        kap = neo_hookean_kappa(lam) if neo_hookean else 1.0
+        f = ks * kap * (l - l0[e]) / l
+        force[a, 0] += f * dx
+        force[a, 1] += f * dy
+        force[a, 2] += f * dz
+        force[b, 0] -= f * dx
+        force[b, 1] -= f * dy
+        force[b, 2] -= f * dz
+    return over
+
+
+@numba.njit(cache=True, fastmath=True)
+def surface_area(x, tri):
+    s = 0.0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
+                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
+        s += 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
+    return s
+
+
+@numba.njit(cache=True, fastmath=True)
+def volume(x, tri):
+    v = 0.0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        cx, cy, cz = _cross(x[j, 0], x[j, 1], x[j, 2], x[k, 0], x[k, 1], x[k, 2])
+        v += x[i, 0] * cx + x[i, 1] * cy + x[i, 2] * cz
+    return v / 6.0
+
+
+@numba.njit(cache=True, fastmath=True)
+def areal_strain(x, tri, area0, out):
+    """Per-triangle areal strain (A - A0)/A0 into ``out``."""
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
+                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
+        out[t] = 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz) / area0[t] - 1.0
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_local_area(x, tri, area0, kal, force):
+    """Eq. 8, centroid form (momentum conserving)."""
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
+                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
+        area = 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
+        gx = (x[i, 0] + x[j, 0] + x[k, 0]) / 3.0
+        gy = (x[i, 1] + x[j, 1] + x[k, 1]) / 3.0
+        gz = (x[i, 2] + x[j, 2] + x[k, 2]) / 3.0
+        m2 = 0.0
+        for v in (i, j, k):
+            m2 += (x[v, 0] - gx) ** 2 + (x[v, 1] - gy) ** 2 + (x[v, 2] - gz) ** 2
+        fac = -kal * (area - area0[t]) / m2
+        for v in (i, j, k):
+            force[v, 0] += fac * (x[v, 0] - gx)
+            force[v, 1] += fac * (x[v, 1] - gy)
+            force[v, 2] += fac * (x[v, 2] - gz)
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_global_area(x, tri, s0, kag, force):
+    """Eq. 9 global part: F = -k_ag (S - S0)/S0 grad S. Returns S."""
+    s = surface_area(x, tri)
+    fac = -kag * (s - s0) / s0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        nx, ny, nz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
+                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        nx /= nn
+        ny /= nn
+        nz /= nn
+        # grad_i A = 0.5 n x (x_k - x_j), and cyclic
+        for (p, q, r) in ((i, j, k), (j, k, i), (k, i, j)):
+            gx, gy, gz = _cross(nx, ny, nz, x[r, 0] - x[q, 0], x[r, 1] - x[q, 1], x[r, 2] - x[q, 2])
+            force[p, 0] += fac * 0.5 * gx
+            force[p, 1] += fac * 0.5 * gy
+            force[p, 2] += fac * 0.5 * gz
+    return s
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_volume(x, tri, v0, kv, force):
+    """Eq. 11: F = -k_v (V - V0)/V0 grad V. Returns V."""
+    v = volume(x, tri)
+    fac = -kv * (v - v0) / v0 / 6.0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        for (p, q, r) in ((i, j, k), (j, k, i), (k, i, j)):
+            gx, gy, gz = _cross(x[q, 0], x[q, 1], x[q, 2], x[r, 0], x[r, 1], x[r, 2])
+            force[p, 0] += fac * gx
+            force[p, 1] += fac * gy
+            force[p, 2] += fac * gz
+    return v
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_bending(x, wings, theta0, kb, force):
+    """Eq. 10 as F = -grad of k_b/2 (theta - theta0)^2 per wing (a, b, c, d): edge a-b, tips c and d.
+
+    Gradient of the dihedral angle from the standard formula (e.g. Bridson et al. 2003): with
+    e = b - a, n1 = (b - a) x (c - a), n2 = (a - b) x (d - b),
+    dtheta/dc = -|e| n1/|n1|^2, dtheta/dd = -|e| n2/|n2|^2,
+    dtheta/da = -((c - b).e/|e|) n1/|n1|^2 - ((d - b).e/|e|) n2/|n2|^2, and dtheta/db = -(sum of the others).
+    """
+    for w in range(wings.shape[0]):
+        a, b, c, d = wings[w, 0], wings[w, 1], wings[w, 2], wings[w, 3]
+        ex, ey, ez = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+        el = math.sqrt(ex * ex + ey * ey + ez * ez)
+        n1x, n1y, n1z = _cross(ex, ey, ez, x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2])
+        n2x, n2y, n2z = _cross(-ex, -ey, -ez, x[d, 0] - x[b, 0], x[d, 1] - x[b, 1], x[d, 2] - x[b, 2])
+        crx, cry, crz = _cross(n1x, n1y, n1z, n2x, n2y, n2z)
+        theta = math.atan2((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z)
+        n1sq = n1x * n1x + n1y * n1y + n1z * n1z
+        n2sq = n2x * n2x + n2y * n2y + n2z * n2z
+        # gradients of theta
+        gcx, gcy, gcz = -el * n1x / n1sq, -el * n1y / n1sq, -el * n1z / n1sq
+        gdx, gdy, gdz = -el * n2x / n2sq, -el * n2y / n2sq, -el * n2z / n2sq
+        t1 = ((x[c, 0] - x[b, 0]) * ex + (x[c, 1] - x[b, 1]) * ey + (x[c, 2] - x[b, 2]) * ez) / el
+        t2 = ((x[d, 0] - x[b, 0]) * ex + (x[d, 1] - x[b, 1]) * ey + (x[d, 2] - x[b, 2]) * ez) / el
+        gax = -(t1 * n1x / n1sq + t2 * n2x / n2sq)
+        gay = -(t1 * n1y / n1sq + t2 * n2y / n2sq)
+        gaz = -(t1 * n1z / n1sq + t2 * n2z / n2sq)
+        fac = -kb * (theta - theta0[w])
+        force[a, 0] += fac * gax
+        force[a, 1] += fac * gay
+        force[a, 2] += fac * gaz
+        force[c, 0] += fac * gcx
+        force[c, 1] += fac * gcy
+        force[c, 2] += fac * gcz
+        force[d, 0] += fac * gdx
+        force[d, 1] += fac * gdy
+        force[d, 2] += fac * gdz
+        force[b, 0] -= fac * (gax + gcx + gdx)
+        force[b, 1] -= fac * (gay + gcy + gdy)
+        force[b, 2] -= fac * (gaz + gcz + gdz)
+
+
+def bending_energy(x, wings, theta0, kb):
+    from membranes.mesh import dihedral_angles
+    return 0.5 * kb * float(((dihedral_angles(x, wings) - theta0) ** 2).sum())

@@ -1,0 +1,185 @@
+"""Triangulated closed membranes: a sphere of any vertex count, topology, reference geometry, file I/O.
+
+Triangles are oriented counter-clockwise seen from outside (outward normals). Topology arrays:
+
+* ``edges`` [E, 2]: each undirected edge once;
+* ``wings`` [E, 4]: (a, b, c, d) for the edge a-b shared by the triangles (a, b, c) and (b, a, d),
+  the "pairs of triangles sharing an edge" that bending acts on.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import attrs
+import numpy as np
+
+
+@attrs.frozen(eq=False)
+class Mesh:
+    """A closed, oriented triangle mesh."""
+
+    vertices: np.ndarray
+    """[N, 3] positions."""
+    triangles: np.ndarray
+    """[T, 3] vertex indices, counter-clockwise seen from outside."""
+    edges: np.ndarray = attrs.field(init=False)
+    wings: np.ndarray = attrs.field(init=False)
+
+    def __attrs_post_init__(self):
+        edges, wings = _topology(self.triangles)
+        object.__setattr__(self, "edges", edges)
+        object.__setattr__(self, "wings", wings)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    def placed(self, center, radius: float) -> "Mesh":
+        """The mesh scaled about its centroid to mean radius ``radius`` and moved to ``center``."""
+        v = self.vertices - self.vertices.mean(axis=0)
+        r = np.linalg.norm(v, axis=1).mean()
+        return Mesh(vertices=np.asarray(center, float) + v * (radius / r), triangles=self.triangles.copy())
+
+    def reference(self) -> "ReferenceGeometry":
+        return ReferenceGeometry.of(self.vertices, self)
+
+
+@attrs.frozen(eq=False)
+class ReferenceGeometry:
+    """The relaxed shape: what the membrane forces measure deviations from."""
+
+    edge_length: np.ndarray
+    triangle_area: np.ndarray
+    dihedral_angle: np.ndarray
+    area: float
+    volume: float
+
+    @classmethod
+    def of(cls, positions, mesh: Mesh) -> "ReferenceGeometry":
+        a = triangle_areas(positions, mesh.triangles)
+        return cls(edge_length=edge_lengths(positions, mesh.edges), triangle_area=a,
+                   dihedral_angle=dihedral_angles(positions, mesh.wings), area=float(a.sum()),
+                   volume=enclosed_volume(positions, mesh.triangles))
+
+
+def _topology(triangles):
+    T = np.asarray(triangles, np.int64)
+    directed = {}
+    for t, (i, j, k) in enumerate(T):
+        for a, b, c in ((i, j, k), (j, k, i), (k, i, j)):
+            if (a, b) in directed:
+                raise ValueError(f"edge {a}-{b} appears twice with the same orientation: mesh not consistently oriented")
+            directed[(a, b)] = c
+    edges, wings = [], []
+    for (a, b), c in directed.items():
+        if a < b:
+            if (b, a) not in directed:
+                raise ValueError(f"edge {a}-{b} has only one triangle: the mesh is not closed")
+            edges.append((a, b))
+            wings.append((a, b, c, directed[(b, a)]))
+    return np.array(edges, np.int64), np.array(wings, np.int64)
+
+
+def edge_lengths(x, edges):
+    return np.linalg.norm(x[edges[:, 1]] - x[edges[:, 0]], axis=1)
+
+
+def triangle_areas(x, triangles):
+    a, b, c = x[triangles[:, 0]], x[triangles[:, 1]], x[triangles[:, 2]]
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def enclosed_volume(x, triangles) -> float:
+    a, b, c = x[triangles[:, 0]], x[triangles[:, 1]], x[triangles[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def dihedral_angles(x, wings):
+    """Signed angle between the normals of the two triangles of each wing (0 when flat, > 0 convex)."""
+    a, b, c, d = (x[wings[:, k]] for k in range(4))
+    n1 = np.cross(b - a, c - a)
+    n2 = np.cross(a - b, d - b)
+    e = b - a
+    e /= np.linalg.norm(e, axis=1)[:, None]
+    return np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), e), np.einsum("ij,ij->i", n1, n2))
+
+
+def sphere(n_vertices: int, radius: float = 1.0, center=(0.0, 0.0, 0.0), relax: int = 20) -> Mesh:
+    """A near-uniform triangulated sphere with exactly ``n_vertices`` vertices.
+
+    Points on a Fibonacci spiral, triangulated by their convex hull (a Delaunay triangulation on the
+    sphere), then ``relax`` rounds of moving each vertex towards the centroid of its neighbours (projected
+    back on the sphere) and re-triangulating. Any vertex count works, unlike icosahedral subdivision.
+    """
+    from scipy.spatial import ConvexHull
+    if n_vertices < 12:
+        raise ValueError(f"a sphere mesh needs at least 12 vertices, got {n_vertices}")
+    i = np.arange(n_vertices) + 0.5
+    phi = np.arccos(1 - 2 * i / n_vertices)
+    theta = np.pi * (1 + 5**0.5) * i
+    p = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], axis=1)
+    tri = None
+    for it in range(relax + 1):
+        tri = ConvexHull(p).simplices.astype(np.int64)
+        if it == relax:
+            break
+        nb_sum = np.zeros_like(p)
+        count = np.zeros(n_vertices)
+        for k in range(3):
+            for m in range(3):
+                if k != m:
+                    np.add.at(nb_sum, tri[:, k], p[tri[:, m]])
+                    np.add.at(count, tri[:, k], 1)
+        target = nb_sum / count[:, None]
+        p = p + 0.5 * (target - p)
+        p /= np.linalg.norm(p, axis=1)[:, None]
+    # orient outward
+    a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c) < 0
+    tri[flip] = tri[flip][:, [0, 2, 1]]
+    return Mesh(vertices=np.asarray(center, float) + radius * p, triangles=tri)
+
+
+# ---------------------------------------------------------------------------------------------- I/O
+def write_off(mesh: Mesh, path: str | Path):
+    """Object File Format (vertices, then triangles), readable by ParaView, MeshLab, Blender."""
+    lines = ["OFF", f"{mesh.n_vertices} {len(mesh.triangles)} {len(mesh.edges)}"]
+    lines += [f"{x:.17g} {y:.17g} {z:.17g}" for x, y, z in mesh.vertices]
+    lines += [f"3 {i} {j} {k}" for i, j, k in mesh.triangles]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def read_off(path: str | Path) -> Mesh:
+    """Read a triangulated, closed .off mesh (the orientation is made outward if needed)."""
+    words = [ln.split("#")[0].split() for ln in Path(path).read_text().splitlines()]
+    words = [w for w in words if w]
+    if not words or words[0][0] != "OFF":
+        raise ValueError(f"{path}: not an OFF file (first line must be 'OFF')")
+    nv, nf = int(words[1][0]), int(words[1][1])
+    v = np.array([[float(t) for t in w[:3]] for w in words[2:2 + nv]])
+    faces = [w for w in words[2 + nv:2 + nv + nf]]
+    if any(int(f[0]) != 3 for f in faces):
+        raise ValueError(f"{path}: only triangle faces are supported")
+    tri = np.array([[int(t) for t in f[1:4]] for f in faces], np.int64)
+    if enclosed_volume(v, tri) < 0:
+        tri = tri[:, [0, 2, 1]]
+    return Mesh(vertices=v, triangles=tri)
+
+
+def write_vtk(mesh: Mesh, path: str | Path, point_data: dict | None = None, cell_data: dict | None = None,
+              positions=None):
+    """Legacy VTK polydata (ParaView), with optional per-vertex and per-triangle scalars."""
+    x = mesh.vertices if positions is None else positions
+    out = ["# vtk DataFile Version 3.0", "squeezelab membrane", "ASCII", "DATASET POLYDATA",
+           f"POINTS {len(x)} double"]
+    out += [f"{a:.10g} {b:.10g} {c:.10g}" for a, b, c in x]
+    out.append(f"POLYGONS {len(mesh.triangles)} {4 * len(mesh.triangles)}")
+    out += [f"3 {i} {j} {k}" for i, j, k in mesh.triangles]
+    for kind, data, n in (("POINT_DATA", point_data, len(x)), ("CELL_DATA", cell_data, len(mesh.triangles))):
+        if data:
+            out.append(f"{kind} {n}")
+            for name, vals in data.items():
+                out.append(f"SCALARS {name} double 1")
+                out.append("LOOKUP_TABLE default")
+                out += [f"{v:.10g}" for v in np.asarray(vals).ravel()]
+    Path(path).write_text("\n".join(out) + "\n")

@@ -1,0 +1,31 @@
+"""Registers the couplings, the integrator, the wall contact and the shear reporter (entry point ``plugins``)."""
+from core.hookspecs import hookimpl
+from core.registry import ComponentSpec
+from plugins import coupling, integrator, shear, wall
+
+
+@hookimpl
+def squeezelab_components():
+    return [
+        ComponentSpec(kind="fluid_coupling", name="friction-ibm", factory=coupling.make_friction,
+                      config_cls=coupling.FrictionConfig,
+                      summary="friction coupling F = zeta (u - v), trilinear (the study's Eq. 18-19)",
+                      citation="Sec. III C of the study; Ahlrichs & Duenweg, IJMPC 9, 1429 (1998)",
+                      requires={"membrane_model": "oif-neohookean", "integrator": "velocity-verlet",
+                                "flow_solver": "lbm-d3q19"}),
+        ComponentSpec(kind="fluid_coupling", name="peskin-ibm", factory=coupling.make_peskin, config_cls=None,
+                      summary="classical immersed boundary, 4-point delta, vertices advected with the fluid",
+                      citation="Peskin, Acta Numerica 11, 479 (2002)",
+                      requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
+        ComponentSpec(kind="integrator", name="velocity-verlet", factory=integrator.make_velocity_verlet,
+                      config_cls=None, summary="Newton's equation (Eq. 6), velocity Verlet (leapfrog form)",
+                      requires={"membrane_model": "oif-neohookean"}),
+        ComponentSpec(kind="contact", name="soft-sphere-wall", factory=wall.make_soft_sphere_wall,
+                      config_cls=wall.SoftSphereWallConfig,
+                      summary="vertex-wall repulsion U = a r^-1.2 (the study's Eq. 26)",
+                      requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
+        ComponentSpec(kind="reporter", name="shear-deformation", factory=shear.make_shear_deformation,
+                      config_cls=shear.ShearDeformationConfig,
+                      summary="Taylor deformation and inclination of a capsule in shear, capillary number",
+                      requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
+    ]

@@ -1,0 +1,79 @@
+"""Fluid-membrane coupling: adjoint interpolation/spreading, momentum exchange, advection in uniform flow."""
+import numpy as np
+import pytest
+
+from plugins import ibm_kernels as K
+from tests.conftest import lattice_units
+
+
+@pytest.mark.parametrize("interp, spread", [(K.interpolate_trilinear, K.spread_trilinear),
+                                            (K.interpolate_delta4, K.spread_delta4)])
+def test_interpolation_and_spreading_are_adjoint(interp, spread):
+    rng = np.random.default_rng(0)
+    shape = (7, 9, 11)                       # [z, y, x]
+    u = rng.standard_normal((3,) + shape)
+    pos = rng.uniform(-2, 12, (40, 3))       # wraps periodically
+    F = rng.standard_normal((40, 3))
+    field = np.zeros_like(u)
+    spread(field, pos, F, 1.0)
+    np.testing.assert_allclose(field.sum(axis=(1, 2, 3)), F.sum(axis=0), rtol=1e-12)   # sum spread = sum applied
+    out = np.zeros_like(F)
+    interp(u, pos, out)
+    assert np.sum(out * F) == pytest.approx(np.sum(u * field), rel=1e-12)             # <I u, F> = <u, S F>
+    const = np.ones((3,) + shape) * np.array([1.0, -2.0, 0.5])[:, None, None, None]
+    interp(const, pos, out)
+    np.testing.assert_allclose(out, np.tile([1.0, -2.0, 0.5], (40, 1)), rtol=1e-12)   # partition of unity
+
+
+def capsule_scene(coupling="friction-ibm", velocity=(0.01, 0.0, 0.0)):
+    # tau = 0.56: time step 2e-8 s, so that Table II's stiff volume term stays inside the explicit
+    # integrator's stability limit (at 1.7e-7 s it is not)
+    units = lattice_units(0.56)
+    scene = {"units": units,
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "membrane_model": "oif-neohookean",
+                            "fluid_coupling": coupling},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [8e-6, 8e-6, 8e-6]}}}
+    return scene, np.array(velocity) * 1e-6 / units["time_step"]   # SI velocity for a lattice one
+
+
+@pytest.mark.parametrize("coupling", ["friction-ibm", "peskin-ibm"])
+def test_capsule_in_uniform_flow_moves_with_the_fluid(make_sim, coupling):
+    scene, U = capsule_scene(coupling)
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
+    m = sim.components["membrane_model"].membranes[0]
+    sim.run(steps=1000)                                        # the capsule picks up the flow
+    x0 = m.centroid().copy()
+    sim.run(steps=500)
+    drift = (m.centroid() - x0) / 500                          # lattice velocity of the capsule
+    fluid = solver.moments()[1].reshape(3, -1).mean(axis=1)   # the fluid's mean velocity
+    # with friction the vertices' mass shares the fluid's momentum: U M_fluid / (M_fluid + M_vertices)
+    expected = 0.01 * 4096 / (4096 + m.n * m.mass) if coupling == "friction-ibm" else 0.01
+    assert fluid[0] == pytest.approx(expected, rel=1e-3)
+    np.testing.assert_allclose(drift, fluid, atol=0.01 * 0.01)
+    assert m.volume() == pytest.approx(m.reference.volume, rel=2e-3)
+
+
+def test_friction_coupling_conserves_total_momentum(make_sim):
+    """Fluid + vertex momentum is constant: the friction force on the vertices is spread back exactly."""
+    scene, U = capsule_scene("friction-ibm", velocity=(0.0, 0.0, 0.0))
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    m = sim.components["membrane_model"].membranes[0]
+    m.v[:, 0] = 0.02                                           # kick the capsule
+    rng = np.random.default_rng(3)
+    m.x += 0.05 * rng.standard_normal(m.x.shape)               # and deform it a little
+
+    def momentum():
+        rho, u = solver.moments()
+        fluid = (rho * u).reshape(3, -1).sum(axis=1)
+        return fluid + m.mass * m.v.sum(axis=0)
+
+    p0 = momentum()
+    sim.run(steps=300)
+    p1 = momentum()
+    assert np.abs(solver.moments()[1]).max() > 1e-4            # the fluid has been set moving
+    # exact but for the half-step staggering of the vertex velocity and the Guo half force (both O(F))
+    np.testing.assert_allclose(p1, p0, atol=1e-3 * np.abs(p0).max())

@@ -1,0 +1,140 @@
+"""Spring-network forces (Eq. 7-11): zero at rest, momentum conserving, invariant, energy gradients."""
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from membranes import forces as F
+from membranes.mesh import dihedral_angles, enclosed_volume, read_off, sphere, triangle_areas, write_off, write_vtk
+
+MESH = sphere(162, 5.0)
+REF = MESH.reference()
+
+
+def all_forces(x, ks=0.7, kal=0.5, kag=0.3, kb=0.05, kv=0.9, neo=True):
+    f = np.zeros_like(x)
+    F.add_stretching(x, MESH.edges, REF.edge_length, ks, neo, f)
+    F.add_local_area(x, MESH.triangles, REF.triangle_area, kal, f)
+    F.add_global_area(x, MESH.triangles, REF.area, kag, f)
+    F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)
+    F.add_volume(x, MESH.triangles, REF.volume, kv, f)
+    return f
+
+
+def deformed(seed=1, amp=0.3):
+    rng = np.random.default_rng(seed)
+    x = MESH.vertices.copy()
+    x[:, 0] *= 1.2
+    return x + amp * rng.standard_normal(x.shape)
+
+
+def rotation(seed=2):
+    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+def test_mesh_has_requested_vertices_and_is_closed():
+    for n in (500, 2000, 3000):
+        m = sphere(n, 6e-6)
+        assert m.n_vertices == n
+        assert len(m.triangles) == 2 * n - 4 and len(m.edges) == 3 * n - 6     # Euler: closed genus 0
+        r = m.reference()
+        assert r.edge_length.max() / r.edge_length.min() < 2.0                 # near-uniform
+        assert r.area == pytest.approx(4 * np.pi * 36e-12, rel=0.01)
+        assert r.volume == pytest.approx(4 / 3 * np.pi * 216e-18, rel=0.02)
+        assert np.all(r.dihedral_angle > 0)                                    # convex, outward oriented
+
+
+def test_mesh_files_round_trip(tmp_path):
+    write_off(MESH, tmp_path / "c.off")
+    back = read_off(tmp_path / "c.off")
+    np.testing.assert_allclose(back.vertices, MESH.vertices)
+    assert np.array_equal(back.triangles, MESH.triangles)
+    flipped = tmp_path / "f.off"
+    text = (tmp_path / "c.off").read_text().splitlines()
+    nv = MESH.n_vertices
+    text = text[:2 + nv] + [" ".join([t.split()[0], t.split()[1], t.split()[3], t.split()[2]]) for t in text[2 + nv:]]
+    flipped.write_text("\n".join(text))
+    assert enclosed_volume(read_off(flipped).vertices, read_off(flipped).triangles) > 0   # reoriented
+    write_vtk(MESH, tmp_path / "c.vtk", point_data={"r": np.linalg.norm(MESH.vertices, axis=1)})
+    assert "POLYGONS 320" in (tmp_path / "c.vtk").read_text()
+
+
+def test_every_term_is_zero_on_the_reference_shape():
+    np.testing.assert_allclose(all_forces(MESH.vertices.copy()), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("neo", [True, False])
+def test_forces_conserve_linear_momentum(neo):
+    f = all_forces(deformed(), neo=neo)
+    assert np.abs(f).max() > 0.1
+    np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12 * np.abs(f).sum())
+
+
+def test_forces_are_translation_and_rotation_invariant():
+    x = deformed()
+    f = all_forces(x)
+    np.testing.assert_allclose(all_forces(x + np.array([3.0, -7.0, 11.0])), f, atol=1e-10)
+    R = rotation()
+    np.testing.assert_allclose(all_forces(x @ R.T), f @ R.T, atol=1e-10)
+
+
+def test_stretching_volume_global_area_and_bending_are_energy_gradients():
+    x = deformed(amp=0.2)
+    ks, kag, kv, kb = 0.7, 0.3, 0.9, 0.05
+    kap = lambda s: (np.sqrt(s) + s**-2.5) / (s + s**-3)  # noqa: E731 (Eq. 7)
+
+    def stretch_energy(y):
+        l = np.linalg.norm(y[MESH.edges[:, 1]] - y[MESH.edges[:, 0]], axis=1)
+        return sum(ks * l0**2 * quad(lambda s: kap(s) * (s - 1.0), 1.0, li / l0)[0] for li, l0 in zip(l, REF.edge_length))
+
+    energies = {
+        "stretching": (stretch_energy, lambda f: F.add_stretching(x, MESH.edges, REF.edge_length, ks, True, f)),
+        "volume": (lambda y: kv * (enclosed_volume(y, MESH.triangles) - REF.volume) ** 2 / (2 * REF.volume),
+                   lambda f: F.add_volume(x, MESH.triangles, REF.volume, kv, f)),
+        "global_area": (lambda y: kag * (triangle_areas(y, MESH.triangles).sum() - REF.area) ** 2 / (2 * REF.area),
+                        lambda f: F.add_global_area(x, MESH.triangles, REF.area, kag, f)),
+        "bending": (lambda y: 0.5 * kb * ((dihedral_angles(y, MESH.wings) - REF.dihedral_angle) ** 2).sum(),
+                    lambda f: F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)),
+    }
+    rng = np.random.default_rng(5)
+    for name, (energy, add) in energies.items():
+        f = np.zeros_like(x)
+        add(f)
+        for v in rng.choice(len(x), 6, replace=False):
+            for d in range(3):
+                h = 1e-5
+                xp, xm = x.copy(), x.copy()
+                xp[v, d] += h
+                xm[v, d] -= h
+                g = -(energy(xp) - energy(xm)) / (2 * h)
+                assert f[v, d] == pytest.approx(g, rel=1e-5, abs=1e-8), name
+
+
+def test_local_area_pushes_a_stretched_triangle_back():
+    x = MESH.vertices * 1.1          # every triangle 21 % larger
+    f = np.zeros_like(x)
+    F.add_local_area(x, MESH.triangles, REF.triangle_area, 1.0, f)
+    radial = np.einsum("ij,ij->i", f, x / np.linalg.norm(x, axis=1)[:, None])
+    assert np.all(radial < 0)
+
+
+def test_volume_term_restores_the_volume():
+    """Overdamped relaxation x += mobility F: a compressed sphere returns to its reference volume."""
+    x = MESH.vertices * 0.9
+    for _ in range(3000):
+        f = np.zeros_like(x)
+        F.add_volume(x, MESH.triangles, REF.volume, 5.0, f)
+        F.add_stretching(x, MESH.edges, REF.edge_length, 0.2, True, f)
+        x += 0.05 * f
+    assert enclosed_volume(x, MESH.triangles) == pytest.approx(REF.volume, rel=1e-3)
+
+
+def test_moduli_conversions_eq12_16():
+    from membranes.model import MembraneConfig, macroscopic_moduli
+    c = MembraneConfig(shear_modulus=3.0310889132455354e-4, bending_modulus=5e-18 / np.sqrt(3))
+    assert c.k_s == pytest.approx(7e-4)
+    assert c.k_b == pytest.approx(5e-18)
+    m = macroscopic_moduli(7e-4, 2e-5, 3e-4)
+    assert m["shear_modulus"] == pytest.approx(7e-4 * np.sqrt(3) / 4)
+    assert m["poisson_ratio"] == pytest.approx((m["compression_modulus"] - m["shear_modulus"])
+                                               / (m["compression_modulus"] + m["shear_modulus"]))
