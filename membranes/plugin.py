@@ -1,6 +1,6 @@
 """Registers the membrane models (entry point ``membranes``)."""
 from core.hookspecs import hookimpl
-from core.registry import ComponentSpec
+from core.registry import BenchmarkSpec, ComponentSpec
 from membranes import model
 
 
@@ -15,3 +15,10 @@ def squeezelab_components():
                       config_cls=model.MembraneModelConfig,
                       summary="the same network with linear (Hookean) edge springs"),
     ]
+
+
+@hookimpl
+def squeezelab_benchmarks():
+    from membranes import bench
+    return [BenchmarkSpec(name="membrane", summary="membrane forces + coupling per step (us), and a coupled step",
+                          add_arguments=bench.add_arguments, run=bench.run)]

@@ -102,9 +102,12 @@ class ShearDeformation:
 
     def derived(self):
         D, ang = self.steady()
-        return {"capillary_number": self.capillary_number, "shear_rate": self.shear_rate,
+        return {"capillary_number": self.capillary_number,
+                "capillary_number_surface_young": self.capillary_number / 3.0,
+                "shear_rate": self.shear_rate,
                 "taylor_deformation": D, "inclination_angle": ang,
-                "small_deformation_limit": 25.0 / 4.0 * self.capillary_number}
+                # Barthes-Biesel & Rallison (1981): D = (25/4) mu gamma_dot a / E_s, E_s = 3 G_s (neo-Hookean)
+                "small_deformation_limit": 25.0 / 12.0 * self.capillary_number}
 
 
 def make_shear_deformation(cfg, context):

@@ -1,6 +1,4 @@
-import os
 
-import numpy as np
 import pytest
 
 from core.registry import default_registry

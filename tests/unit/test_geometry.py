@@ -27,8 +27,8 @@ def test_default_channel_follows_eq1_and_table_i(registry):
 
 def test_signed_distance_is_exact_and_consistent_with_the_mask(registry):
     g = build_geometry(registry)
-    W, Z = 15e-6, 15e-6
-    xs, xe = g.description["constriction_start"], g.description["constriction_end"]
+    W = 15e-6
+    xs = g.description["constriction_start"]
     y_edge = 0.5 * (W + 4.8e-6)
     pts = np.array([[5e-6, 7.5e-6, 7.5e-6],           # wide section, centre: nearest wall 7.5 um
                     [32.5e-6, 7.5e-6, 7.5e-6],         # constriction centre: 2.4 um to its sides

@@ -1,0 +1,66 @@
+"""``squeezelab bench membrane``: time per step of membrane forces and fluid coupling, and of a coupled step."""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+
+def add_arguments(p):
+    p.add_argument("--vertices", type=int, default=2000, help="cell vertices (default 2000)")
+    p.add_argument("--nucleus", type=int, default=1000, help="nucleus vertices (default 1000; 0: none)")
+    p.add_argument("--coupling", default="friction-ibm", choices=["friction-ibm", "peskin-ibm"])
+    p.add_argument("--repeats", type=int, default=200)
+    p.add_argument("--json", action="store_true")
+
+
+def _median_us(fn, repeats):
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts) * 1e6)
+
+
+def measure(vertices=2000, nucleus=1000, coupling="friction-ibm", repeats=200):
+    from core.registry import default_registry
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    cell = {"vertices": vertices, "radius": 6e-6, "center": [32.5e-6, 7.5e-6, 7.5e-6]}
+    scene = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "channel", "membrane_model": "oif-neohookean",
+                            "fluid_coupling": coupling},
+             "geometry": {"length": 64.8e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 2e-6,
+                          "constriction_width": 14e-6},
+             "membrane_model": {"cell": cell}}
+    if nucleus:
+        scene["membrane_model"]["nucleus"] = {"vertices": nucleus, "radius": 3e-6, "center": cell["center"],
+                                              "stretching": 3.5e-3}
+    reg = default_registry()
+    sim = Simulation(load_scene(scene, reg), reg)
+    model = sim.components["membrane_model"]
+    coup = sim.components["fluid_coupling"]
+    solver = sim.components["flow_solver"]
+    sim.run(steps=3)
+    t_forces = _median_us(model.add_forces, repeats)
+    t_coupling = _median_us(coup.exchange if hasattr(coup, "exchange") else coup.spread, repeats)
+    t_fluid = _median_us(solver.step, max(20, repeats // 4))
+    t_step = _median_us(lambda: sim.run(steps=1), max(20, repeats // 4))
+    return {"vertices": vertices, "nucleus_vertices": nucleus, "coupling": coupling,
+            "membrane_forces_us": t_forces, "coupling_us": t_coupling, "fluid_step_us": t_fluid,
+            "coupled_step_us": t_step, "lattice": list(solver.geometry.shape)}
+
+
+def run(args) -> int:
+    res = measure(args.vertices, args.nucleus, args.coupling, args.repeats)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(f"membranes {res['vertices']} + {res['nucleus_vertices']} vertices, {res['coupling']}, "
+              f"lattice {tuple(res['lattice'])}: forces {res['membrane_forces_us']:.0f} us, coupling "
+              f"{res['coupling_us']:.0f} us, fluid step {res['fluid_step_us']:.0f} us, whole coupled step "
+              f"{res['coupled_step_us']:.0f} us")
+    return 0
