@@ -7,7 +7,7 @@ import attrs
 import numpy as np
 
 from core.errors import FieldError, SceneError
-from core.scene import positive, quantity
+from core.scene import one_of, positive, quantity
 from core.simulation import Operation
 from plugins import ibm_kernels as K
 
@@ -30,6 +30,10 @@ class FrictionConfig:
     reference_area: float = quantity(201e-12, "area", "S_ref of Eq. 19 (201 um^2)", check=positive)
     reference_viscosity: float = quantity(1.53e-3, "dynamic_viscosity", "viscosity zeta_ref belongs to",
                                           check=positive)
+    stencil: str = quantity("trilinear", None,
+                            "'trilinear' (the study's linear interpolation, 2 nodes per axis) or 'delta4' "
+                            "(Peskin's 4-point delta, smoother: see docs/validation.md)",
+                            check=one_of("trilinear", "delta4"))
 
 
 def friction_coefficient(cfg: FrictionConfig, n_vertices: int, area: float, viscosity: float) -> float:
@@ -62,19 +66,23 @@ class FrictionIBM:
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale
         self._buf = {m.name: (np.zeros_like(m.x), np.zeros_like(m.x)) for m in self.model.membranes}
+        self.stencil = cfg.stencil
+        self._interp, self._spread = ((K.interpolate_trilinear, K.spread_trilinear) if cfg.stencil == "trilinear"
+                                      else (K.interpolate_delta4, K.spread_delta4))
 
     def exchange(self, sim=None):
         for m in self.model.membranes:
             uv, ff = self._buf[m.name]
-            K.interpolate_trilinear(self.u, m.x, uv)
+            self._interp(self.u, m.x, uv)
             K.friction_exchange(uv, m.v, self.zeta, m.f, ff)
-            K.spread_trilinear(self.field, m.x, ff, self.scale)
+            self._spread(self.field, m.x, ff, self.scale)
 
     def operations(self):
         return [Operation("friction-coupling", "coupling", self.exchange)]
 
     def derived(self):
-        return {"fluid_coupling": "friction-ibm", "friction_coefficient": self.zeta_si,
+        return {"fluid_coupling": "friction-ibm", "coupling_stencil": self.stencil,
+                "friction_coefficient": self.zeta_si,
                 "friction_dt_over_mass": self.zeta / self.model.membranes[0].mass}
 
 
