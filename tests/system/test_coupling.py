@@ -77,3 +77,40 @@ def test_friction_coupling_conserves_total_momentum(make_sim):
     assert np.abs(solver.moments()[1]).max() > 1e-4            # the fluid has been set moving
     # exact but for the half-step staggering of the vertex velocity and the Guo half force (both O(F))
     np.testing.assert_allclose(p1, p0, atol=1e-3 * np.abs(p0).max())
+
+
+def test_soft_sphere_wall_pushes_vertices_off_the_wall(make_sim):
+    """Eq. 26: U = a r^-1.2 within r_cut of a wall; force 1.2 a r^-2.2 along the wall normal."""
+    scene = {"units": lattice_units(0.56),
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "slab", "membrane_model": "oif-neohookean",
+                            "fluid_coupling": "friction-ibm", "contact": "soft-sphere-wall"},
+             "geometry": {"length": 16e-6, "height": 10e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [8e-6, 3.05e-6, 8e-6]}},
+             "contact": {"cutoff": 1e-7}}
+    sim = make_sim(scene)
+    model, wall, units = sim.components["membrane_model"], sim.components["contact"], sim.units
+    m = model.membranes[0]
+    p = model.positions_si(m)
+    lowest = np.argmin(p[:, 1])
+    r = p[lowest, 1]                       # distance to the plate at y = 0
+    assert r < 1e-7
+    m.f[...] = 0.0
+    wall.add_forces()
+    f_si = units.from_lattice(m.f[lowest], "force")
+    a = wall.cfg.strength
+    assert f_si[1] == pytest.approx(1.2 * a * r**-2.2, rel=1e-5)
+    assert abs(f_si[0]) < 1e-6 * f_si[1] and abs(f_si[2]) < 1e-6 * f_si[1]
+    far = np.nonzero(p[:, 1] > 1e-7)[0]
+    assert np.all(m.f[far] == 0.0)
+
+
+def test_friction_with_the_delta4_stencil_carries_the_capsule(make_sim):
+    scene, U = capsule_scene("friction-ibm")
+    scene["fluid_coupling"] = {"stencil": "delta4"}
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
+    m = sim.components["membrane_model"].membranes[0]
+    sim.run(steps=1000)
+    fluid = solver.moments()[1].reshape(3, -1).mean(axis=1)
+    np.testing.assert_allclose(m.v.mean(axis=0), fluid, atol=1e-4)
