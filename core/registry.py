@@ -48,8 +48,8 @@ class ComponentSpec:
 
 
 @attrs.frozen(kw_only=True)
-class BenchmarkSpec:
-    """A target of ``squeezelab bench NAME``."""
+class CommandSpec:
+    """An extra ``squeezelab NAME`` subcommand contributed by a plugin."""
 
     name: str
     summary: str
@@ -61,14 +61,8 @@ class BenchmarkSpec:
 
 
 @attrs.frozen(kw_only=True)
-class CommandSpec:
-    """An extra ``squeezelab NAME`` subcommand contributed by a plugin."""
-
-    name: str
-    summary: str
-    add_arguments: Callable
-    run: Callable
-    provider: str = ""
+class BenchmarkSpec(CommandSpec):
+    """A target of ``squeezelab bench NAME`` (same fields as a command)."""
 
 
 class Registry:

@@ -28,8 +28,10 @@ def _cross(ax, ay, az, bx, by, bz):
 
 @numba.njit(cache=True, fastmath=True)
 def neo_hookean_kappa(lam):
-    """kappa(lambda) of Eq. 7."""
-    return (math.sqrt(lam) + lam**-2.5) / (lam + lam**-3)
+    """kappa(lambda) = (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3) of Eq. 7 (without pow calls)."""
+    r = math.sqrt(lam)
+    l3 = lam * lam * lam
+    return (r + 1.0 / (lam * lam * r)) / (lam + 1.0 / l3)
 
 
 @numba.njit(cache=True, fastmath=True)
