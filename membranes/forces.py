@@ -192,3 +192,55 @@ def add_bending(x, wings, theta0, kb, force):
 def bending_energy(x, wings, theta0, kb):
     from membranes.mesh import dihedral_angles
     return 0.5 * kb * float(((dihedral_angles(x, wings) - theta0) ** 2).sum())
+
+
+@numba.njit(cache=True, fastmath=True)
+def surface_and_volume(x, tri):
+    """Total area and enclosed volume in one pass."""
+    s = 0.0
+    v = 0.0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
+                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
+        s += 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
+        # x_i . (x_j x x_k) = x_i . ((x_j - x_i) x (x_k - x_i))
+        v += x[i, 0] * cx + x[i, 1] * cy + x[i, 2] * cz
+    return s, v / 6.0
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
+    """Local area (Eq. 8), global area (Eq. 9) and volume (Eq. 11) in one pass over the triangles.
+
+    Same forces as add_local_area + add_global_area + add_volume; returns (S, V) before the move.
+    """
+    s, v = surface_and_volume(x, tri)
+    cg = -kag * (s - s0) / s0 * 0.5
+    cv = -kv * (v - v0) / v0 / 6.0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        ax, ay, az = x[i, 0], x[i, 1], x[i, 2]
+        bx, by, bz = x[j, 0], x[j, 1], x[j, 2]
+        qx, qy, qz = x[k, 0], x[k, 1], x[k, 2]
+        nx, ny, nz = _cross(bx - ax, by - ay, bz - az, qx - ax, qy - ay, qz - az)
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        area = 0.5 * nn
+        inv = 1.0 / nn
+        ux, uy, uz = nx * inv, ny * inv, nz * inv
+        # local area, centroid form
+        gx = (ax + bx + qx) / 3.0
+        gy = (ay + by + qy) / 3.0
+        gz = (az + bz + qz) / 3.0
+        m2 = ((ax - gx) ** 2 + (ay - gy) ** 2 + (az - gz) ** 2 + (bx - gx) ** 2 + (by - gy) ** 2
+              + (bz - gz) ** 2 + (qx - gx) ** 2 + (qy - gy) ** 2 + (qz - gz) ** 2)
+        cl = -kal * (area - area0[t]) / m2
+        # per vertex: local + global (0.5 n x opposite edge) + volume (x_q x x_r / 6)
+        for p, q, r in ((i, j, k), (j, k, i), (k, i, j)):
+            ex, ey, ez = x[r, 0] - x[q, 0], x[r, 1] - x[q, 1], x[r, 2] - x[q, 2]
+            ax2, ay2, az2 = _cross(ux, uy, uz, ex, ey, ez)
+            vx, vy, vz = _cross(x[q, 0], x[q, 1], x[q, 2], x[r, 0], x[r, 1], x[r, 2])
+            force[p, 0] += cl * (x[p, 0] - gx) + cg * ax2 + cv * vx
+            force[p, 1] += cl * (x[p, 1] - gy) + cg * ay2 + cv * vy
+            force[p, 2] += cl * (x[p, 2] - gz) + cg * az2 + cv * vz
+    return s, v

@@ -99,14 +99,11 @@ class Membrane:
         x, f = self.x, self.f
         if self.k_s:
             self.overstretched = F.add_stretching(x, self.edges, ref.edge_length, self.k_s, neo_hookean, f)
-        if self.k_al:
-            F.add_local_area(x, self.triangles, ref.triangle_area, self.k_al, f)
-        if self.k_ag:
-            F.add_global_area(x, self.triangles, ref.area, self.k_ag, f)
+        if self.k_al or self.k_ag or self.k_v:
+            F.add_area_and_volume(x, self.triangles, ref.triangle_area, self.k_al, ref.area, self.k_ag,
+                                  ref.volume, self.k_v, f)
         if self.k_b:
             F.add_bending(x, self.wings, ref.dihedral_angle, self.k_b, f)
-        if self.k_v:
-            F.add_volume(x, self.triangles, ref.volume, self.k_v, f)
 
     def volume(self) -> float:
         return F.volume(self.x, self.triangles)

@@ -110,6 +110,18 @@ def test_stretching_volume_global_area_and_bending_are_energy_gradients():
                 assert f[v, d] == pytest.approx(g, rel=1e-5, abs=1e-8), name
 
 
+def test_fused_area_and_volume_pass_equals_the_separate_terms():
+    x = deformed()
+    a, b = np.zeros_like(x), np.zeros_like(x)
+    F.add_local_area(x, MESH.triangles, REF.triangle_area, 0.5, a)
+    F.add_global_area(x, MESH.triangles, REF.area, 0.3, a)
+    F.add_volume(x, MESH.triangles, REF.volume, 0.9, a)
+    s, v = F.add_area_and_volume(x, MESH.triangles, REF.triangle_area, 0.5, REF.area, 0.3, REF.volume, 0.9, b)
+    np.testing.assert_allclose(b, a, atol=1e-13 * np.abs(a).max())
+    assert s == pytest.approx(triangle_areas(x, MESH.triangles).sum()) and v == pytest.approx(
+        enclosed_volume(x, MESH.triangles))
+
+
 def test_local_area_pushes_a_stretched_triangle_back():
     x = MESH.vertices * 1.1          # every triangle 21 % larger
     f = np.zeros_like(x)
