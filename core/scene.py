@@ -9,6 +9,9 @@ A scene has a few core tables and one table per component kind::
     [fluid]        options of the chosen flow_solver (the kind's table is named "fluid")
     [<kind>]       options of the chosen component of that kind (e.g. [collision], [geometry])
 
+A kind may list several components (``contact = ["soft-sphere-wall", "morse"]``); each then has its
+own sub-table (``[contact.morse]``).
+
 Every error names the TOML path, the value and what is allowed (core.errors.SceneError).
 """
 from __future__ import annotations
@@ -228,9 +231,9 @@ class Scene:
     run: RunConfig
     output: OutputConfig
     components: dict = attrs.field(eq=False)
-    """kind -> component name (normalised)."""
+    """kind -> component name (normalised), or a tuple of names where a kind lists several."""
     configs: dict = attrs.field(eq=False)
-    """kind -> config object of that component."""
+    """kind -> config object of that component (a dict name -> config where a kind lists several)."""
     source: str = ""
     """The scene as TOML text (after --set overrides), stored in every output file."""
     raw: dict = attrs.field(factory=dict, eq=False)
@@ -316,24 +319,33 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     chosen = raw.get("components", {})
     if not isinstance(chosen, dict):
         raise SceneError("components", chosen, "must be a table of kind = name")
-    components = {}
+    components: dict = {}
     for kind, name in chosen.items():
         if kind not in known_kinds:
             raise SceneError(f"components.{kind}", name,
                              "unknown component kind; known: " + ", ".join(sorted(known_kinds)))
-        if not isinstance(name, str):
-            raise SceneError(f"components.{kind}", name, "must be a component name (string)")
-        spec = registry.get(kind, name, path=f"components.{kind}")
-        components[kind] = spec.name
+        names = name if isinstance(name, list) else [name]
+        if not names or not all(isinstance(n, str) for n in names):
+            raise SceneError(f"components.{kind}", name, "must be a component name or a list of names")
+        specs = [registry.get(kind, n, path=f"components.{kind}").name for n in names]
+        if len(set(specs)) != len(specs):
+            raise SceneError(f"components.{kind}", name, "names a component twice")
+        components[kind] = tuple(specs) if isinstance(name, list) else specs[0]
+
+    def names_of(kind):
+        v = components[kind]
+        return v if isinstance(v, tuple) else (v,)
+
     # Fill in what the chosen components require, with each requirer's default.
     changed = True
     while changed:
         changed = False
-        for kind, name in list(components.items()):
-            for req_kind, default in registry.get(kind, name).requires.items():
-                if req_kind not in components:
-                    components[req_kind] = registry.get(req_kind, default, path=f"components.{req_kind}").name
-                    changed = True
+        for kind in list(components):
+            for name in names_of(kind):
+                for req_kind, default in registry.get(kind, name).requires.items():
+                    if req_kind not in components:
+                        components[req_kind] = registry.get(req_kind, default, path=f"components.{req_kind}").name
+                        changed = True
     table_kinds = {table_of(k): k for k in components}
     allowed_top = set(CORE_TABLES) | {"components"} | set(table_kinds)
     for key in raw:
@@ -348,16 +360,34 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
         if not isinstance(table, dict):
             raise SceneError(name, table, "must be a table")
         core[name] = structure(cls, table, name)
-    configs = {}
-    for kind, name in components.items():
+
+    def config_of(kind, name, table, path):
         spec = registry.get(kind, name)
-        table = raw.get(table_of(kind), {})
         if not isinstance(table, dict):
-            raise SceneError(table_of(kind), table, "must be a table")
-        configs[kind] = structure(spec.config_cls, table, table_of(kind)) if spec.config_cls else None
-        if spec.config_cls is None and table:
-            raise SceneError(table_of(kind), table, f"component {name!r} takes no options")
+            raise SceneError(path, table, "must be a table")
+        if spec.config_cls is None:
+            if table:
+                raise SceneError(path, table, f"component {name!r} takes no options")
+            return None
+        return structure(spec.config_cls, table, path)
+
+    configs = {}
+    for kind, chosen_names in components.items():
+        t = table_of(kind)
+        table = raw.get(t, {})
+        if isinstance(chosen_names, tuple):
+            # several components of one kind: one sub-table per name, [contact.<name>]
+            if not isinstance(table, dict):
+                raise SceneError(t, table, "must be a table of one sub-table per component")
+            extra = sorted(set(table) - set(chosen_names))
+            if extra:
+                raise SceneError(f"{t}.{extra[0]}", table[extra[0]],
+                                 "configures no component of this scene; the components are: "
+                                 + ", ".join(chosen_names))
+            configs[kind] = {n: config_of(kind, n, table.get(n, {}), f"{t}.{n}") for n in chosen_names}
+        else:
+            configs[kind] = config_of(kind, chosen_names, table, t)
     full = dict(raw)
-    full["components"] = dict(components)
+    full["components"] = {k: list(v) if isinstance(v, tuple) else v for k, v in components.items()}
     return Scene(units=core["units"], run=core["run"], output=core["output"], components=components,
                  configs=configs, source=dump_toml(full), raw=full)

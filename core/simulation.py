@@ -69,6 +69,7 @@ class BuildContext:
         self.registry = registry
         self.built: dict[str, object] = {}
         self._building: list[str] = []
+        self._current: dict[str, str] = {}
 
     def has(self, kind: str) -> bool:
         return kind in self.scene.components
@@ -84,15 +85,27 @@ class BuildContext:
                              "circular requirement: " + " -> ".join(self._building + [kind]))
         self._building.append(kind)
         try:
-            spec = self.registry.get(kind, self.scene.components[kind])
-            self.built[kind] = spec.factory(self.scene.configs[kind], self)
+            chosen = self.scene.components[kind]
+            if isinstance(chosen, tuple):
+                built = []
+                for name in chosen:
+                    self._current[kind] = name
+                    built.append(self.registry.get(kind, name).factory(self.scene.configs[kind][name], self))
+                self._current.pop(kind, None)
+                self.built[kind] = built
+            else:
+                spec = self.registry.get(kind, chosen)
+                self.built[kind] = spec.factory(self.scene.configs[kind], self)
         finally:
             self._building.pop()
         return self.built[kind]
 
     def path(self, kind: str, field: str | None = None) -> str:
-        """TOML path of a kind's table (or one of its fields), for error messages."""
+        """TOML path of a kind's table (or one of its fields), for error messages; where the kind lists
+        several components, the sub-table of the one being built."""
         t = table_of(kind)
+        if kind in self._current:
+            t = f"{t}.{self._current[kind]}"
         return f"{t}.{field}" if field else t
 
 
@@ -110,10 +123,11 @@ class Simulation:
         for kind in scene.components:
             self.context.component(kind)
         self.components = dict(self.context.built)
+        """kind -> built component (a list where the scene lists several of a kind)."""
         self.step = 0
         self.wall_time = 0.0
         self.operations: list[Operation] = []
-        for comp in self.components.values():
+        for comp in self.all_components():
             for op in getattr(comp, "operations", lambda: [])():
                 self.add_operation(op)
 
@@ -136,21 +150,27 @@ class Simulation:
         self.operations.append(op)
         self.operations.sort(key=lambda o: ROLES.index(o.role))  # stable: insertion order within a role
 
+    def all_components(self) -> list:
+        out = []
+        for comp in self.components.values():
+            out.extend(comp if isinstance(comp, list) else [comp])
+        return out
+
     def observables(self) -> dict[str, Observable]:
         out = {}
-        for comp in self.components.values():
+        for comp in self.all_components():
             out.update(getattr(comp, "observables", lambda: {})())
         return out
 
     def fields(self) -> dict[str, Field]:
         out = {}
-        for comp in self.components.values():
+        for comp in self.all_components():
             out.update(getattr(comp, "fields", lambda: {})())
         return out
 
     def derived(self) -> dict:
         out = {}
-        for comp in self.components.values():
+        for comp in self.all_components():
             out.update(getattr(comp, "derived", lambda: {})())
         return out
 

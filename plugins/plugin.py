@@ -1,7 +1,7 @@
 """Registers the couplings, the integrator, the wall contact and the shear reporter (entry point ``plugins``)."""
 from core.hookspecs import hookimpl
 from core.registry import ComponentSpec
-from plugins import coupling, integrator, shear, wall
+from plugins import coupling, integrator, pair_contact, shear, wall
 
 
 @hookimpl
@@ -24,6 +24,14 @@ def squeezelab_components():
                       config_cls=wall.SoftSphereWallConfig,
                       summary="vertex-wall repulsion U = a r^-1.2 (the study's Eq. 26)",
                       requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
+        ComponentSpec(kind="contact", name="morse", factory=pair_contact.make_morse,
+                      config_cls=pair_contact.MorseConfig,
+                      summary="cell-nucleus Morse repulsion, r_cut = r_min (the study's Eq. 17), cell list",
+                      requires={"membrane_model": "oif-neohookean"}),
+        ComponentSpec(kind="contact", name="soft-sphere-pair", factory=pair_contact.make_soft_sphere_pair,
+                      config_cls=pair_contact.SoftSpherePairConfig,
+                      summary="cell-nucleus soft-sphere repulsion U = a r^-n, cell list",
+                      requires={"membrane_model": "oif-neohookean"}),
         ComponentSpec(kind="reporter", name="shear-deformation", factory=shear.make_shear_deformation,
                       config_cls=shear.ShearDeformationConfig,
                       summary="Taylor deformation and inclination of a capsule in shear, capillary number",

@@ -95,3 +95,19 @@ def test_cli_exits_2_without_traceback(tmp_path):
     assert "Traceback" not in r.stderr
     assert "geometry.constriction_width = 3e-05" in r.stderr and "smaller than the channel width" in r.stderr
     assert not (tmp_path / "o.h5").exists()
+
+
+def test_a_kind_listing_several_components_gets_one_sub_table_each(registry):
+    base = {"components": {"geometry": "slab", "membrane_model": "oif-neohookean", "contact": ["morse", "soft-sphere-wall"]},
+            "geometry": {"height": 20e-6}, "membrane_model": {"cell": {"radius": 3e-6, "center": [2e-6, 10e-6, 2e-6]}}}
+    sc = load_scene(dict(base, contact={"morse": {"epsilon": 2e-14}}), registry)
+    assert sc.components["contact"] == ("morse", "soft-sphere-wall")
+    assert sc.configs["contact"]["morse"].epsilon == 2e-14
+    with pytest.raises(SceneError) as e:
+        load_scene(dict(base, contact={"mors": {}}), registry)
+    assert e.value.path == "contact.mors" and "morse, soft-sphere-wall" in str(e.value)
+    with pytest.raises(SceneError, match="names a component twice"):
+        load_scene(dict(base, components=dict(base["components"], contact=["morse", "morse"])), registry)
+    with pytest.raises(SceneError) as e:
+        load_scene(dict(base, contact={"morse": {"epsilon": -1.0}}), registry)
+    assert e.value.path == "contact.morse.epsilon"

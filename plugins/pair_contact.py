@@ -1,0 +1,174 @@
+"""Repulsion between the vertices of two membranes (the nucleus kept inside the cell).
+
+* ``morse`` (the study's Eq. 17, Table II): U = eps (exp(-2 alpha (r - r_min)) - 2 exp(-alpha (r - r_min)))
+  for r < r_cut; with r_cut = r_min (the default) it is purely repulsive and the force vanishes at the cut;
+* ``soft-sphere-pair``: U = a r^-n for r < r_cut (the law of Eq. 26 between vertices).
+
+Pairs are found with a cell list (numba): the second membrane's vertices are binned in cubes of side
+r_cut, and each vertex of the first looks only at the 27 bins around it, so a step costs
+O(N1 + N2), not O(N1 N2).
+"""
+from __future__ import annotations
+
+import math
+
+import attrs
+import numba
+import numpy as np
+
+from core.errors import SceneError
+from core.scene import positive, quantity
+from core.simulation import Observable, Operation
+
+MORSE, SOFT_SPHERE = 0, 1
+
+
+@numba.njit(cache=True, fastmath=True)
+def pair_force(law, r, p0, p1, p2):
+    """-dU/dr (positive = repulsive). Morse: p0 = eps, p1 = alpha, p2 = r_min; soft sphere: a, n, -."""
+    if law == MORSE:
+        e = math.exp(-p1 * (r - p2))
+        return 2.0 * p1 * p0 * (e * e - e)
+    return p1 * p0 * r ** (-p1 - 1.0)
+
+
+@numba.njit(cache=True)
+def build_cell_list(x, h):
+    """Bin the points x [N, 3] into cubes of side h: (origin, dims, start [nbins + 1], order [N])."""
+    lo = np.empty(3)
+    dims = np.empty(3, np.int64)
+    for d in range(3):
+        lo[d] = x[:, d].min() - h
+        dims[d] = int((x[:, d].max() + h - lo[d]) / h) + 1
+    nb = dims[0] * dims[1] * dims[2]
+    count = np.zeros(nb + 1, np.int64)
+    bins = np.empty(x.shape[0], np.int64)
+    for i in range(x.shape[0]):
+        b0 = int((x[i, 0] - lo[0]) / h)
+        b1 = int((x[i, 1] - lo[1]) / h)
+        b2 = int((x[i, 2] - lo[2]) / h)
+        b = (b0 * dims[1] + b1) * dims[2] + b2
+        bins[i] = b
+        count[b + 1] += 1
+    for b in range(nb):
+        count[b + 1] += count[b]
+    fill = count[:-1].copy()
+    order = np.empty(x.shape[0], np.int64)
+    for i in range(x.shape[0]):
+        order[fill[bins[i]]] = i
+        fill[bins[i]] += 1
+    return lo, dims, count, order
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
+    """Add the pair forces between the points xa and xb (within r_cut) to fa and fb.
+
+    Returns (number of pairs within r_cut, smallest distance found, or r_cut if none)."""
+    lo, dims, start, order = build_cell_list(xb, r_cut)
+    pairs = 0
+    rmin = r_cut
+    for i in range(xa.shape[0]):
+        c0 = int(math.floor((xa[i, 0] - lo[0]) / r_cut))
+        c1 = int(math.floor((xa[i, 1] - lo[1]) / r_cut))
+        c2 = int(math.floor((xa[i, 2] - lo[2]) / r_cut))
+        for a in range(c0 - 1, c0 + 2):
+            if a < 0 or a >= dims[0]:
+                continue
+            for b in range(c1 - 1, c1 + 2):
+                if b < 0 or b >= dims[1]:
+                    continue
+                for c in range(c2 - 1, c2 + 2):
+                    if c < 0 or c >= dims[2]:
+                        continue
+                    cell = (a * dims[1] + b) * dims[2] + c
+                    for s in range(start[cell], start[cell + 1]):
+                        j = order[s]
+                        dx = xa[i, 0] - xb[j, 0]
+                        dy = xa[i, 1] - xb[j, 1]
+                        dz = xa[i, 2] - xb[j, 2]
+                        r2 = dx * dx + dy * dy + dz * dz
+                        if r2 >= r_cut * r_cut:
+                            continue
+                        r = math.sqrt(r2)
+                        pairs += 1
+                        rmin = min(rmin, r)
+                        f = pair_force(law, max(r, 1e-6 * r_cut), p0, p1, p2) / max(r, 1e-12)
+                        fa[i, 0] += f * dx
+                        fa[i, 1] += f * dy
+                        fa[i, 2] += f * dz
+                        fb[j, 0] -= f * dx
+                        fb[j, 1] -= f * dy
+                        fb[j, 2] -= f * dz
+    return pairs, rmin
+
+
+@attrs.frozen(kw_only=True)
+class MorseConfig:
+    """Eq. 17 with Table II's values (SI)."""
+
+    epsilon: float = quantity(1e-14, "energy", "well depth eps (Table II: 1e-14 J)", check=positive)
+    alpha: float = quantity(2e6, None, "well width alpha (1/m); Table II's '2e-6 m^-1' is 2 [L]^-1",
+                            check=positive)
+    r_min: float = quantity(1e-6, "length", "equilibrium distance r_min (Table II: 1 um)", check=positive)
+    r_cut: float = quantity(1e-6, "length", "cut-off (Table II: = r_min, purely repulsive)", check=positive)
+    between: tuple[str, str] = quantity(("cell", "nucleus"), None, "the two membranes that repel")
+
+
+@attrs.frozen(kw_only=True)
+class SoftSpherePairConfig:
+    strength: float = quantity(0.0005 * 1e-9 * (1e-6) ** 2.2, None, "a of U = a r^-n (N m^(n+1))",
+                               check=positive)
+    exponent: float = quantity(1.2, None, "n", check=positive)
+    r_cut: float = quantity(3e-7, "length", "cut-off (m)", check=positive)
+    between: tuple[str, str] = quantity(("cell", "nucleus"), None, "the two membranes that repel")
+
+
+class PairRepulsion:
+    """A contact between the vertices of two membranes (role 'forces')."""
+
+    def __init__(self, law: int, params, r_cut_si: float, between, context, name: str):
+        self.model = context.component("membrane_model")
+        units = context.units
+        by_name = {m.name: m for m in self.model.membranes}
+        for n in between:
+            if n not in by_name:
+                raise SceneError(context.path("contact", "between"), list(between),
+                                 f"names the membrane {n!r}, which this scene does not have (it has: "
+                                 + ", ".join(by_name) + ")")
+        self.a, self.b = by_name[between[0]], by_name[between[1]]
+        self.law = law
+        self.params = params
+        self.r_cut = units.to_lattice(r_cut_si, "length")
+        self.name = name
+        self.pairs = 0
+        self.closest = math.inf
+        self.units = units
+
+    def add_forces(self, sim=None):
+        p0, p1, p2 = self.params
+        self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
+                                              self.a.f, self.b.f)
+        self.closest = rmin
+
+    def operations(self):
+        return [Operation(f"contact-{self.name}", "forces", self.add_forces)]
+
+    def observables(self):
+        return {f"{self.name}_pairs": Observable(lambda: float(self.pairs), "dimensionless",
+                                                 "vertex pairs within the cut-off")}
+
+
+def make_morse(cfg: MorseConfig, context):
+    u = context.units
+    # alpha is an inverse length: alpha_lattice = alpha dx. A cut-off beyond r_min adds the attractive tail.
+    params = (u.to_lattice(cfg.epsilon, "energy"), cfg.alpha * u.grid_spacing, u.to_lattice(cfg.r_min, "length"))
+    return PairRepulsion(MORSE, params, cfg.r_cut, cfg.between, context, "morse")
+
+
+def make_soft_sphere_pair(cfg: SoftSpherePairConfig, context):
+    u = context.units
+    # a r^-n in lattice units: a_lat = a / (F_lat L_lat^(n+1))
+    f_lat = u.from_lattice(1.0, "force")
+    a_lat = cfg.strength / (f_lat * u.grid_spacing ** (cfg.exponent + 1.0))
+    return PairRepulsion(SOFT_SPHERE, (a_lat, cfg.exponent, 0.0), cfg.r_cut, cfg.between, context, "soft-sphere-pair")

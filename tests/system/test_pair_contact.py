@@ -1,0 +1,70 @@
+"""Cell-nucleus repulsion (Eq. 17): the force law, the cell list against all pairs, and the scene seam."""
+import numpy as np
+import pytest
+
+from plugins import pair_contact as P
+
+
+def brute_force(xa, xb, law, params, r_cut):
+    fa, fb = np.zeros_like(xa), np.zeros_like(xb)
+    for i in range(len(xa)):
+        for j in range(len(xb)):
+            d = xa[i] - xb[j]
+            r = np.linalg.norm(d)
+            if r < r_cut:
+                f = P.pair_force(law, r, *params) / r
+                fa[i] += f * d
+                fb[j] -= f * d
+    return fa, fb
+
+
+@pytest.mark.parametrize("law, params, r_cut", [(P.MORSE, (10.0, 2.0, 1.0), 1.0),
+                                                (P.SOFT_SPHERE, (5e-4, 1.2, 0.0), 0.4)])
+def test_cell_list_finds_exactly_the_pairs_of_the_all_pairs_loop(law, params, r_cut):
+    rng = np.random.default_rng(0)
+    xa = rng.uniform(0, 6, (300, 3))
+    xb = rng.uniform(1, 5, (200, 3))
+    fa, fb = np.zeros_like(xa), np.zeros_like(xb)
+    pairs, rmin = P.add_pair_repulsion(xa, xb, law, *params, r_cut, fa, fb)
+    ga, gb = brute_force(xa, xb, law, params, r_cut)
+    np.testing.assert_allclose(fa, ga, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fb, gb, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fa.sum(0) + fb.sum(0), 0.0, atol=1e-10)      # action = reaction
+    assert pairs > 0
+
+
+def test_morse_force_is_minus_the_derivative_of_eq17_and_vanishes_at_r_min():
+    eps, alpha, rmin = 10.0, 2.0, 1.0
+    U = lambda r: eps * (np.exp(-2 * alpha * (r - rmin)) - 2 * np.exp(-alpha * (r - rmin)))  # noqa: E731
+    for r in (0.3, 0.6, 0.9):
+        h = 1e-6
+        assert P.pair_force(P.MORSE, r, eps, alpha, rmin) == pytest.approx(-(U(r + h) - U(r - h)) / (2 * h), rel=1e-6)
+        assert P.pair_force(P.MORSE, r, eps, alpha, rmin) > 0            # repulsive below r_min
+    assert P.pair_force(P.MORSE, rmin, eps, alpha, rmin) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_compound_cell_scene_lists_two_contacts(make_sim):
+    from tests.conftest import lattice_units
+    scene = {"units": lattice_units(0.56),
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "membrane_model": "oif-neohookean",
+                            "fluid_coupling": "friction-ibm", "contact": ["morse", "soft-sphere-pair"]},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 400, "radius": 5e-6, "center": [8e-6, 8e-6, 8e-6]},
+                                "nucleus": {"vertices": 100, "radius": 4.3e-6, "center": [8e-6, 8e-6, 8e-6],
+                                            "stretching": 3.5e-3}},
+             "contact": {"morse": {"epsilon": 1e-14}, "soft-sphere-pair": {"r_cut": 2e-7}}}
+    sim = make_sim(scene)
+    morse, soft = sim.components["contact"]
+    assert morse.name == "morse" and soft.name == "soft-sphere-pair"
+    m = sim.components["membrane_model"]
+    cell, nucleus = m.membranes
+    sim.run(steps=200)
+    assert morse.pairs > 0                                   # a gap of 0.7 um < r_min: they repel
+    c = cell.centroid()
+    r_cell = np.linalg.norm(cell.x - c, axis=1)
+    r_nuc = np.linalg.norm(nucleus.x - c, axis=1)
+    assert r_nuc.max() < r_cell.min()                        # the nucleus stays inside the cell
+    assert morse.closest > 0.3                               # and apart from it (lattice units)
+    with pytest.raises(Exception, match="contact.morse.between|membrane 'blob'"):
+        bad = dict(scene, contact={"morse": {"between": ["cell", "blob"]}})
+        make_sim(bad)
