@@ -158,6 +158,16 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     solid = np.repeat(solid2d[:, :, None], shape[2], axis=2)
     solid[:, 0, :] = solid[:, -1, :] = True
     solid[:, :, 0] = solid[:, :, -1] = True
+    if config.taper_length == 0.0:
+        # The fluid sees the voxelised constriction (with halfway bounce-back its walls lie half a spacing
+        # beyond the last fluid node): give the signed distance, and so the wall repulsion, the same walls.
+        open_nodes = np.sum(~solid2d[:, 1:-1], axis=1)
+        blocked = np.nonzero(open_nodes < ny)[0]
+        config = attrs.evolve(config, constriction_width=float(open_nodes.min()) * dx,
+                              constriction_length=float(len(blocked)) * dx)
+        upper, lower = channel_polygons(config)
+        assert np.array_equal(solid2d, np.minimum(_polygon_signed_distance(X, Y, upper),
+                                                  _polygon_signed_distance(X, Y, lower)) < 0)
 
     W, Z = config.width, config.depth
 
@@ -170,6 +180,7 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
 
     wsq, depth = config.constriction_width, config.depth
     ny_sq = int(np.min(np.sum(~solid[:, 1:-1, 1], axis=1)))
+    # (with sudden edges the signed distance above uses these effective walls)
     return LatticeGeometry(
         shape=shape, spacing=dx, origin=origin, solid=solid,
         wall_velocity=np.zeros((3,) + shape), signed_distance=signed_distance,

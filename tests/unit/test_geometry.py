@@ -17,7 +17,9 @@ def test_default_channel_follows_eq1_and_table_i(registry):
     assert g.shape == (65, 17, 17)            # L = 64.8 um -> 65 nodes; W = Z = 15 um + two wall layers
     assert g.description["effective_constriction_width"] == pytest.approx(5e-6)   # 4.8 um voxelised
     xs, xe = g.description["constriction_start"], g.description["constriction_end"]
-    assert xe - xs == pytest.approx(0.3 * 64.8e-6)
+    # sudden edges: the walls the fluid sees (voxels, halfway bounce-back): L_sq = 19.44 um -> 19 solid
+    # columns, W_sq = 4.8 um -> 5 open rows; the signed distance uses these same walls
+    assert xe - xs == pytest.approx(19e-6)
     assert 0.5 * (xs + xe) == pytest.approx(32.5e-6)   # centred; Table I: x_s, x_e = 22.5, 42.5 um
     # walls are solid, the constriction blocks the sides of the middle section only
     assert g.solid[:, 0, :].all() and g.solid[:, :, 0].all()
@@ -29,14 +31,14 @@ def test_signed_distance_is_exact_and_consistent_with_the_mask(registry):
     g = build_geometry(registry)
     W = 15e-6
     xs = g.description["constriction_start"]
-    y_edge = 0.5 * (W + 4.8e-6)
+    y_edge = 0.5 * (W + 5e-6)
     pts = np.array([[5e-6, 7.5e-6, 7.5e-6],           # wide section, centre: nearest wall 7.5 um
                     [32.5e-6, 7.5e-6, 7.5e-6],         # constriction centre: 2.4 um to its sides
                     [32.5e-6, 7.5e-6, 1e-6],           # near the bottom wall
                     [xs - 1e-6, y_edge + 1e-6, 7.5e-6],  # next to the step's corner
                     [32.5e-6, 12e-6, 7.5e-6]])         # inside the solid block
     d = g.signed_distance(pts)
-    np.testing.assert_allclose(d[:4], [7.5e-6, 2.4e-6, 1e-6, 1e-6], rtol=1e-12)
+    np.testing.assert_allclose(d[:4], [7.5e-6, 2.5e-6, 1e-6, 1e-6], rtol=1e-12)
     assert d[4] == pytest.approx(-(12e-6 - y_edge))
     # node centres in the interior: solid exactly where the distance is negative
     X = g.node_positions(0)[:, None, None]
