@@ -17,11 +17,10 @@ from core.errors import SceneError, SimulationError
 class Progress:
     """A progress bar on a terminal, plain log lines every few seconds otherwise."""
 
-    def __init__(self, label: str, total: int | None, units, log_interval: float = 5.0, stream=None):
+    def __init__(self, label: str, total: int | None, log_interval: float = 5.0, stream=None):
         self.stream = stream or sys.stderr
         self.label = label
         self.total = total
-        self.units = units
         self.log_interval = log_interval
         self.t0 = time.perf_counter()
         self.last_log = self.t0
@@ -98,7 +97,7 @@ def cmd_run(args) -> int:
                 reached["steady"] = pred(s)
                 return reached["steady"]
 
-            prog = Progress("warm-up", None, scene.units, run_cfg.progress_interval)
+            prog = Progress("warm-up", None, run_cfg.progress_interval)
             prog.eta = False  # the warm-up ends when the flow is steady: no ETA
             n = sim.run(until=until, check_interval=sim.steps_for(w.check_interval), roles=("fluid", "reporter"),
                         max_steps=sim.steps_for(w.max_time), on_progress=progress_cb(prog))
@@ -114,7 +113,7 @@ def cmd_run(args) -> int:
         if run_cfg.steps or run_cfg.duration or run_cfg.until_steady:
             until = solver.steady_state(run_cfg.warmup.tolerance) if run_cfg.until_steady else None
             target = run_cfg.steps or (sim.steps_for(run_cfg.duration) if run_cfg.duration else None)
-            prog = Progress("run", target, scene.units, run_cfg.progress_interval)
+            prog = Progress("run", target, run_cfg.progress_interval)
             n = sim.run(steps=run_cfg.steps or None, duration=run_cfg.duration or None, until=until,
                         check_interval=sim.steps_for(run_cfg.warmup.check_interval), on_progress=progress_cb(prog))
             prog.close(sim, n)

@@ -88,7 +88,6 @@ class LatticeBoltzmannSolver:
         shape = (19,) + solid.shape
         self.f = np.zeros(shape, self.dtype)
         self.f_next = np.zeros(shape, self.dtype)
-        self.nb = kernels.block_length(solid.shape[2])
         self.kernel = kernels.StreamCollide(config.precision, solid.shape)
         self.force_field = None
         self.force_applied = None

@@ -1,6 +1,8 @@
 """Spring-network membrane forces (the study's Eq. 7-11), numba kernels over flat arrays.
 
-All kernels *add* into ``force`` [N, 3]. Every term conserves linear momentum exactly (the forces of one
+All kernels *add* into ``force`` [N, 3]. The membrane model calls add_stretching, add_bending and the fused
+add_area_and_volume; add_local_area, add_global_area and add_volume are the same terms one at a time,
+the references the fused pass is tested against. Every term conserves linear momentum exactly (the forces of one
 edge, triangle or wing sum to zero):
 
 * stretching (Eq. 7): F_A = k_s kappa(lambda) (l - l0) n_AB, neo-Hookean kappa(lambda) =
