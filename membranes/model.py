@@ -27,7 +27,9 @@ def _opt_positive(instance, attribute, value):
 class MembraneConfig:
     """One membrane: its mesh, placement and Table II moduli (SI)."""
 
-    vertices: int = quantity(2000, None, "vertices of the sphere mesh (ignored with mesh_file)", check=positive)
+    vertices: int = quantity(2000, None, "vertices of the sphere mesh (ignored with mesh_file); for the nucleus, "
+                                         "0 picks the count that gives it the cell's sqrt(S)/n (equal friction, "
+                                         "Eq. 19)", check=non_negative)
     radius: float = quantity(6e-6, "length", "radius (m); the study's cell: D/2 = 6 um", check=positive)
     center: tuple[float, float, float] = quantity((0.0, 0.0, 0.0), "length", "centre (m)", check=finite)
     mesh_file: str = quantity("", None, ".off mesh of the relaxed shape (m); scaled to the radius, moved to center")
@@ -147,6 +149,13 @@ class SpringNetworkMembranes:
             if cfg is None:
                 continue
             path = context.path("membrane_model", mname)
+            if cfg.vertices == 0 and not cfg.mesh_file:
+                if mname != "nucleus" or not self.membranes:
+                    raise SceneError(f"{path}.vertices", 0, "must be at least 12 (0 is only for the nucleus)")
+                cell = self.membranes[0]
+                # equal sqrt(S)/n: n_nucleus = n_cell sqrt(S_nucleus / S_cell) = n_cell r_nucleus / r_cell
+                n = max(12, int(round(cell.n * cfg.radius / self.config.cell.radius)))
+                cfg = attrs.evolve(cfg, vertices=n)
             mesh = build_mesh(cfg, cfg.center, path)
             if geometry is not None:
                 d = geometry.signed_distance(mesh.vertices)

@@ -1,7 +1,7 @@
 """Registers the couplings, the integrator, the wall contact and the shear reporter (entry point ``plugins``)."""
 from core.hookspecs import hookimpl
 from core.registry import ComponentSpec
-from plugins import coupling, integrator, pair_contact, shear, wall
+from plugins import coupling, integrator, pair_contact, shear, squeeze, wall
 
 
 @hookimpl
@@ -32,6 +32,9 @@ def squeezelab_components():
                       config_cls=pair_contact.SoftSpherePairConfig,
                       summary="cell-nucleus soft-sphere repulsion U = a r^-n, cell list",
                       requires={"membrane_model": "oif-neohookean"}),
+        ComponentSpec(kind="reporter", name="squeeze", factory=squeeze.make_squeeze, config_cls=squeeze.SqueezeConfig,
+                      summary="cell velocity, D, H, wall distance and constriction crossings; stop rule",
+                      requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
         ComponentSpec(kind="reporter", name="shear-deformation", factory=shear.make_shear_deformation,
                       config_cls=shear.ShearDeformationConfig,
                       summary="Taylor deformation and inclination of a capsule in shear, capillary number",

@@ -150,3 +150,17 @@ def test_moduli_conversions_eq12_16():
     assert m["shear_modulus"] == pytest.approx(7e-4 * np.sqrt(3) / 4)
     assert m["poisson_ratio"] == pytest.approx((m["compression_modulus"] - m["shear_modulus"])
                                                / (m["compression_modulus"] + m["shear_modulus"]))
+
+
+def test_nucleus_vertex_count_follows_the_equal_friction_rule(make_sim):
+    """vertices = 0 for the nucleus gives it the cell's sqrt(S)/n, hence the same zeta by Eq. 19."""
+    from tests.conftest import lattice_units
+    scene = {"units": lattice_units(0.56),
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "membrane_model": "oif-neohookean"},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 600, "radius": 6e-6, "center": [8e-6, 8e-6, 8e-6]},
+                                "nucleus": {"vertices": 0, "radius": 3e-6, "center": [8e-6, 8e-6, 8e-6]}}}
+    cell, nucleus = make_sim(scene).components["membrane_model"].membranes
+    assert nucleus.n == 300
+    ratio = lambda m: np.sqrt(m.reference.area) / m.n  # noqa: E731
+    assert ratio(nucleus) == pytest.approx(ratio(cell), rel=0.01)

@@ -1,0 +1,97 @@
+"""Observables of a cell squeezing through the channel's constriction (the study's Fig. 1(d), Fig. 6).
+
+Records the centre velocity, the axial length D and the height H of the cell (its extents in x and
+y), the smallest vertex-wall distance, and when the centroid passes x_s and x_e (the average velocity
+over the constriction). ``passed(sim)`` is the study's stop rule: true once the rearmost cell vertex is
+past x_e + exit_margin.
+"""
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+from core.errors import SceneError
+from core.scene import non_negative, positive, quantity
+from core.simulation import Observable, Operation
+
+
+@attrs.frozen(kw_only=True)
+class SqueezeConfig:
+    sample_interval: float = quantity(1e-7, "time", "time between two checks of the crossings", check=positive)
+    exit_margin: float = quantity(0.0, "length", "the run may stop once the rearmost vertex is this far past x_e",
+                                  check=non_negative)
+
+
+class SqueezeObservables:
+    def __init__(self, cfg: SqueezeConfig, context):
+        self.model = context.component("membrane_model")
+        self.geometry = context.component("flow_solver").geometry
+        d = self.geometry.description
+        if "constriction_start" not in d:
+            raise SceneError("components.reporter", "squeeze", "needs the 'channel' geometry (a constriction)")
+        self.units = context.units
+        dx = self.units.grid_spacing
+        ox = self.geometry.origin[0]
+        # constriction ends in lattice x coordinates
+        self.x_s = (d["constriction_start"] - ox) / dx
+        self.x_e = (d["constriction_end"] - ox) / dx
+        self.margin = cfg.exit_margin / dx
+        self.interval = max(1, int(round(cfg.sample_interval / self.units.time_step)))
+        self.cell = self.model.membranes[0]
+        self.crossing = {"x_s": None, "x_e": None}
+
+    def velocity(self) -> float:
+        return float(self.cell.v[:, 0].mean())
+
+    def axial_length(self) -> float:
+        return float(np.ptp(self.cell.x[:, 0]))
+
+    def height(self) -> float:
+        return float(np.ptp(self.cell.x[:, 1]))
+
+    def min_wall_distance(self) -> float:
+        """Smallest distance (m) of any membrane vertex to the walls."""
+        return float(min(self.geometry.signed_distance(self.model.positions_si(m)).min() for m in self.model.membranes))
+
+    def passed(self, sim=None) -> bool:
+        """The study's stop rule: the whole cell has left the constriction (plus the margin)."""
+        return float(self.cell.x[:, 0].min()) > self.x_e + self.margin
+
+    def sample(self, sim):
+        cx = float(self.cell.centroid()[0])
+        for key, x in (("x_s", self.x_s), ("x_e", self.x_e)):
+            if self.crossing[key] is None and cx >= x:
+                self.crossing[key] = sim.time
+
+    def average_velocity(self) -> float:
+        """(x_e - x_s) / (time between the centroid passing x_s and x_e), in m/s; 0 until both are passed."""
+        ts, te = self.crossing["x_s"], self.crossing["x_e"]
+        if ts is None or te is None or te <= ts:
+            return 0.0
+        return (self.x_e - self.x_s) * self.units.grid_spacing / (te - ts)
+
+    def operations(self):
+        return [Operation("squeeze-crossings", "reporter", self.sample, interval=self.interval)]
+
+    def observables(self):
+        dx = self.units.grid_spacing
+        return {
+            "cell_velocity": Observable(self.velocity, "velocity", "mean x-velocity of the cell's vertices"),
+            "cell_axial_length": Observable(self.axial_length, "length", "D: extent of the cell in x"),
+            "cell_height": Observable(self.height, "length", "H: extent of the cell in y"),
+            "min_wall_distance": Observable(lambda: self.min_wall_distance() / dx, "length",
+                                            "smallest vertex-wall distance"),
+        }
+
+    def derived(self):
+        dx = self.units.grid_spacing
+        ox = self.geometry.origin[0]
+        out = {"x_s": self.x_s * dx + ox, "x_e": self.x_e * dx + ox,
+               "average_cell_velocity": self.average_velocity()}
+        for k, t in self.crossing.items():
+            out[f"time_at_{k}"] = t if t is not None else -1.0   # -1: not reached
+        return out
+
+
+def make_squeeze(cfg, context):
+    return SqueezeObservables(cfg, context)
