@@ -163,6 +163,10 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
         # beyond the last fluid node): give the signed distance, and so the wall repulsion, the same walls.
         open_nodes = np.sum(~solid2d[:, 1:-1], axis=1)
         blocked = np.nonzero(open_nodes < ny)[0]
+        if blocked.size == 0:
+            raise SceneError(path("constriction_width"), config.constriction_width,
+                             f"blocks no grid node of the {ny * dx:g} m wide channel at grid spacing {dx:g} m: "
+                             f"use at most {config.width - 2 * dx:g} m (or a 'duct' geometry for no constriction)")
         config = attrs.evolve(config, constriction_width=float(open_nodes.min()) * dx,
                               constriction_length=float(len(blocked)) * dx)
         upper, lower = channel_polygons(config)

@@ -29,12 +29,12 @@ def measure(vertices=2000, nucleus=1000, coupling="friction-ibm", repeats=200):
     from core.registry import default_registry
     from core.scene import load_scene
     from core.simulation import Simulation
+    # the cell in a duct of the study's channel cross-section: 65 x 17 x 17 nodes, like the channel
     cell = {"vertices": vertices, "radius": 6e-6, "center": [32.5e-6, 7.5e-6, 7.5e-6]}
     scene = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
-             "components": {"flow_solver": "lbm-d3q19", "geometry": "channel", "membrane_model": "oif-neohookean",
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "duct", "membrane_model": "oif-neohookean",
                             "fluid_coupling": coupling},
-             "geometry": {"length": 64.8e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 2e-6,
-                          "constriction_width": 14e-6},
+             "geometry": {"length": 65e-6, "width": 15e-6, "depth": 15e-6},
              "membrane_model": {"cell": cell}}
     if nucleus:
         scene["membrane_model"]["nucleus"] = {"vertices": nucleus, "radius": 3e-6, "center": cell["center"],

@@ -72,6 +72,9 @@ class FrictionIBM:
 
     def exchange(self, sim=None):
         for m in self.model.membranes:
+            if self.stencil == "trilinear":
+                K.friction_trilinear(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
+                continue
             uv, ff = self._buf[m.name]
             self._interp(self.u, m.x, uv)
             K.friction_exchange(uv, m.v, self.zeta, m.f, ff)

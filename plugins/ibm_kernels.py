@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 
 @numba.njit(cache=True)
@@ -128,3 +129,45 @@ def friction_exchange(u_vertex, v, zeta, force_vertex, force_fluid):
             fr = zeta * (u_vertex[i, d] - v[i, d])
             force_vertex[i, d] += fr
             force_fluid[i, d] = -fr
+
+
+@numba.njit(cache=True, fastmath=True)
+def friction_trilinear(u, pos, v, zeta, force_vertex, field, scale):
+    """One pass of Eq. 18 per vertex: interpolate u (trilinear), F = zeta (u - v) onto the vertex, -F
+    spread with the same weights. Same result as interpolate_trilinear + friction_exchange +
+    spread_trilinear, without storing the intermediate arrays."""
+    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
+    wts = np.empty(8)
+    kk = np.empty((8, 3), np.int64)
+    for i in range(pos.shape[0]):
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        ix, iy, iz = math.floor(px), math.floor(py), math.floor(pz)
+        fx, fy, fz = px - ix, py - iy, pz - iz
+        m = 0
+        ax, ay, az = 0.0, 0.0, 0.0
+        for dz in range(2):
+            wz = fz if dz else 1.0 - fz
+            kz = _wrap(int(iz) + dz, n0)
+            for dy in range(2):
+                wy = (fy if dy else 1.0 - fy) * wz
+                ky = _wrap(int(iy) + dy, n1)
+                for dx in range(2):
+                    w = (fx if dx else 1.0 - fx) * wy
+                    kx = _wrap(int(ix) + dx, n2)
+                    ax += w * u[0, kz, ky, kx]
+                    ay += w * u[1, kz, ky, kx]
+                    az += w * u[2, kz, ky, kx]
+                    wts[m] = w
+                    kk[m, 0], kk[m, 1], kk[m, 2] = kz, ky, kx
+                    m += 1
+        frx = zeta * (ax - v[i, 0])
+        fry = zeta * (ay - v[i, 1])
+        frz = zeta * (az - v[i, 2])
+        force_vertex[i, 0] += frx
+        force_vertex[i, 1] += fry
+        force_vertex[i, 2] += frz
+        for q in range(8):
+            c = -scale * wts[q]
+            field[0, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frx
+            field[1, kk[q, 0], kk[q, 1], kk[q, 2]] += c * fry
+            field[2, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frz

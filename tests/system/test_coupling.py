@@ -114,3 +114,19 @@ def test_friction_with_the_delta4_stencil_carries_the_capsule(make_sim):
     sim.run(steps=1000)
     fluid = solver.moments()[1].reshape(3, -1).mean(axis=1)
     np.testing.assert_allclose(m.v.mean(axis=0), fluid, atol=1e-4)
+
+
+def test_fused_friction_pass_equals_interpolate_exchange_spread():
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal((3, 6, 7, 9))
+    pos = rng.uniform(-1, 10, (50, 3))
+    v = rng.standard_normal((50, 3))
+    fa, fb = np.zeros((50, 3)), np.zeros((50, 3))
+    field_a, field_b = np.zeros_like(u), np.zeros_like(u)
+    uv, ff = np.zeros((50, 3)), np.zeros((50, 3))
+    K.interpolate_trilinear(u, pos, uv)
+    K.friction_exchange(uv, v, 0.3, fa, ff)
+    K.spread_trilinear(field_a, pos, ff, 0.9)
+    K.friction_trilinear(u, pos, v, 0.3, fb, field_b, 0.9)
+    np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(field_b, field_a, rtol=1e-13, atol=1e-15)

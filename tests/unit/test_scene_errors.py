@@ -111,3 +111,8 @@ def test_a_kind_listing_several_components_gets_one_sub_table_each(registry):
     with pytest.raises(SceneError) as e:
         load_scene(dict(base, contact={"morse": {"epsilon": -1.0}}), registry)
     assert e.value.path == "contact.morse.epsilon"
+
+
+def test_constriction_too_wide_to_block_any_node(registry):
+    err = error_of(registry, channel(constriction_width=14.5e-6))
+    assert err.path == "geometry.constriction_width" and "blocks no grid node" in str(err)
