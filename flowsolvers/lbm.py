@@ -84,22 +84,22 @@ class LatticeBoltzmannSolver:
         wall_lat = units.to_lattice(wall, "velocity")
         self.max_wall_speed = float(np.abs(wall_lat).max()) if wall_lat.size else 0.0
         dst, src, dirs, term = kernels.boundary_links(solid, wall_lat)
-        self.links = (dst, src, (term * 1.0).astype(self.dtype))
+        self.links = (dst, src, term.astype(self.dtype))
         shape = (19,) + solid.shape
         self.f = np.zeros(shape, self.dtype)
         self.f_next = np.zeros(shape, self.dtype)
         self.kernel = kernels.StreamCollide(config.precision, solid.shape)
         self.force_field = None
+        """Per-node force density the couplings add into for the next step (lattice units)."""
         self.force_applied = None
+        """Force field of the last step (lattice units), for the half-force velocity correction."""
         self.velocity_field = None
         self.density_field = None
-        """Force field of the last step (lattice units), for the half-force velocity correction."""
         self.steps = 0
         self._moments_step = -1
         self._rho = np.ones(solid.shape)
         self._u = np.zeros((3,) + solid.shape)
         d = config.driving
-        self.body_force_lattice = np.zeros(3)
         if d.mode == "body_force":
             self.body_force_lattice = np.asarray(units.to_lattice(np.asarray(d.body_force), "force_density")
                                                  / self._density_lattice_factor(), float)
@@ -115,12 +115,12 @@ class LatticeBoltzmannSolver:
     def _initial_force_guess(self, mean_velocity: float) -> float:
         """Plane-Poiseuille estimate f = 12 nu U / h^2 (lattice units), h the characteristic length."""
         u = self.units.to_lattice(mean_velocity, "velocity")
-        nu = (self.tau - 0.5) * CS2
         h = self.geometry.characteristic_length / self.units.grid_spacing
-        return 12.0 * nu * u / h**2
+        return 12.0 * self.nu_lattice * u / h**2
 
     @property
     def nu_lattice(self) -> float:
+        """Lattice kinematic viscosity (tau - 1/2) c_s^2."""
         return (self.tau - 0.5) * CS2
 
     def initialize(self, velocity=None, density=None):
