@@ -38,8 +38,7 @@ def neo_hookean_kappa(lam):
 
 @numba.njit(cache=True, fastmath=True)
 def add_stretching(x, edges, l0, ks, neo_hookean, force):
-    """Eq. 7 on every edge; returns the number of edges stretched beyond 3 l0 (a sign of trouble)."""
-    over = 0
+    """Eq. 7 on every edge."""
     for e in range(edges.shape[0]):
         a, b = edges[e, 0], edges[e, 1]
         dx = x[b, 0] - x[a, 0]
@@ -47,8 +46,6 @@ def add_stretching(x, edges, l0, ks, neo_hookean, force):
         dz = x[b, 2] - x[a, 2]
         l = math.sqrt(dx * dx + dy * dy + dz * dz)
         lam = l / l0[e]
-        if lam > 3.0:
-            over += 1
         kap = neo_hookean_kappa(lam) if neo_hookean else 1.0
         f = ks * kap * (l - l0[e]) / l
         force[a, 0] += f * dx
@@ -57,7 +54,6 @@ def add_stretching(x, edges, l0, ks, neo_hookean, force):
         force[b, 0] -= f * dx
         force[b, 1] -= f * dy
         force[b, 2] -= f * dz
-    return over
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -246,3 +242,25 @@ def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
             force[p, 1] += cl * (x[p, 1] - gy) + cg * ay2 + cv * vy
             force[p, 2] += cl * (x[p, 2] - gz) + cg * az2 + cv * vz
     return s, v
+
+
+@numba.njit(cache=True, fastmath=True)
+def winding_numbers(points, x, tri, out):
+    """Generalised winding number of each point with respect to the closed mesh (x, tri): 1 inside,
+    0 outside (the sum of the triangles' signed solid angles, Van Oosterom & Strackee 1983, over 4 pi)."""
+    for p in range(points.shape[0]):
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        total = 0.0
+        for t in range(tri.shape[0]):
+            ax, ay, az = x[tri[t, 0], 0] - px, x[tri[t, 0], 1] - py, x[tri[t, 0], 2] - pz
+            bx, by, bz = x[tri[t, 1], 0] - px, x[tri[t, 1], 1] - py, x[tri[t, 1], 2] - pz
+            cx, cy, cz = x[tri[t, 2], 0] - px, x[tri[t, 2], 1] - py, x[tri[t, 2], 2] - pz
+            la = math.sqrt(ax * ax + ay * ay + az * az)
+            lb = math.sqrt(bx * bx + by * by + bz * bz)
+            lc = math.sqrt(cx * cx + cy * cy + cz * cz)
+            kx, ky, kz = _cross(bx, by, bz, cx, cy, cz)
+            det = ax * kx + ay * ky + az * kz
+            den = (la * lb * lc + (ax * bx + ay * by + az * bz) * lc + (ax * cx + ay * cy + az * cz) * lb
+                   + (bx * cx + by * cy + bz * cz) * la)
+            total += 2.0 * math.atan2(det, den)
+        out[p] = total / (4.0 * math.pi)

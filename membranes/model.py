@@ -67,6 +67,12 @@ class MembraneModelConfig:
 
     cell: MembraneConfig = attrs.field(factory=MembraneConfig, metadata={"doc": "the outer (cell) membrane"})
     nucleus: MembraneConfig | None = attrs.field(default=None, metadata={"doc": "the nucleus (optional)"})
+    check_interval: float = quantity(1e-6, "time", "time between two checks of the membranes' integrity",
+                                     check=positive)
+    max_edge_stretch: float = quantity(3.0, None, "stop when an edge is longer than this times its rest length",
+                                       check=positive)
+    max_volume_drift: float = quantity(0.1, None, "stop when a membrane's volume drifts by more than this "
+                                                  "(relative)", check=positive)
 
 
 class Membrane:
@@ -90,7 +96,6 @@ class Membrane:
         self.k_ag = lat(config.global_area, "surface_tension")
         self.k_b = lat(config.k_b, "energy")
         self.k_v = lat(config.volume, "pressure")
-        self.overstretched = 0
 
     @property
     def n(self) -> int:
@@ -100,7 +105,7 @@ class Membrane:
         ref = self.reference
         x, f = self.x, self.f
         if self.k_s:
-            self.overstretched = F.add_stretching(x, self.edges, ref.edge_length, self.k_s, neo_hookean, f)
+            F.add_stretching(x, self.edges, ref.edge_length, self.k_s, neo_hookean, f)
         if self.k_al or self.k_ag or self.k_v:
             F.add_area_and_volume(x, self.triangles, ref.triangle_area, self.k_al, ref.area, self.k_ag,
                                   ref.volume, self.k_v, f)
@@ -139,6 +144,7 @@ class SpringNetworkMembranes:
         self.name = name
         solver = context.component("flow_solver") if context.has("flow_solver") else None
         geometry = solver.geometry if solver is not None else None
+        self.geometry = geometry
         dx = self.units.grid_spacing
         origin = np.asarray(geometry.origin) if geometry is not None else np.zeros(3)
         self.origin = origin
@@ -164,6 +170,14 @@ class SpringNetworkMembranes:
                                      f"puts {int(np.sum(d <= 0))} vertices of the {mname} inside a wall "
                                      f"(closest {d.min():.3g} m); move it into the fluid")
             self.membranes.append(Membrane(mname, mesh, cfg, self.units, to_lat))
+        if len(self.membranes) > 1:
+            cell, nucleus = self.membranes
+            w = np.empty(nucleus.n)
+            F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
+            if np.any(w < 0.5):
+                raise SceneError(context.path("membrane_model", "nucleus"), None,
+                                 f"puts {int(np.sum(w < 0.5))} nucleus vertices outside the cell: make it smaller "
+                                 "or move its center inside the cell")
 
     # scheduler ---------------------------------------------------------------------------------
     def add_forces(self, sim=None):
@@ -172,19 +186,51 @@ class SpringNetworkMembranes:
             m.f[...] = 0.0
             m.add_internal_forces(self.neo_hookean)
 
-    def check(self, sim=None):
+    def violations(self) -> list[str]:
+        """What is wrong with the membranes now (empty when all is well): NaN, over-stretched edges,
+        volume drift, vertices inside a wall, nucleus vertices outside the cell."""
+        out = []
+        c = self.config
         for m in self.membranes:
             if not np.isfinite(m.x).all():
-                raise SimulationError(f"the {m.name} membrane blew up (NaN/Inf positions) by step "
-                                      f"{getattr(sim, 'step', '?')}: lower units.time_step or the moduli")
-            if m.overstretched:
-                raise SimulationError(f"{m.overstretched} edges of the {m.name} membrane are stretched beyond "
-                                      f"3 times their rest length at step {getattr(sim, 'step', '?')}: the "
-                                      "membrane is tearing apart numerically")
+                out.append(f"the {m.name} membrane blew up (NaN/Inf positions): lower units.time_step or the moduli")
+                continue
+            lam = np.linalg.norm(m.x[m.edges[:, 1]] - m.x[m.edges[:, 0]], axis=1) / m.reference.edge_length
+            n_over = int(np.sum(lam > c.max_edge_stretch))
+            if n_over:
+                out.append(f"{n_over} edges of the {m.name} membrane are stretched beyond "
+                           f"membrane_model.max_edge_stretch = {c.max_edge_stretch:g} times their rest length "
+                           f"(largest {lam.max():.2f})")
+            drift = m.volume() / m.reference.volume - 1.0
+            if abs(drift) > c.max_volume_drift:
+                out.append(f"the {m.name} volume drifted by {drift:+.1%}, beyond membrane_model.max_volume_drift "
+                           f"= {c.max_volume_drift:g}: raise its volume modulus (k_v)")
+            if self.geometry is not None:
+                d = self.geometry.signed_distance(self.positions_si(m))
+                if np.any(d < 0):
+                    out.append(f"{int(np.sum(d < 0))} vertices of the {m.name} are inside a wall (deepest "
+                               f"{-d.min():.3g} m): strengthen the wall contact or lower the speed")
+        if len(self.membranes) > 1 and all(np.isfinite(m.x).all() for m in self.membranes):
+            cell, nucleus = self.membranes[0], self.membranes[1]
+            w = np.empty(nucleus.n)
+            F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
+            outside = int(np.sum(w < 0.5))
+            if outside:
+                out.append(f"{outside} nucleus vertices are outside the cell membrane: strengthen the "
+                           "cell-nucleus contact (e.g. [contact.morse] epsilon or r_cut)")
+        return out
+
+    def check(self, sim=None):
+        """Stop the run with a clear message when a membrane is broken (see violations())."""
+        problems = self.violations()
+        if problems:
+            step = getattr(sim, "step", "?")
+            raise SimulationError(f"at step {step}: " + "; ".join(problems))
 
     def operations(self):
+        n = max(1, int(round(self.config.check_interval / self.units.time_step)))
         return [Operation("membrane-forces", "forces", self.add_forces),
-                Operation("membrane-check", "damage", self.check, interval=100, phase=99)]
+                Operation("membrane-check", "damage", self.check, interval=n, phase=n - 1)]
 
     def positions_si(self, m: Membrane) -> np.ndarray:
         return self.origin + m.x * self.units.grid_spacing

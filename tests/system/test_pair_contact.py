@@ -52,7 +52,8 @@ def test_compound_cell_scene_lists_two_contacts(make_sim):
              "membrane_model": {"cell": {"vertices": 400, "radius": 5e-6, "center": [8e-6, 8e-6, 8e-6]},
                                 "nucleus": {"vertices": 100, "radius": 4.3e-6, "center": [8e-6, 8e-6, 8e-6],
                                             "stretching": 3.5e-3}},
-             "contact": {"morse": {"epsilon": 1e-14}, "soft-sphere-pair": {"r_cut": 2e-7}}}
+             # a gentle well depth: the nucleus starts 0.7 um from the cell, inside r_min = 1 um
+             "contact": {"morse": {"epsilon": 1e-17}, "soft-sphere-pair": {"r_cut": 2e-7}}}
     sim = make_sim(scene)
     morse, soft = sim.components["contact"]
     assert morse.name == "morse" and soft.name == "soft-sphere-pair"

@@ -164,3 +164,37 @@ def test_nucleus_vertex_count_follows_the_equal_friction_rule(make_sim):
     assert nucleus.n == 300
     ratio = lambda m: np.sqrt(m.reference.area) / m.n  # noqa: E731
     assert ratio(nucleus) == pytest.approx(ratio(cell), rel=0.01)
+
+
+def test_winding_number_tells_inside_from_outside():
+    pts = np.array([[0.0, 0, 0], [4.9, 0, 0], [5.2, 0, 0], [0, 0, -7.0], [3.0, 3.0, 3.0]])
+    w = np.empty(len(pts))
+    F.winding_numbers(pts, MESH.vertices, MESH.triangles, w)
+    np.testing.assert_allclose(w[[0, 1]], 1.0, atol=1e-9)          # inside (the mesh has radius 5)
+    np.testing.assert_allclose(w[[2, 3, 4]], 0.0, atol=1e-9)       # outside (|(3,3,3)| = 5.2)
+
+
+def test_membrane_checks_name_what_broke(make_sim):
+    from core.errors import SceneError, SimulationError
+    from tests.conftest import lattice_units
+    scene = {"units": lattice_units(0.56),
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "slab", "membrane_model": "oif-neohookean"},
+             "geometry": {"length": 16e-6, "height": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 300, "radius": 5e-6, "center": [8e-6, 8e-6, 8e-6]},
+                                "nucleus": {"vertices": 0, "radius": 2.5e-6, "center": [8e-6, 8e-6, 8e-6]}}}
+    sim = make_sim(scene)
+    model = sim.components["membrane_model"]
+    cell, nucleus = model.membranes
+    assert model.violations() == []
+    nucleus.x[0] += np.array([0.0, 0.0, 6.0])          # one nucleus vertex through the cell membrane
+    top = int(np.argmax(cell.x[:, 1]))
+    cell.x[top] += np.array([0.0, 4.0, 0.0])           # the top cell vertex into the wall, its edges stretched
+    problems = " ".join(model.violations())
+    assert "nucleus vertices are outside the cell" in problems
+    assert "inside a wall" in problems and "stretched beyond" in problems
+    with pytest.raises(SimulationError, match="at step"):
+        model.check(sim)
+    bad = dict(scene, membrane_model=dict(scene["membrane_model"],
+                                          nucleus={"vertices": 100, "radius": 2.5e-6, "center": [10.5e-6, 8e-6, 8e-6]}))
+    with pytest.raises(SceneError, match="outside the cell"):
+        make_sim(bad)
