@@ -73,6 +73,7 @@ def cmd_run(args) -> int:
     sim = Simulation(scene, registry)
     series = SeriesRecorder(sim, sim.steps_for(scene.output.series_interval))
     sim.add_operation(Operation("series", "reporter", series.sample, interval=series.interval))
+    sim.keep_good_state(sim.steps_for(scene.output.good_state_interval))
     out = OutputFile(out_path, sim, series)
     solver = sim.components.get("flow_solver")
     run_cfg = scene.run
@@ -124,8 +125,13 @@ def cmd_run(args) -> int:
         print(f"interrupted at step {sim.step}; {out_path} holds the state reached", file=sys.stderr)
         return 130
     except SimulationError as e:
+        failed_at = sim.step
+        sim.restore(sim.last_good)
+        out.attrs["failed_at_step"] = failed_at
+        out.attrs["failure"] = str(e)
         out.flush("failed")
-        print(f"error: {e}\n{out_path} holds the last state (status 'failed')", file=sys.stderr)
+        print(f"error: {e}\n{out_path} holds the last good state, at step {sim.step} (status 'failed')",
+              file=sys.stderr)
         return 3
     d = sim.derived()
     print(f"wrote {out_path} ({sim.step} steps, {sim.wall_time:.1f} s wall): tau = {d.get('relaxation_time', 0):.4f}, "

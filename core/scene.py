@@ -112,6 +112,8 @@ class OutputConfig:
     fields: bool = quantity(True, doc="write the final fluid fields (/fluid)")
     flush_interval: float = quantity(30.0, None, "wall-clock seconds between two complete (atomic) writes",
                                      check=positive)
+    good_state_interval: float = quantity(1e-6, "time", "simulated time between two in-memory copies of the state "
+                                          "that passed its checks; a failed run writes the last one", check=positive)
 
 
 CORE_TABLES = {"units": UnitSystem, "run": RunConfig, "output": OutputConfig}

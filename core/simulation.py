@@ -150,6 +150,27 @@ class Simulation:
         self.operations.append(op)
         self.operations.sort(key=lambda o: ROLES.index(o.role))  # stable: insertion order within a role
 
+    def snapshot(self) -> dict:
+        """The state of every component that has one (``snapshot()``/``restore()``), and the step."""
+        return {"step": self.step,
+                "components": {i: c.snapshot() for i, c in enumerate(self.all_components()) if hasattr(c, "snapshot")}}
+
+    def restore(self, snap: dict):
+        comps = self.all_components()
+        for i, s in snap["components"].items():
+            comps[i].restore(s)
+        self.step = snap["step"]
+
+    def keep_good_state(self, interval: int):
+        """Snapshot the state every ``interval`` steps, after that step's checks have passed (a reporter-role
+        operation runs after every check). ``last_good`` is what a failed run falls back to."""
+        self.last_good = self.snapshot()
+
+        def keep(sim):
+            sim.last_good = sim.snapshot()
+
+        self.add_operation(Operation("keep-good-state", "reporter", keep, interval=interval))
+
     def all_components(self) -> list:
         out = []
         for comp in self.components.values():

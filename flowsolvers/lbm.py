@@ -142,6 +142,24 @@ class LatticeBoltzmannSolver:
             self.f[q] = np.where(self.solid, 0.0, feq)
         self._moments_step = -1
 
+    def snapshot(self) -> dict:
+        """A copy of the solver's state (for keeping the last good state of a run)."""
+        snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy()}
+        for name in ("force_field", "force_applied", "velocity_field", "density_field"):
+            arr = getattr(self, name)
+            if arr is not None:
+                snap[name] = arr.copy()
+        return snap
+
+    def restore(self, snap: dict):
+        self.f[...] = snap["f"]
+        self.steps = snap["steps"]
+        self.body_force_lattice = snap["body_force"].copy()
+        for name in ("force_field", "force_applied", "velocity_field", "density_field"):
+            if name in snap:
+                getattr(self, name)[...] = snap[name]
+        self._moments_step = -1
+
     def request_velocity_field(self) -> np.ndarray:
         """Fluid velocity [3, z, y, x] (lattice units, with the half-force correction), refreshed by every
         step from then on (the kernel writes it while colliding); couplings interpolate from it."""

@@ -186,6 +186,17 @@ class SpringNetworkMembranes:
             m.f[...] = 0.0
             m.add_internal_forces(self.neo_hookean)
 
+    def snapshot(self) -> dict:
+        """Copies of every membrane's positions, velocities and forces."""
+        return {m.name: (m.x.copy(), m.v.copy(), m.f.copy()) for m in self.membranes}
+
+    def restore(self, snap: dict):
+        for m in self.membranes:
+            x, v, f = snap[m.name]
+            m.x[...] = x
+            m.v[...] = v
+            m.f[...] = f
+
     def violations(self) -> list[str]:
         """What is wrong with the membranes now (empty when all is well): NaN, over-stretched edges,
         volume drift, vertices inside a wall, nucleus vertices outside the cell."""

@@ -76,7 +76,11 @@ def test_blow_up_stops_with_a_message_and_keeps_a_readable_file(tmp_path):
     assert "Traceback" not in r.stderr and "lattice Mach number" in r.stderr
     with h5py.File(tmp_path / "out.h5") as h5:
         assert h5.attrs["status"] == "failed"
-        assert h5.attrs["steps"] < 300
+        assert h5.attrs["steps"] < h5.attrs["failed_at_step"] < 300      # the last good state is kept
+        assert "lattice Mach number" in h5.attrs["failure"]
+        u = h5["fluid/velocity"][...]
+        assert np.isfinite(u).all()
+        assert np.abs(u).max() * 1e-8 / 1e-6 / np.sqrt(1 / 3) <= 0.35   # within the Mach limit it failed on
 
 
 def test_bench_lbm_json(tmp_path):

@@ -130,3 +130,20 @@ def test_fused_friction_pass_equals_interpolate_exchange_spread():
     K.friction_trilinear(u, pos, v, 0.3, fb, field_b, 0.9)
     np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_b, field_a, rtol=1e-13, atol=1e-15)
+
+
+def test_restoring_a_snapshot_replays_the_run_bit_for_bit(make_sim):
+    """The state kept for a failed run is complete: restore it and the same steps give the same numbers."""
+    scene, U = capsule_scene("friction-ibm")
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
+    m = sim.components["membrane_model"].membranes[0]
+    sim.run(steps=20)
+    snap = sim.snapshot()
+    sim.run(steps=30)
+    x1, f1 = m.x.copy(), solver.f.copy()
+    sim.restore(snap)
+    assert sim.step == 20
+    sim.run(steps=30)
+    assert np.array_equal(m.x, x1) and np.array_equal(solver.f, f1)
