@@ -73,6 +73,9 @@ class MembraneModelConfig:
                                        check=positive)
     max_volume_drift: float = quantity(0.1, None, "stop when a membrane's volume drifts by more than this "
                                                   "(relative)", check=positive)
+    containment_check_interval: float = quantity(
+        1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding-number test: "
+                      "about 75 ms for 1000 nucleus and 2000 cell vertices)", check=positive)
 
 
 class Membrane:
@@ -197,9 +200,9 @@ class SpringNetworkMembranes:
             m.v[...] = v
             m.f[...] = f
 
-    def violations(self) -> list[str]:
+    def violations(self, containment: bool = True) -> list[str]:
         """What is wrong with the membranes now (empty when all is well): NaN, over-stretched edges,
-        volume drift, vertices inside a wall, nucleus vertices outside the cell."""
+        volume drift, vertices inside a wall and, with ``containment``, nucleus vertices outside the cell."""
         out = []
         c = self.config
         for m in self.membranes:
@@ -221,7 +224,7 @@ class SpringNetworkMembranes:
                 if np.any(d < 0):
                     out.append(f"{int(np.sum(d < 0))} vertices of the {m.name} are inside a wall (deepest "
                                f"{-d.min():.3g} m): strengthen the wall contact or lower the speed")
-        if len(self.membranes) > 1 and all(np.isfinite(m.x).all() for m in self.membranes):
+        if containment and len(self.membranes) > 1 and all(np.isfinite(m.x).all() for m in self.membranes):
             cell, nucleus = self.membranes[0], self.membranes[1]
             w = np.empty(nucleus.n)
             F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
@@ -231,17 +234,22 @@ class SpringNetworkMembranes:
                            "cell-nucleus contact (e.g. [contact.morse] epsilon or r_cut)")
         return out
 
-    def check(self, sim=None):
+    def check(self, sim=None, containment: bool = False):
         """Stop the run with a clear message when a membrane is broken (see violations())."""
-        problems = self.violations()
+        problems = self.violations(containment)
         if problems:
             step = getattr(sim, "step", "?")
             raise SimulationError(f"at step {step}: " + "; ".join(problems))
 
     def operations(self):
         n = max(1, int(round(self.config.check_interval / self.units.time_step)))
-        return [Operation("membrane-forces", "forces", self.add_forces),
-                Operation("membrane-check", "damage", self.check, interval=n, phase=n - 1)]
+        ops = [Operation("membrane-forces", "forces", self.add_forces),
+               Operation("membrane-check", "damage", self.check, interval=n, phase=n - 1)]
+        if len(self.membranes) > 1:
+            k = max(1, int(round(self.config.containment_check_interval / self.units.time_step)))
+            ops.append(Operation("nucleus-containment", "damage", lambda sim: self.check(sim, containment=True),
+                                 interval=k, phase=k - 1))
+        return ops
 
     def positions_si(self, m: Membrane) -> np.ndarray:
         return self.origin + m.x * self.units.grid_spacing
