@@ -100,12 +100,23 @@ def test_interrupted_run_leaves_a_readable_file(tmp_path):
     (tmp_path / "s.toml").write_text(SCENE)
     p = subprocess.Popen([sys.executable, "-m", "core.cli", "run", "s.toml", "-o", "out.h5", "--set", "run.steps=50000000",
                           "--set", "output.flush_interval=0.2"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while time.time() < deadline and not (tmp_path / "out.h5").exists():
+    def stepping():
+        # wait until the run is past its JIT compilation and has written a state with steps in it
+        try:
+            with h5py.File(tmp_path / "out.h5") as h5:
+                return h5.attrs["steps"] > 0
+        except (OSError, KeyError):
+            return False
+
+    deadline = time.time() + 300
+    while time.time() < deadline and not stepping():
         time.sleep(0.2)
-    time.sleep(1.5)
     p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=60)
+    try:
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
     assert p.returncode == 130, err
     with h5py.File(tmp_path / "out.h5") as h5:
         assert h5.attrs["status"] == "interrupted"
