@@ -19,6 +19,8 @@ from flowsolvers import kernels
 from flowsolvers.lattice import CS2
 
 DTYPES = {"f64": np.float64, "f32": np.float32}
+_COUPLING_FIELDS = ("force_field", "force_applied", "velocity_field", "density_field")
+"""Optional per-node fields, allocated when a coupling asks for them; part of the solver's state."""
 
 
 @attrs.frozen(kw_only=True)
@@ -145,7 +147,7 @@ class LatticeBoltzmannSolver:
     def snapshot(self) -> dict:
         """A copy of the solver's state (for keeping the last good state of a run)."""
         snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy()}
-        for name in ("force_field", "force_applied", "velocity_field", "density_field"):
+        for name in _COUPLING_FIELDS:
             arr = getattr(self, name)
             if arr is not None:
                 snap[name] = arr.copy()
@@ -155,7 +157,7 @@ class LatticeBoltzmannSolver:
         self.f[...] = snap["f"]
         self.steps = snap["steps"]
         self.body_force_lattice = snap["body_force"].copy()
-        for name in ("force_field", "force_applied", "velocity_field", "density_field"):
+        for name in _COUPLING_FIELDS:
             if name in snap:
                 getattr(self, name)[...] = snap[name]
         self._moments_step = -1

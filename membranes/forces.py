@@ -58,23 +58,12 @@ def add_stretching(x, edges, l0, ks, neo_hookean, force):
 
 @numba.njit(cache=True, fastmath=True)
 def surface_area(x, tri):
-    s = 0.0
-    for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
-                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
-        s += 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
-    return s
+    return surface_and_volume(x, tri)[0]
 
 
 @numba.njit(cache=True, fastmath=True)
 def volume(x, tri):
-    v = 0.0
-    for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        cx, cy, cz = _cross(x[j, 0], x[j, 1], x[j, 2], x[k, 0], x[k, 1], x[k, 2])
-        v += x[i, 0] * cx + x[i, 1] * cy + x[i, 2] * cz
-    return v / 6.0
+    return surface_and_volume(x, tri)[1]
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -185,11 +174,6 @@ def add_bending(x, wings, theta0, kb, force):
         force[b, 0] -= fac * (gax + gcx + gdx)
         force[b, 1] -= fac * (gay + gcy + gdy)
         force[b, 2] -= fac * (gaz + gcz + gdz)
-
-
-def bending_energy(x, wings, theta0, kb):
-    from membranes.mesh import dihedral_angles
-    return 0.5 * kb * float(((dihedral_angles(x, wings) - theta0) ** 2).sum())
 
 
 @numba.njit(cache=True, fastmath=True)

@@ -15,7 +15,7 @@ from core.errors import FieldError, SceneError, SimulationError
 from core.scene import finite, non_negative, positive, quantity
 from core.simulation import Observable, Operation
 from membranes import forces as F
-from membranes.mesh import Mesh, ReferenceGeometry, read_off, sphere
+from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_off, sphere
 
 
 def _opt_positive(instance, attribute, value):
@@ -173,14 +173,11 @@ class SpringNetworkMembranes:
                                      f"puts {int(np.sum(d <= 0))} vertices of the {mname} inside a wall "
                                      f"(closest {d.min():.3g} m); move it into the fluid")
             self.membranes.append(Membrane(mname, mesh, cfg, self.units, to_lat))
-        if len(self.membranes) > 1:
-            cell, nucleus = self.membranes
-            w = np.empty(nucleus.n)
-            F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
-            if np.any(w < 0.5):
-                raise SceneError(context.path("membrane_model", "nucleus"), None,
-                                 f"puts {int(np.sum(w < 0.5))} nucleus vertices outside the cell: make it smaller "
-                                 "or move its center inside the cell")
+        outside = self.nucleus_vertices_outside()
+        if outside:
+            raise SceneError(context.path("membrane_model", "nucleus"), None,
+                             f"puts {outside} nucleus vertices outside the cell: make it smaller "
+                             "or move its center inside the cell")
 
     # scheduler ---------------------------------------------------------------------------------
     def add_forces(self, sim=None):
@@ -200,6 +197,15 @@ class SpringNetworkMembranes:
             m.v[...] = v
             m.f[...] = f
 
+    def nucleus_vertices_outside(self) -> int:
+        """How many nucleus vertices lie outside the cell membrane (winding number < 1/2); 0 without a nucleus."""
+        if len(self.membranes) < 2:
+            return 0
+        cell, nucleus = self.membranes[0], self.membranes[1]
+        w = np.empty(nucleus.n)
+        F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
+        return int(np.sum(w < 0.5))
+
     def violations(self, containment: bool = True) -> list[str]:
         """What is wrong with the membranes now (empty when all is well): NaN, over-stretched edges,
         volume drift, vertices inside a wall and, with ``containment``, nucleus vertices outside the cell."""
@@ -209,7 +215,7 @@ class SpringNetworkMembranes:
             if not np.isfinite(m.x).all():
                 out.append(f"the {m.name} membrane blew up (NaN/Inf positions): lower units.time_step or the moduli")
                 continue
-            lam = np.linalg.norm(m.x[m.edges[:, 1]] - m.x[m.edges[:, 0]], axis=1) / m.reference.edge_length
+            lam = edge_lengths(m.x, m.edges) / m.reference.edge_length
             n_over = int(np.sum(lam > c.max_edge_stretch))
             if n_over:
                 out.append(f"{n_over} edges of the {m.name} membrane are stretched beyond "
@@ -224,11 +230,8 @@ class SpringNetworkMembranes:
                 if np.any(d < 0):
                     out.append(f"{int(np.sum(d < 0))} vertices of the {m.name} are inside a wall (deepest "
                                f"{-d.min():.3g} m): strengthen the wall contact or lower the speed")
-        if containment and len(self.membranes) > 1 and all(np.isfinite(m.x).all() for m in self.membranes):
-            cell, nucleus = self.membranes[0], self.membranes[1]
-            w = np.empty(nucleus.n)
-            F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
-            outside = int(np.sum(w < 0.5))
+        if containment and all(np.isfinite(m.x).all() for m in self.membranes):
+            outside = self.nucleus_vertices_outside()
             if outside:
                 out.append(f"{outside} nucleus vertices are outside the cell membrane: strengthen the "
                            "cell-nucleus contact (e.g. [contact.morse] epsilon or r_cut)")
