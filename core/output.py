@@ -10,6 +10,14 @@ Layout (all SI; every dataset has a ``unit`` attribute)::
     /fluid/solid          [nx, ny, nz] bool
     /series/time          [n] s
     /series/<name>        [n] in the unit of its attribute
+    /meshes/time          [k] s, one entry per mesh snapshot
+    /meshes/label         [k] what triggered it ("" for the regular interval, "x_s", "x_m", ...)
+    /meshes/<m>/triangles [t, 3] vertex indices (the mesh of membrane m does not change)
+    /meshes/<m>/positions [k, n, 3] m
+    /meshes/<m>/<field>   [k, t] per-triangle data (areal_strain, ...)
+    /meshes/fluid_velocity [k, nx, ny, nz, 3] m/s (only with output.fluid_snapshots)
+
+``OUT.meshes.xmf`` lists the mesh snapshots as a time series that ParaView plays as an animation.
 
 Writes are atomic: the whole file is written to ``OUT.h5.tmp`` and renamed over ``OUT.h5``, so an
 interrupted run always leaves the last complete file (its ``status`` attribute says ``running``,
@@ -37,6 +45,13 @@ class SeriesRecorder:
         self.time: list[float] = []
         self.values: dict[str, list[float]] = {k: [] for k in self.observables}
 
+    def truncate(self, time: float):
+        """Forget the samples after ``time`` (a run rewound to an earlier state)."""
+        keep = sum(1 for t in self.time if t <= time)
+        del self.time[keep:]
+        for v in self.values.values():
+            del v[keep:]
+
     def sample(self, sim=None):
         units = self.sim.units
         self.time.append(self.sim.time)
@@ -45,6 +60,122 @@ class SeriesRecorder:
 
     def units_of(self, name: str) -> str:
         return SI_UNIT[self.observables[name].quantity]
+
+
+class MeshRecorder:
+    """Snapshots of every membrane mesh (components with ``meshes()``), at an interval and whenever a
+    component marks a position (``sim.notify("mark", label=...)``, e.g. the squeeze reporter at x_s)."""
+
+    def __init__(self, sim, interval_steps: int, fluid: bool = False):
+        self.sim = sim
+        self.interval = max(1, int(interval_steps))
+        self.sources = [c for c in sim.all_components() if hasattr(c, "meshes")]
+        self.fluid = fluid and "velocity" in sim.fields()
+        self.time: list[float] = []
+        self.label: list[str] = []
+        self.frames: list[dict] = []
+        self.triangles: dict = {}
+        self.units: dict = {}
+        self.fluid_frames: list = []
+
+    def __bool__(self):
+        return bool(self.sources)
+
+    def sample(self, sim=None, label: str = ""):
+        frame = {}
+        for src in self.sources:
+            for name, mesh in src.meshes().items():
+                self.triangles[name] = mesh["triangles"]
+                frame[name] = {"positions": np.array(mesh["positions"], dtype=np.float64)}
+                for key, (values, unit) in mesh.get("cell_data", {}).items():
+                    frame[name][key] = np.array(values, dtype=np.float64)
+                    self.units[key] = unit
+        if self.time and self.time[-1] == self.sim.time:   # a mark on a regular sample: keep one, labelled
+            self.label[-1] = self.label[-1] or label
+            return
+        self.time.append(self.sim.time)
+        self.label.append(label)
+        self.frames.append(frame)
+        if self.fluid:
+            self.fluid_frames.append(np.asarray(self.sim.fields()["velocity"].value(), dtype=np.float32))
+
+    def truncate(self, time: float):
+        """Forget the snapshots after ``time`` (a run rewound to an earlier state)."""
+        keep = sum(1 for t in self.time if t <= time)
+        del self.time[keep:], self.label[keep:], self.frames[keep:], self.fluid_frames[keep:]
+
+    def write(self, h5):
+        if not self.time:
+            return
+        g = h5.create_group("meshes")
+        g.create_dataset("time", data=np.asarray(self.time)).attrs["unit"] = "s"
+        g.create_dataset("label", data=np.asarray(self.label, dtype=object), dtype=h5py.string_dtype())
+        for name, tri in self.triangles.items():
+            m = g.create_group(name)
+            m.create_dataset("triangles", data=np.asarray(tri, dtype=np.int64))
+            pos = m.create_dataset("positions", data=np.stack([f[name]["positions"] for f in self.frames]),
+                                   compression="gzip", compression_opts=1)
+            pos.attrs["unit"] = "m"
+            for key in self.frames[0][name]:
+                if key != "positions":
+                    d = m.create_dataset(key, data=np.stack([f[name][key] for f in self.frames]),
+                                         compression="gzip", compression_opts=1)
+                    d.attrs["unit"] = self.units.get(key, "1")
+        if self.fluid_frames:
+            d = g.create_dataset("fluid_velocity", data=np.stack(self.fluid_frames), compression="gzip",
+                                 compression_opts=1)
+            d.attrs["unit"] = "m/s"
+
+
+def write_mesh_xdmf(h5_path: Path, recorder: MeshRecorder):
+    """XDMF sidecar ``OUT.meshes.xmf``: one temporal collection, each step a spatial collection of the
+    membranes (positions from a hyperslab of /meshes/<m>/positions, per-triangle data as cell attributes)."""
+    if not recorder.time:
+        return
+    name = h5_path.name
+    k = len(recorder.time)
+    steps = []
+    for i, t in enumerate(recorder.time):
+        grids = []
+        for m, tri in recorder.triangles.items():
+            nv = recorder.frames[i][m]["positions"].shape[0]
+            nt = len(tri)
+            attrs_xml = "".join(
+                f"""
+     <Attribute Name="{key} [{recorder.units.get(key, '1')}]" AttributeType="Scalar" Center="Cell">
+      <DataItem ItemType="HyperSlab" Dimensions="{nt}" Type="HyperSlab">
+       <DataItem Dimensions="3 2" Format="XML">{i} 0 1 1 1 {nt}</DataItem>
+       <DataItem Dimensions="{k} {nt}" NumberType="Float" Precision="8" Format="HDF">{name}:/meshes/{m}/{key}</DataItem>
+      </DataItem>
+     </Attribute>""" for key in recorder.frames[i][m] if key != "positions")
+            grids.append(f"""
+    <Grid Name="{m}" GridType="Uniform">
+     <Topology TopologyType="Triangle" NumberOfElements="{nt}">
+      <DataItem Dimensions="{nt} 3" NumberType="Int" Precision="8" Format="HDF">{name}:/meshes/{m}/triangles</DataItem>
+     </Topology>
+     <Geometry GeometryType="XYZ">
+      <DataItem ItemType="HyperSlab" Dimensions="{nv} 3" Type="HyperSlab">
+       <DataItem Dimensions="3 3" Format="XML">{i} 0 0 1 1 1 1 {nv} 3</DataItem>
+       <DataItem Dimensions="{k} {nv} 3" NumberType="Float" Precision="8" Format="HDF">{name}:/meshes/{m}/positions</DataItem>
+      </DataItem>
+     </Geometry>{attrs_xml}
+    </Grid>""")
+        steps.append(f"""
+   <Grid Name="t{i}" GridType="Collection" CollectionType="Spatial">
+    <Time Value="{t:.9g}"/>{''.join(grids)}
+   </Grid>""")
+    text = f"""<?xml version="1.0" ?>
+<Xdmf Version="3.0">
+ <Domain>
+  <Grid Name="membranes" GridType="Collection" CollectionType="Temporal">{''.join(steps)}
+  </Grid>
+ </Domain>
+</Xdmf>
+"""
+    xmf = h5_path.with_name(h5_path.stem + ".meshes.xmf")
+    tmp = xmf.with_name(xmf.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, xmf)
 
 
 def _attr_value(v):
@@ -98,10 +229,11 @@ def write_xdmf(h5_path: Path, shape, spacing: float, origin, time_value: float):
 class OutputFile:
     """Everything a run writes, rewritten atomically at each flush."""
 
-    def __init__(self, path: str | Path, sim, series: SeriesRecorder | None):
+    def __init__(self, path: str | Path, sim, series: SeriesRecorder | None, meshes: MeshRecorder | None = None):
         self.path = Path(path)
         self.sim = sim
         self.series = series
+        self.meshes = meshes
         self.attrs: dict = {}
         self._last_flush = time.monotonic()
         if self.path.parent and not self.path.parent.exists():
@@ -147,7 +279,11 @@ class OutputFile:
                     d = g.create_dataset(name, data=np.asarray(vals))
                     d.attrs["unit"] = self.series.units_of(name)
                     d.attrs["doc"] = self.series.observables[name].doc
+            if self.meshes:
+                self.meshes.write(h5)
         os.replace(tmp, self.path)
+        if self.meshes:
+            write_mesh_xdmf(self.path, self.meshes)
         if fields:
             geo = getattr(sim.components.get("flow_solver"), "geometry", None)
             if geo is not None:

@@ -127,6 +127,10 @@ class Simulation:
         self.step = 0
         self.wall_time = 0.0
         self.operations: list[Operation] = []
+        self._listeners: dict[str, list[Callable]] = {}
+        self.profile = False
+        """When true, ``operation_time`` accumulates the wall time of each operation (``bench``)."""
+        self.operation_time: dict[str, float] = {}
         for comp in self.all_components():
             for op in getattr(comp, "operations", lambda: [])():
                 self.add_operation(op)
@@ -149,6 +153,15 @@ class Simulation:
     def add_operation(self, op: Operation):
         self.operations.append(op)
         self.operations.sort(key=lambda o: ROLES.index(o.role))  # stable: insertion order within a role
+
+    def subscribe(self, event: str, callback: Callable):
+        """Call ``callback(sim, **info)`` whenever a component calls ``notify(event, **info)``."""
+        self._listeners.setdefault(event, []).append(callback)
+
+    def notify(self, event: str, **info):
+        """Tell the subscribers of ``event`` (e.g. "mark": a reporter reached a position worth a snapshot)."""
+        for cb in self._listeners.get(event, []):
+            cb(self, **info)
 
     def snapshot(self) -> dict:
         """The state of every component that has one (``snapshot()``/``restore()``), and the step."""
@@ -229,16 +242,28 @@ class Simulation:
         writers = [op for op in self.operations if op.role in roles and op.role == "reporter"]
         taken = 0
         t0 = _time.perf_counter()
+        clock = _time.perf_counter
+        timing = self.operation_time if self.profile else None
         try:
             while target is None or taken < target:
                 step = self.step
                 for op in ops:
                     if op.due(step):
-                        op.action(self)
+                        if timing is None:
+                            op.action(self)
+                        else:
+                            t = clock()
+                            op.action(self)
+                            timing[op.name] = timing.get(op.name, 0.0) + clock() - t
                 self.step += 1
                 for op in writers:
                     if op.due(self.step):
-                        op.action(self)
+                        if timing is None:
+                            op.action(self)
+                        else:
+                            t = clock()
+                            op.action(self)
+                            timing[op.name] = timing.get(op.name, 0.0) + clock() - t
                 taken += 1
                 if on_progress is not None:
                     on_progress(self, taken, target)

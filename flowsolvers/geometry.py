@@ -17,6 +17,7 @@ import numpy as np
 
 from core.errors import FieldError, SceneError
 from core.scene import finite, non_negative, positive, quantity
+from flowsolvers.wall_distance import WallShape
 
 CELL_DIAMETER = 12e-6
 """D of the study (m)."""
@@ -40,6 +41,8 @@ class LatticeGeometry:
     characteristic_length: float
     """Length (m) used for the Reynolds number (the hydraulic diameter of the narrowest section)."""
     description: dict = attrs.field(factory=dict)
+    walls: WallShape | None = None
+    """The walls for the numba distance kernels (None: no walls)."""
 
     def node_positions(self, axis: int) -> np.ndarray:
         return self.origin[axis] + self.spacing * np.arange(self.shape[axis])
@@ -174,20 +177,15 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
                                                   _polygon_signed_distance(X, Y, lower)) < 0)
 
     W, Z = config.width, config.depth
-
-    def signed_distance(points):
-        p = np.atleast_2d(np.asarray(points, float))
-        px, py, pz = np.mod(p[:, 0], config.length), p[:, 1], p[:, 2]
-        d_walls = np.minimum.reduce([py, W - py, pz, Z - pz])
-        d = np.minimum(_polygon_signed_distance(px, py, upper), _polygon_signed_distance(px, py, lower))
-        return np.minimum(d_walls, d)
+    walls = WallShape(planes=[(1, 0.0, 1.0), (1, W, -1.0), (2, 0.0, 1.0), (2, Z, -1.0)], polygons=[upper, lower],
+                      period=config.length)
 
     wsq, depth = config.constriction_width, config.depth
     ny_sq = int(np.min(np.sum(~solid[:, 1:-1, 1], axis=1)))
     # (with sudden edges the signed distance above uses these effective walls)
     return LatticeGeometry(
         shape=shape, spacing=dx, origin=origin, solid=solid,
-        wall_velocity=np.zeros((3,) + shape), signed_distance=signed_distance,
+        wall_velocity=np.zeros((3,) + shape), signed_distance=walls.signed_distance, walls=walls,
         characteristic_length=2 * wsq * depth / (wsq + depth),
         description={"geometry": "channel", "constriction_start": config.constriction_start,
                      "constriction_end": config.constriction_end,
@@ -227,13 +225,10 @@ def make_slab(config: SlabConfig, context) -> LatticeGeometry:
         wall[d, :, 0, :] = config.lower_wall_velocity[d]
         wall[d, :, -1, :] = config.upper_wall_velocity[d]
     H = config.height
-
-    def signed_distance(points):
-        py = np.atleast_2d(np.asarray(points, float))[:, 1]
-        return np.minimum(py, H - py)
-
+    walls = WallShape(planes=[(1, 0.0, 1.0), (1, H, -1.0)])
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, 0.5 * dx), solid=solid,
-                           wall_velocity=wall, signed_distance=signed_distance, characteristic_length=H,
+                           wall_velocity=wall, signed_distance=walls.signed_distance, walls=walls,
+                           characteristic_length=H,
                            description={"geometry": "slab", "shear_rate": (config.upper_wall_velocity[0]
                                                                            - config.lower_wall_velocity[0])
                                         / (ny * dx)})
@@ -259,13 +254,9 @@ def make_duct(config: DuctConfig, context) -> LatticeGeometry:
     solid[:, 0, :] = solid[:, -1, :] = True
     solid[:, :, 0] = solid[:, :, -1] = True
     W, Z = config.width, config.depth
-
-    def signed_distance(points):
-        p = np.atleast_2d(np.asarray(points, float))
-        return np.minimum.reduce([p[:, 1], W - p[:, 1], p[:, 2], Z - p[:, 2]])
-
+    walls = WallShape(planes=[(1, 0.0, 1.0), (1, W, -1.0), (2, 0.0, 1.0), (2, Z, -1.0)])
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, -0.5 * dx), solid=solid,
-                           wall_velocity=np.zeros((3,) + shape), signed_distance=signed_distance,
+                           wall_velocity=np.zeros((3,) + shape), signed_distance=walls.signed_distance, walls=walls,
                            characteristic_length=2 * W * Z / (W + Z), description={"geometry": "duct"})
 
 

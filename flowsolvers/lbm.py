@@ -239,6 +239,13 @@ class LatticeBoltzmannSolver:
                 "too fast for the lattice; lower the driving or units.time_step")
 
     # ------------------------------------------------------------------------------------------
+    def scale_flow(self, factor: float):
+        """Multiply the body force and the flow by ``factor``: the populations are stored as deviations
+        from w_i, so density deviation, velocity and stress all scale with them. For Stokes flow (Re << 1)
+        the result is the steady flow of the scaled force, so a re-warm-up after a force change is short."""
+        self.body_force_lattice = self.body_force_lattice * factor
+        self.f *= self.f.dtype.type(factor)
+
     def steady_state(self, tolerance: float):
         """A predicate for Simulation.run: true when the mean velocity has stopped changing.
 

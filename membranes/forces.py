@@ -37,9 +37,8 @@ def neo_hookean_kappa(lam):
 
 
 @numba.njit(cache=True, fastmath=True)
-def add_stretching(x, edges, l0, ks, neo_hookean, force):
-    """Eq. 7 on every edge."""
-    for e in range(edges.shape[0]):
+def _stretching(x, edges, l0, ks, neo_hookean, force, lo, hi):
+    for e in range(lo, hi):
         a, b = edges[e, 0], edges[e, 1]
         dx = x[b, 0] - x[a, 0]
         dy = x[b, 1] - x[a, 1]
@@ -54,6 +53,12 @@ def add_stretching(x, edges, l0, ks, neo_hookean, force):
         force[b, 0] -= f * dx
         force[b, 1] -= f * dy
         force[b, 2] -= f * dz
+
+
+@numba.njit(cache=True, fastmath=True)
+def add_stretching(x, edges, l0, ks, neo_hookean, force):
+    """Eq. 7 on every edge."""
+    _stretching(x, edges, l0, ks, neo_hookean, force, 0, edges.shape[0])
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -143,7 +148,12 @@ def add_bending(x, wings, theta0, kb, force):
     dtheta/dc = -|e| n1/|n1|^2, dtheta/dd = -|e| n2/|n2|^2,
     dtheta/da = -((c - b).e/|e|) n1/|n1|^2 - ((d - b).e/|e|) n2/|n2|^2, and dtheta/db = -(sum of the others).
     """
-    for w in range(wings.shape[0]):
+    _bending(x, wings, theta0, kb, force, 0, wings.shape[0])
+
+
+@numba.njit(cache=True, fastmath=True)
+def _bending(x, wings, theta0, kb, force, lo, hi):
+    for w in range(lo, hi):
         a, b, c, d = wings[w, 0], wings[w, 1], wings[w, 2], wings[w, 3]
         ex, ey, ez = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
         el = math.sqrt(ex * ex + ey * ey + ez * ez)
@@ -200,7 +210,13 @@ def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
     s, v = surface_and_volume(x, tri)
     cg = -kag * (s - s0) / s0 * 0.5
     cv = -kv * (v - v0) / v0 / 6.0
-    for t in range(tri.shape[0]):
+    _area_and_volume(x, tri, area0, kal, cg, cv, force, 0, tri.shape[0])
+    return s, v
+
+
+@numba.njit(cache=True, fastmath=True)
+def _area_and_volume(x, tri, area0, kal, cg, cv, force, lo, hi):
+    for t in range(lo, hi):
         i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
         ax, ay, az = x[i, 0], x[i, 1], x[i, 2]
         bx, by, bz = x[j, 0], x[j, 1], x[j, 2]
@@ -225,14 +241,13 @@ def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
             force[p, 0] += cl * (x[p, 0] - gx) + cg * ax2 + cv * vx
             force[p, 1] += cl * (x[p, 1] - gy) + cg * ay2 + cv * vy
             force[p, 2] += cl * (x[p, 2] - gz) + cg * az2 + cv * vz
-    return s, v
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, parallel=True)
 def winding_numbers(points, x, tri, out):
     """Generalised winding number of each point with respect to the closed mesh (x, tri): 1 inside,
     0 outside (the sum of the triangles' signed solid angles, Van Oosterom & Strackee 1983, over 4 pi)."""
-    for p in range(points.shape[0]):
+    for p in numba.prange(points.shape[0]):
         px, py, pz = points[p, 0], points[p, 1], points[p, 2]
         total = 0.0
         for t in range(tri.shape[0]):
@@ -248,3 +263,29 @@ def winding_numbers(points, x, tri, out):
                    + (bx * cx + by * cy + bz * cz) * la)
             total += 2.0 * math.atan2(det, den)
         out[p] = total / (4.0 * math.pi)
+
+
+@numba.njit(cache=True, fastmath=True, parallel=True)
+def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag, v0, kv, wings, theta0, kb,
+                        force, buffers):
+    """All of Eq. 7-11 on ``buffers.shape[0]`` threads: each thread adds a share of the edges, triangles
+    and wings into its own buffer [N, 3]; the buffers are then summed into ``force``. Same forces as
+    add_stretching + add_area_and_volume + add_bending (up to rounding)."""
+    s, v = surface_and_volume(x, tri)
+    cg = -kag * (s - s0) / s0 * 0.5
+    cv = -kv * (v - v0) / v0 / 6.0
+    nt = buffers.shape[0]
+    ne, ntri, nw = edges.shape[0], tri.shape[0], wings.shape[0]
+    for t in numba.prange(nt):
+        buf = buffers[t]
+        buf[:, :] = 0.0
+        if ks != 0.0:
+            _stretching(x, edges, l0, ks, neo_hookean, buf, t * ne // nt, (t + 1) * ne // nt)
+        _area_and_volume(x, tri, area0, kal, cg, cv, buf, t * ntri // nt, (t + 1) * ntri // nt)
+        if kb != 0.0:
+            _bending(x, wings, theta0, kb, buf, t * nw // nt, (t + 1) * nw // nt)
+    for i in numba.prange(x.shape[0]):
+        for t in range(nt):
+            force[i, 0] += buffers[t, i, 0]
+            force[i, 1] += buffers[t, i, 1]
+            force[i, 2] += buffers[t, i, 2]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import attrs
+import numba
 import numpy as np
 
 from core.errors import FieldError, SceneError, SimulationError
@@ -99,6 +100,7 @@ class Membrane:
         self.k_ag = lat(config.global_area, "surface_tension")
         self.k_b = lat(config.k_b, "energy")
         self.k_v = lat(config.volume, "pressure")
+        self._buffers = None
 
     @property
     def n(self) -> int:
@@ -107,6 +109,14 @@ class Membrane:
     def add_internal_forces(self, neo_hookean: bool = True):
         ref = self.reference
         x, f = self.x, self.f
+        threads = numba.get_num_threads()
+        if threads > 1:
+            if self._buffers is None or self._buffers.shape[0] != threads:
+                self._buffers = np.zeros((threads,) + x.shape)
+            F.add_internal_forces(x, self.edges, ref.edge_length, self.k_s, neo_hookean, self.triangles,
+                                  ref.triangle_area, self.k_al, ref.area, self.k_ag, ref.volume, self.k_v,
+                                  self.wings, ref.dihedral_angle, self.k_b, f, self._buffers)
+            return
         if self.k_s:
             F.add_stretching(x, self.edges, ref.edge_length, self.k_s, neo_hookean, f)
         if self.k_al or self.k_ag or self.k_v:
@@ -267,6 +277,17 @@ class SpringNetworkMembranes:
                     (lambda m=m, d=d: float(m.centroid()[d] + self.origin[d] / self.units.grid_spacing)),
                     "length", f"{ax} of the {m.name} vertex centroid")
         return out
+
+    def areal_strain(self, m: Membrane) -> np.ndarray:
+        """Per-triangle areal strain (A - A0) / A0 of membrane m (the input of Eq. 20-21)."""
+        out = np.empty(len(m.triangles))
+        F.areal_strain(m.x, m.triangles, m.reference.triangle_area, out)
+        return out
+
+    def meshes(self) -> dict:
+        """Meshes for the snapshots (SI): triangles, vertex positions and per-triangle areal strain."""
+        return {m.name: {"triangles": m.triangles, "positions": self.positions_si(m),
+                         "cell_data": {"areal_strain": (self.areal_strain(m), "1")}} for m in self.membranes}
 
     def derived(self):
         out = {"membrane_model": self.name}

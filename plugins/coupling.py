@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 
 import attrs
+import numba
 import numpy as np
 
 from core.errors import FieldError, SceneError
@@ -23,6 +24,9 @@ class FrictionConfig:
 
     friction_coefficient: float | None = quantity(None, "friction", "zeta (kg/s); default: Eq. 19",
                                                   check=_opt_positive)
+    scale: float = quantity(1.0, None, "multiplies zeta (Eq. 19 or friction_coefficient): a stiffer coupling "
+                                       "leaks less fluid through the membrane (slip u - v = F / zeta)",
+                            check=positive)
     reference_friction: float = quantity(1.82e-9, "friction",
                                          "zeta_ref: 1.82 in the study's units ([F][t]/[L] = 1e-9 kg/s)",
                                          check=positive)
@@ -54,7 +58,7 @@ class FrictionIBM:
         cell = self.model.membranes[0]
         area_si = units.from_lattice(cell.reference.area, "area")
         mu = self.solver.config.viscosity
-        zeta_si = cfg.friction_coefficient or friction_coefficient(cfg, cell.n, area_si, mu)
+        zeta_si = cfg.scale * (cfg.friction_coefficient or friction_coefficient(cfg, cell.n, area_si, mu))
         self.zeta_si = zeta_si
         self.zeta = units.to_lattice(zeta_si, "friction")
         for m in self.model.membranes:
@@ -65,20 +69,23 @@ class FrictionIBM:
         self.u = self.solver.request_velocity_field()
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale
-        self._buf = {m.name: (np.zeros_like(m.x), np.zeros_like(m.x)) for m in self.model.membranes}
         self.stencil = cfg.stencil
-        self._interp, self._spread = ((K.interpolate_trilinear, K.spread_trilinear) if cfg.stencil == "trilinear"
-                                      else (K.interpolate_delta4, K.spread_delta4))
+        self._buffers = None
 
     def exchange(self, sim=None):
-        for m in self.model.membranes:
-            if self.stencil == "trilinear":
+        if self.stencil == "trilinear":
+            for m in self.model.membranes:
                 K.friction_trilinear(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
-                continue
-            uv, ff = self._buf[m.name]
-            self._interp(self.u, m.x, uv)
-            K.friction_exchange(uv, m.v, self.zeta, m.f, ff)
-            self._spread(self.field, m.x, ff, self.scale)
+            return
+        threads = numba.get_num_threads()
+        if threads == 1:
+            for m in self.model.membranes:
+                K.friction_delta4(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
+            return
+        if self._buffers is None or self._buffers.shape[0] != threads:
+            self._buffers = np.zeros((threads, 3, self.field[0].size), dtype=self.field.dtype)
+        for m in self.model.membranes:
+            K.friction_delta4_parallel(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale, self._buffers)
 
     def operations(self):
         return [Operation("friction-coupling", "coupling", self.exchange)]

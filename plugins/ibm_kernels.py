@@ -171,3 +171,85 @@ def friction_trilinear(u, pos, v, zeta, force_vertex, field, scale):
             field[0, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frx
             field[1, kk[q, 0], kk[q, 1], kk[q, 2]] += c * fry
             field[2, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frz
+
+
+@numba.njit(cache=True, fastmath=True)
+def _delta4_stencil(p, n, w, k):
+    """The 4 weights (Peskin's phi4) and wrapped node indices of one axis for position p."""
+    b = int(math.floor(p)) - 1
+    for a in range(4):
+        w[a] = peskin_phi4(p - (b + a))
+        k[a] = _wrap(b + a, n)
+
+
+@numba.njit(cache=True, fastmath=True, boundscheck=False)
+def _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, ff, scale, lo, hi):
+    """Eq. 18 with the 4-point delta for vertices lo..hi-1; uf, ff are the flat [3, nodes] fields."""
+    wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
+    kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
+    w = np.empty(64)
+    off = np.empty(64, np.int64)
+    for i in range(lo, hi):
+        _delta4_stencil(pos[i, 0], n2, wx, kx)
+        _delta4_stencil(pos[i, 1], n1, wy, ky)
+        _delta4_stencil(pos[i, 2], n0, wz, kz)
+        m = 0
+        for a in range(4):
+            for b in range(4):
+                wab = wz[a] * wy[b]
+                base = (kz[a] * n1 + ky[b]) * n2
+                for c in range(4):
+                    w[m] = wab * wx[c]
+                    off[m] = base + kx[c]
+                    m += 1
+        ax, ay, az = 0.0, 0.0, 0.0
+        for q in range(64):
+            o = off[q]
+            ax += w[q] * uf[0, o]
+            ay += w[q] * uf[1, o]
+            az += w[q] * uf[2, o]
+        frx = zeta * (ax - v[i, 0])
+        fry = zeta * (ay - v[i, 1])
+        frz = zeta * (az - v[i, 2])
+        force_vertex[i, 0] += frx
+        force_vertex[i, 1] += fry
+        force_vertex[i, 2] += frz
+        for q in range(64):
+            o = off[q]
+            c = -scale * w[q]
+            ff[0, o] += c * frx
+            ff[1, o] += c * fry
+            ff[2, o] += c * frz
+
+
+@numba.njit(cache=True, fastmath=True, boundscheck=False)
+def friction_delta4(u, pos, v, zeta, force_vertex, field, scale):
+    """One pass of Eq. 18 per vertex with the 4-point delta: same result as interpolate_delta4 +
+    friction_exchange + spread_delta4, with the separable weights evaluated once per axis (12 instead of
+    2 x 64 evaluations of phi4), the 64 weights and flat node offsets computed once for both passes, and
+    no intermediate arrays."""
+    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
+    _friction_delta4_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, zeta, force_vertex,
+                           field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0])
+
+
+@numba.njit(cache=True, fastmath=True, boundscheck=False, parallel=True)
+def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffers):
+    """friction_delta4 on several threads: each spreads into its own buffer [3, nodes] of ``buffers``
+    [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding)."""
+    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
+    nodes = n0 * n1 * n2
+    uf = u.reshape(3, nodes)
+    nt = buffers.shape[0]
+    n = pos.shape[0]
+    for t in numba.prange(nt):
+        buf = buffers[t]
+        buf[:, :] = 0.0
+        _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, buf, scale, t * n // nt,
+                               (t + 1) * n // nt)
+    ff = field.reshape(3, nodes)
+    for o in numba.prange(nodes):
+        for t in range(nt):
+            ff[0, o] += buffers[t, 0, o]
+            ff[1, o] += buffers[t, 1, o]
+            ff[2, o] += buffers[t, 2, o]

@@ -6,6 +6,7 @@ import numpy as np
 
 from core.scene import positive, quantity
 from core.simulation import Operation
+from flowsolvers.wall_distance import add_wall_repulsion
 
 # Eq. 26 gives a = 0.0005 in the study's units ([F][L]^2.2): in SI, 0.0005 * 1e-9 N * (1e-6 m)^2.2.
 STUDY_A = 0.0005 * 1e-9 * (1e-6) ** 2.2
@@ -33,22 +34,16 @@ class SoftSphereWall:
 
     def add_forces(self, sim=None):
         u = self.units
+        cfg = self.cfg
+        walls = self.geometry.walls
+        if walls is None:
+            return
+        origin = np.asarray(self.geometry.origin, dtype=np.float64)
+        scale = u.to_lattice(1.0, "force")
         for m in self.model.membranes:
-            p = self.model.positions_si(m)
-            d = self.geometry.signed_distance(p)
-            self.min_distance = min(self.min_distance, float(d.min()))
-            near = np.nonzero(d < self.cfg.cutoff)[0]
-            if near.size == 0:
-                continue
-            q = p[near]
-            grad = np.empty_like(q)
-            for k in range(3):
-                e = np.zeros(3)
-                e[k] = self.h
-                grad[:, k] = (self.geometry.signed_distance(q + e) - self.geometry.signed_distance(q - e)) / (2 * self.h)
-            r = np.maximum(d[near], 1e-3 * self.cfg.cutoff)
-            mag = self.cfg.exponent * self.cfg.strength * r ** (-self.cfg.exponent - 1.0)  # N, = -dU/dr
-            m.f[near] += u.to_lattice(mag[:, None] * grad, "force")
+            dmin = add_wall_repulsion(m.x, origin, u.grid_spacing, walls.planes, walls.segments, walls.period,
+                                      cfg.strength, cfg.exponent, cfg.cutoff, self.h, scale, m.f)
+            self.min_distance = min(self.min_distance, dmin)
 
     def operations(self):
         return [Operation("wall-repulsion", "forces", self.add_forces)]

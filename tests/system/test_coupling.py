@@ -116,7 +116,10 @@ def test_friction_with_the_delta4_stencil_carries_the_capsule(make_sim):
     np.testing.assert_allclose(m.v.mean(axis=0), fluid, atol=1e-4)
 
 
-def test_fused_friction_pass_equals_interpolate_exchange_spread():
+@pytest.mark.parametrize("stencil", ["trilinear", "delta4"])
+def test_fused_friction_pass_equals_interpolate_exchange_spread(stencil):
+    interpolate, spread, fused = {"trilinear": (K.interpolate_trilinear, K.spread_trilinear, K.friction_trilinear),
+                                  "delta4": (K.interpolate_delta4, K.spread_delta4, K.friction_delta4)}[stencil]
     rng = np.random.default_rng(1)
     u = rng.standard_normal((3, 6, 7, 9))
     pos = rng.uniform(-1, 10, (50, 3))
@@ -124,10 +127,10 @@ def test_fused_friction_pass_equals_interpolate_exchange_spread():
     fa, fb = np.zeros((50, 3)), np.zeros((50, 3))
     field_a, field_b = np.zeros_like(u), np.zeros_like(u)
     uv, ff = np.zeros((50, 3)), np.zeros((50, 3))
-    K.interpolate_trilinear(u, pos, uv)
+    interpolate(u, pos, uv)
     K.friction_exchange(uv, v, 0.3, fa, ff)
-    K.spread_trilinear(field_a, pos, ff, 0.9)
-    K.friction_trilinear(u, pos, v, 0.3, fb, field_b, 0.9)
+    spread(field_a, pos, ff, 0.9)
+    fused(u, pos, v, 0.3, fb, field_b, 0.9)
     np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_b, field_a, rtol=1e-13, atol=1e-15)
 
@@ -147,3 +150,16 @@ def test_restoring_a_snapshot_replays_the_run_bit_for_bit(make_sim):
     assert sim.step == 20
     sim.run(steps=30)
     assert np.array_equal(m.x, x1) and np.array_equal(solver.f, f1)
+
+
+def test_threaded_delta4_friction_equals_the_serial_pass():
+    rng = np.random.default_rng(2)
+    u = rng.standard_normal((3, 6, 7, 9))
+    pos = rng.uniform(-1, 10, (301, 3))
+    v = rng.standard_normal((301, 3))
+    fa, fb = np.zeros((301, 3)), np.zeros((301, 3))
+    field_a, field_b = np.zeros_like(u), np.zeros_like(u)
+    K.friction_delta4(u, pos, v, 0.3, fa, field_a, 0.9)
+    K.friction_delta4_parallel(u, pos, v, 0.3, fb, field_b, 0.9, np.zeros((3, 3, u[0].size)))
+    np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(field_b, field_a, rtol=1e-12, atol=1e-14)

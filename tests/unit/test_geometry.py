@@ -61,3 +61,21 @@ def test_tapered_edges_narrow_linearly(registry):
         d = g.signed_distance(np.array([[x, 0.5 * W + half - gap, 7.5e-6]]))[0]
         slope = 0.5 * (W - wsq) / 6e-6
         assert d == pytest.approx(gap / np.sqrt(1 + slope**2), rel=1e-9)
+
+
+def test_numba_wall_distance_equals_the_polygon_formula(registry):
+    """The kernel behind the wall repulsion against the plain numpy polygon distance (tapered and sudden)."""
+    from flowsolvers.geometry import _polygon_signed_distance
+    for taper in (0.0, 3e-6):
+        g = build_geometry(registry, constriction_width=4.8e-6, taper_length=taper)
+        cfg = g.walls
+        rng = np.random.default_rng(3)
+        p = rng.uniform([-70e-6, -1e-6, -1e-6], [140e-6, 16e-6, 16e-6], (4000, 3))
+        L = cfg.period
+        upper = [tuple(s[:2]) for s in cfg.segments if s[4] == 0]
+        lower = [tuple(s[:2]) for s in cfg.segments if s[4] == 1]
+        px, py, pz = np.mod(p[:, 0], L), p[:, 1], p[:, 2]
+        W, Z = cfg.planes[1, 1], cfg.planes[3, 1]
+        ref = np.minimum.reduce([py, W - py, pz, Z - pz, _polygon_signed_distance(px, py, upper),
+                                 _polygon_signed_distance(px, py, lower)])
+        np.testing.assert_allclose(g.signed_distance(p), ref, atol=1e-12)

@@ -122,6 +122,16 @@ def test_fused_area_and_volume_pass_equals_the_separate_terms():
         enclosed_volume(x, MESH.triangles))
 
 
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_threaded_internal_forces_equal_the_separate_terms(threads):
+    x = deformed()
+    f = np.zeros_like(x)
+    F.add_internal_forces(x, MESH.edges, REF.edge_length, 0.7, True, MESH.triangles, REF.triangle_area, 0.5,
+                          REF.area, 0.3, REF.volume, 0.9, MESH.wings, REF.dihedral_angle, 0.05, f,
+                          np.zeros((threads,) + x.shape))
+    np.testing.assert_allclose(f, all_forces(x), atol=1e-12 * np.abs(f).max())
+
+
 def test_local_area_pushes_a_stretched_triangle_back():
     x = MESH.vertices * 1.1          # every triangle 21 % larger
     f = np.zeros_like(x)
