@@ -82,6 +82,8 @@ class Runner:
         sim.keep_good_state(sim.steps_for(o.good_state_interval))
         self.out = OutputFile(self.out_path, sim, self.series, self.meshes if self.meshes else None)
         self.solver = sim.components.get("flow_solver")
+        self.stages: list[tuple[str, int, float]] = []
+        """(label, steps, wall seconds) of every stage run so far."""
 
     # stages ----------------------------------------------------------------------------------------
     def stage(self, label: str, *, steps=None, duration=None, until=None, check_interval: int = 1,
@@ -104,10 +106,12 @@ class Runner:
             taken["n"] = t
             cb(s, t, tgt)
 
+        t0 = time.perf_counter()
         try:
             n = self.sim.run(steps=steps, duration=duration, until=until, check_interval=check_interval,
                              roles=roles, max_steps=max_steps, on_progress=cb_count)
         finally:
+            self.stages.append((label, taken["n"], time.perf_counter() - t0))
             prog.close(self.sim, taken["n"])
             if stream is not None:
                 stream.close()

@@ -74,6 +74,9 @@ class MembraneModelConfig:
                                        check=positive)
     max_volume_drift: float = quantity(0.1, None, "stop when a membrane's volume drifts by more than this "
                                                   "(relative)", check=positive)
+    max_vertex_speed: float = quantity(0.2, None, "stop when a vertex moves faster than this many grid spacings "
+                                              "per time step (lattice units; 0.2 is a lattice Mach number of "
+                                              "0.35): a blow-up", check=positive)
     containment_check_interval: float = quantity(
         1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding-number test: "
                       "about 75 ms for 1000 nucleus and 2000 cell vertices)", check=positive)
@@ -224,6 +227,13 @@ class SpringNetworkMembranes:
         for m in self.membranes:
             if not np.isfinite(m.x).all():
                 out.append(f"the {m.name} membrane blew up (NaN/Inf positions): lower units.time_step or the moduli")
+                continue
+            speed = float(np.sqrt((m.v * m.v).sum(axis=1)).max()) if m.n else 0.0
+            if not np.isfinite(speed) or speed > c.max_vertex_speed:
+                u = self.units
+                out.append(f"the {m.name} membrane blew up: a vertex moves at {speed:.3g} grid spacings per step "
+                           f"({u.from_lattice(speed, 'velocity'):.3g} m/s), beyond membrane_model.max_vertex_speed "
+                           f"= {c.max_vertex_speed:g}: lower units.time_step, the driving force or the moduli")
                 continue
             lam = edge_lengths(m.x, m.edges) / m.reference.edge_length
             n_over = int(np.sum(lam > c.max_edge_stretch))

@@ -40,3 +40,12 @@ def squeezelab_components():
                       summary="Taylor deformation and inclination of a capsule in shear, capillary number",
                       requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
     ]
+
+
+@hookimpl
+def squeezelab_benchmarks():
+    from core.registry import BenchmarkSpec
+    from plugins import bench
+    return [BenchmarkSpec(name="squeeze", summary="the study's whole case (warm-up, velocity targeting, passage): "
+                                                  "wall time and the coupled step split by operation",
+                          add_arguments=bench.add_arguments, run=bench.run)]

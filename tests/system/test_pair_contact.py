@@ -11,8 +11,8 @@ def brute_force(xa, xb, law, params, r_cut):
         for j in range(len(xb)):
             d = xa[i] - xb[j]
             r = np.linalg.norm(d)
-            if r < r_cut:
-                f = P.pair_force(law, r, *params) / r
+            if r < r_cut:   # the kernel's regularisation: force capped below 1e-6 r_cut, none at r = 0
+                f = P.pair_force(law, max(r, 1e-6 * r_cut), *params) / max(r, 1e-12)
                 fa[i] += f * d
                 fb[j] -= f * d
     return fa, fb
@@ -69,3 +69,39 @@ def test_compound_cell_scene_lists_two_contacts(make_sim):
     with pytest.raises(Exception, match="contact.morse.between|membrane 'blob'"):
         bad = dict(scene, contact={"morse": {"between": ["cell", "blob"]}})
         make_sim(bad)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+
+def _points(n_max):
+    return st.integers(1, n_max).flatmap(
+        lambda n: arrays(np.float64, (n, 3), elements=st.floats(-4.0, 4.0, allow_nan=False, width=32)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(xa=_points(60), xb=_points(60), r_cut=st.floats(0.2, 3.0))
+def test_cell_list_pairs_equal_brute_force_on_generated_point_sets(xa, xb, r_cut):
+    """The neighbour search finds exactly the pairs an all-pairs loop finds (count, closest distance and
+    forces), on point sets with duplicates, clusters and points on cell boundaries."""
+    fa, fb = np.zeros_like(xa), np.zeros_like(xb)
+    pairs, rmin = P.add_pair_repulsion(xa, xb, P.MORSE, 10.0, 2.0, r_cut, r_cut, fa, fb)
+    d = np.linalg.norm(xa[:, None, :] - xb[None, :, :], axis=2)
+    within = d < r_cut
+    ga, gb = brute_force(xa, xb, P.MORSE, (10.0, 2.0, r_cut), r_cut)
+    assert pairs == int(np.sum(d < r_cut))
+    if within.any():
+        assert rmin == pytest.approx(d[within].min(), rel=1e-12)
+    scale = max(1.0, np.abs(ga).max())
+    np.testing.assert_allclose(fa, ga, atol=1e-9 * scale)
+    np.testing.assert_allclose(fb, gb, atol=1e-9 * scale)
+
+
+def test_pair_force_is_zero_beyond_the_cut_off():
+    xa = np.array([[0.0, 0.0, 0.0]])
+    for r in (1.0, 1.0 + 1e-9, 1.5, 5.0):
+        xb = np.array([[r, 0.0, 0.0]])
+        fa, fb = np.zeros_like(xa), np.zeros_like(xb)
+        pairs, _ = P.add_pair_repulsion(xa, xb, P.MORSE, 10.0, 2.0, 1.0, 1.0, fa, fb)
+        assert pairs == 0 and not fa.any() and not fb.any()

@@ -1,0 +1,89 @@
+"""``squeezelab bench squeeze``: the study's whole case (warm-up, velocity targeting, passage), wall time
+and the time per coupled step split by operation."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+SCENE = Path(__file__).resolve().parents[1] / "scenes" / "study_squeeze.toml"
+
+GROUPS = {"fluid": ("fluid", "fluid-stability"),
+          "membranes": ("membrane-forces", "integrate", "membrane-check", "nucleus-containment"),
+          "contact": ("wall-repulsion", "contact-morse", "contact-soft-sphere-pair"),
+          "coupling": ("friction-coupling", "peskin-spread", "peskin-advect"),
+          "reporters": ("squeeze-crossings", "series", "keep-good-state", "mesh-snapshots")}
+
+
+def add_arguments(p):
+    p.add_argument("scene", nargs="?", default=str(SCENE), help="scene file (default: scenes/study_squeeze.toml)")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override a scene value")
+    p.add_argument("--json", action="store_true")
+
+
+def measure(scene_path=SCENE, overrides=()) -> dict:
+    import numba
+
+    from core.registry import default_registry
+    from core.runner import Runner
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    reg = default_registry()
+    scene = load_scene(str(scene_path), reg, list(overrides))
+    t0 = time.perf_counter()
+    Simulation(scene, reg).run(steps=2)               # compile (or load from the cache) every kernel
+    t_compile = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        runner = Runner(scene, reg, os.path.join(tmp, "bench.h5"), quiet=True)
+        runner.sim.profile = True
+        t0 = time.perf_counter()
+        code = runner.execute()
+        wall = time.perf_counter() - t0
+        attrs = dict(runner.out.attrs)
+    sim = runner.sim
+    stages = [{"stage": label, "steps": n, "seconds": sec} for label, n, sec in runner.stages]
+    coupled_steps = sum(s["steps"] for s in stages if s["stage"].startswith("passage"))
+    coupled_time = sum(s["seconds"] for s in stages if s["stage"].startswith("passage"))
+    op = sim.operation_time
+    fluid_only_steps = sum(s["steps"] for s in stages if "warm-up" in s["stage"])
+    # the fluid operation also runs in the warm-ups: split its time by the fluid-only step time
+    t_fluid_only = sum(s["seconds"] for s in stages if "warm-up" in s["stage"]) / max(fluid_only_steps, 1)
+    split = {}
+    for g, names in GROUPS.items():
+        total = sum(op.get(n, 0.0) for n in names)
+        if g == "fluid":
+            total -= t_fluid_only * fluid_only_steps
+        split[g] = 1e3 * max(total, 0.0) / max(coupled_steps, 1)
+    named = {n for names in GROUPS.values() for n in names}
+    split["other"] = 1e3 * sum(v for k, v in op.items() if k not in named) / max(coupled_steps, 1)
+    return {"scene": str(scene_path), "overrides": list(overrides), "exit_code": code,
+            "threads": numba.get_num_threads(), "compile_seconds": t_compile, "wall_seconds": wall,
+            "stages": stages, "coupled_steps": coupled_steps,
+            "coupled_step_ms": 1e3 * coupled_time / max(coupled_steps, 1),
+            "fluid_only_step_ms": 1e3 * t_fluid_only, "coupled_step_split_ms": split,
+            "passage_body_forces": [float(f) for f in attrs.get("passage_body_forces", [])],
+            "passage_average_velocities": [float(v) for v in attrs.get("passage_average_velocities", [])],
+            "vertices": {m.name: m.n for m in sim.components["membrane_model"].membranes},
+            "lattice": list(sim.components["flow_solver"].geometry.shape)}
+
+
+def run(args) -> int:
+    res = measure(args.scene, args.set)
+    if args.json:
+        print(json.dumps(res))
+        return 0 if res["exit_code"] == 0 else 3
+    v = res["vertices"]
+    print(f"{Path(res['scene']).name}: lattice {tuple(res['lattice'])}, "
+          + " + ".join(f"{n} {k}" for k, n in v.items()) + f" vertices, {res['threads']} thread(s)")
+    print(f"  whole case {res['wall_seconds']:.1f} s (kernels compiled/loaded beforehand in "
+          f"{res['compile_seconds']:.1f} s), exit code {res['exit_code']}")
+    for s in res["stages"]:
+        print(f"  {s['stage']:<16} {s['steps']:>6} steps {s['seconds']:7.2f} s "
+              f"({1e3 * s['seconds'] / max(s['steps'], 1):.3f} ms/step)")
+    for f, u in zip(res["passage_body_forces"], res["passage_average_velocities"]):
+        print(f"  body force {f:.5g} N/m^3 -> average cell velocity {u:.4g} m/s")
+    print(f"  coupled step {res['coupled_step_ms']:.3f} ms (fluid-only step {res['fluid_only_step_ms']:.3f} ms): "
+          + ", ".join(f"{k} {t:.3f}" for k, t in res["coupled_step_split_ms"].items()) + " ms")
+    return 0 if res["exit_code"] == 0 else 3

@@ -1,0 +1,100 @@
+"""A short squeeze of the compound cell through the study's constriction (coarse cell mesh), end to end:
+velocity targeting, the physics of Fig. 6(a)-(c), volumes, containment and the mesh snapshots."""
+import tomllib
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from core.runner import Runner
+from core.scene import load_scene
+from membranes import forces as F
+from plugins.squeeze import SqueezeObservables
+
+SCENE = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+
+
+def test_secant_step_is_exact_for_a_linear_law():
+    """V(f) = a f + b: the first step assumes proportionality, the secant step then lands on the target."""
+    rep = SqueezeObservables.__new__(SqueezeObservables)
+    a, b = 3e-9, -0.05
+    rep.iterations = [(1e8, a * 1e8 + b)]
+    f1 = rep._next_force(0.4)
+    assert f1 == pytest.approx(1e8 * 0.4 / (a * 1e8 + b))
+    rep.iterations.append((f1, a * f1 + b))
+    assert a * rep._next_force(0.4) + b == pytest.approx(0.4, rel=1e-12)
+
+
+@pytest.fixture(scope="module")
+def squeeze_run(registry, tmp_path_factory):
+    scene = tomllib.loads(SCENE.read_text())
+    scene["membrane_model"]["cell"]["vertices"] = 500           # coarse cell (250-vertex nucleus)
+    scene["reporter"].update(target_velocity=0.44, velocity_tolerance=0.04)
+    scene["output"].update(mesh_interval=0.0, fields=False)
+    out = tmp_path_factory.mktemp("squeeze") / "squeeze.h5"
+    runner = Runner(load_scene(scene, registry), registry, out, quiet=True)
+    assert runner.execute() == 0
+    return runner, h5py.File(out, "r")
+
+
+def test_the_body_force_is_iterated_to_the_target_velocity(squeeze_run):
+    runner, h5 = squeeze_run
+    v = h5.attrs["passage_average_velocities"]
+    f = h5.attrs["passage_body_forces"]
+    assert len(v) >= 2                                          # the first guess was off by more than 4 %
+    assert abs(v[-1] / 0.44 - 1) <= 0.04
+    assert h5.attrs["average_cell_velocity"] == pytest.approx(v[-1])
+    assert f[-1] > f[0]                                         # faster needs a stronger force
+    # the recorded series belong to the last passage only: the centroid passes x_s once
+    x = h5["series/cell_centroid_x"][:]
+    assert np.sum(np.diff(np.sign(x - h5.attrs["x_s"])) > 0) == 1
+
+
+def test_passage_follows_the_study_fig6(squeeze_run):
+    runner, h5 = squeeze_run
+    s = h5["series"]
+    x, v = s["cell_centroid_x"][:], s["cell_velocity"][:]
+    D, H = s["cell_axial_length"][:], s["cell_height"][:]
+    xs, xe = h5.attrs["x_s"], h5.attrs["x_e"]
+    moving = x > x[0] + 0.5e-6
+    x, v, D, H = x[moving], v[moving], D[moving], H[moving]
+    before = x < xs - 3e-6
+    entrance = (x > xs - 3e-6) & (x < xs + 1e-6)
+    inside = (x > xs + 2e-6) & (x < xe - 2e-6)
+    # Fig. 6(a): the cell slows at the entrance and speeds up inside the constriction
+    assert v[entrance].min() < 0.99 * v[before].max()
+    assert v[inside].max() > 1.3 * v[entrance].min()
+    # Fig. 6(b), (c): the cell lengthens (D up) and flattens (H down) inside
+    D0, H0 = 12e-6, 12e-6
+    assert D[inside].max() > 1.8 * D0
+    assert H[inside].min() < 0.75 * H0
+    assert H[inside].min() > 4.5e-6                             # not thinner than the 5 um gap allows
+    # volumes within 1 % through the passage (the study relies on it); nucleus inside the cell
+    for m in ("cell", "nucleus"):
+        vol = s[f"{m}_volume"][:]
+        assert np.abs(vol / vol[0] - 1).max() < 0.01
+    cell, nucleus = runner.sim.components["membrane_model"].membranes
+    w = np.empty(nucleus.n)
+    F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
+    assert np.all(w > 0.5)
+    assert s["min_wall_distance"][:].min() > 0
+
+
+def test_mesh_snapshots_at_the_study_positions(squeeze_run):
+    runner, h5 = squeeze_run
+    labels = [b.decode() if isinstance(b, bytes) else b for b in h5["meshes/label"][:]]
+    for key in ("x_0", "x_s", "x_m", "x_e", "x_f"):
+        assert key in labels
+    t = h5["meshes/time"][:]
+    assert np.all(np.diff(t) > 0)
+    pos = h5["meshes/cell/positions"][:]
+    strain = h5["meshes/cell/areal_strain"][:]
+    assert pos.shape == (len(t), 500, 3) and strain.shape == (len(t), len(h5["meshes/cell/triangles"]))
+    cx = pos.mean(axis=1)[:, 0]
+    i_s, i_e = labels.index("x_s"), labels.index("x_e")
+    assert cx[i_s] >= h5.attrs["x_s"] and cx[i_e] >= h5.attrs["x_e"]
+    assert np.abs(strain[labels.index("x_0")]).max() < 1e-9       # unstrained at release
+    assert strain[labels.index("x_m")].max() > 0.5                 # stretched inside
+    xmf = Path(h5.filename).with_name("squeeze.meshes.xmf").read_text()
+    assert xmf.count('CollectionType="Spatial"') == len(t) and "areal_strain" in xmf
