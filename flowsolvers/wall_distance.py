@@ -56,9 +56,9 @@ def _distance(px, py, pz, planes, segments, period):
     return d
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, fastmath=True, parallel=True)
 def signed_distances(points, planes, segments, period, out):
-    for i in range(points.shape[0]):
+    for i in numba.prange(points.shape[0]):
         out[i] = _distance(points[i, 0], points[i, 1], points[i, 2], planes, segments, period)
 
 

@@ -284,7 +284,7 @@ class SpringNetworkMembranes:
             out[f"{m.name}_area"] = Observable(m.area, "area", f"surface area of the {m.name} membrane")
             for d, ax in enumerate("xyz"):
                 out[f"{m.name}_centroid_{ax}"] = Observable(
-                    (lambda m=m, d=d: float(m.centroid()[d] + self.origin[d] / self.units.grid_spacing)),
+                    (lambda m=m, d=d: float(m.x[:, d].mean() + self.origin[d] / self.units.grid_spacing)),
                     "length", f"{ax} of the {m.name} vertex centroid")
         return out
 
