@@ -17,6 +17,8 @@ Layout (all SI; every dataset has a ``unit`` attribute)::
     /meshes/<m>/<field>   [k, t] per-triangle data (areal_strain, ...)
     /meshes/fluid_velocity [k, nx, ny, nz, 3] m/s (only with output.fluid_snapshots)
 
+    /<group>/<name>       arrays a component returns from ``datasets()`` (e.g. /loading/time)
+
 ``OUT.meshes.xmf`` lists the mesh snapshots as a time series that ParaView plays as an animation.
 
 Writes are atomic: the whole file is written to ``OUT.h5.tmp`` and renamed over ``OUT.h5``, so an
@@ -70,6 +72,7 @@ class MeshRecorder:
         self.sim = sim
         self.interval = max(1, int(interval_steps))
         self.sources = [c for c in sim.all_components() if hasattr(c, "meshes")]
+        self.extra = [c for c in sim.all_components() if hasattr(c, "mesh_cell_data")]
         self.fluid = fluid and "velocity" in sim.fields()
         self.time: list[float] = []
         self.label: list[str] = []
@@ -89,6 +92,11 @@ class MeshRecorder:
                 frame[name] = {"positions": np.array(mesh["positions"], dtype=np.float64)}
                 for key, (values, unit) in mesh.get("cell_data", {}).items():
                     frame[name][key] = np.array(values, dtype=np.float64)
+                    self.units[key] = unit
+        for src in self.extra:       # per-triangle data from other components (e.g. the pore area)
+            for name, data in src.mesh_cell_data().items():
+                for key, (values, unit) in data.items():
+                    frame.setdefault(name, {})[key] = np.array(values, dtype=np.float64)
                     self.units[key] = unit
         if self.time and self.time[-1] == self.sim.time:   # a mark on a regular sample: keep one, labelled
             self.label[-1] = self.label[-1] or label
@@ -281,6 +289,11 @@ class OutputFile:
                     d.attrs["doc"] = self.series.observables[name].doc
             if self.meshes:
                 self.meshes.write(h5)
+            for comp in sim.all_components():
+                for name, (values, unit, doc) in getattr(comp, "datasets", lambda: {})().items():
+                    d = h5.create_dataset(name, data=np.asarray(values))
+                    d.attrs["unit"] = unit
+                    d.attrs["doc"] = doc
         os.replace(tmp, self.path)
         if self.meshes:
             write_mesh_xdmf(self.path, self.meshes)

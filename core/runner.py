@@ -2,7 +2,8 @@
 
 ``Runner`` is what ``squeezelab run`` uses and what sweeps (``reproduce``) reuse in other processes.
 A component may take over the main run by providing ``drive(runner)``: the squeeze reporter does, to
-iterate the body force until the cell's average velocity hits its target.
+iterate the body force until the cell's average velocity hits its target. Components with ``finish(sim)``
+are called once the run is over (post-processing such as the drug loading over 30 s).
 """
 from __future__ import annotations
 
@@ -163,6 +164,9 @@ class Runner:
         elif drivers:
             for d in drivers:
                 self.out.attrs.update(d.drive(self) or {})
+        for c in sim.all_components():      # post-processing at the end of the run (e.g. drug loading)
+            if hasattr(c, "finish"):
+                c.finish(sim)
         self.out.flush("finished")
         return "finished"
 
