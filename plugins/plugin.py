@@ -49,3 +49,12 @@ def squeezelab_benchmarks():
     return [BenchmarkSpec(name="squeeze", summary="the study's whole case (warm-up, velocity targeting, passage): "
                                                   "wall time and the coupled step split by operation",
                           add_arguments=bench.add_arguments, run=bench.run)]
+
+
+@hookimpl
+def squeezelab_commands():
+    from core.registry import CommandSpec
+    from plugins import reproduce
+    return [CommandSpec(name="reproduce", summary="the study's sweep (velocity, width, length, simple cell): "
+                                                  "figures, summary table and trend report",
+                        add_arguments=reproduce.add_arguments, run=reproduce.run)]

@@ -204,8 +204,8 @@ def test_membrane_checks_name_what_broke(make_sim):
     assert "inside a wall" in problems and "stretched beyond" in problems
     with pytest.raises(SimulationError, match="at step"):
         model.check(sim)
-    cell.v[5] = [0.5, 0.0, 0.0]                          # half a grid spacing per step: a blow-up
-    assert "moves at 0.5 grid spacings per step" in " ".join(model.violations())
+    cell.v[5] = [0.8, 0.0, 0.0]                          # 0.8 grid spacings per step: a blow-up
+    assert "moves at 0.8 grid spacings per step" in " ".join(model.violations())
     bad = dict(scene, membrane_model=dict(scene["membrane_model"],
                                           nucleus={"vertices": 100, "radius": 2.5e-6, "center": [10.5e-6, 8e-6, 8e-6]}))
     with pytest.raises(SceneError, match="outside the cell"):

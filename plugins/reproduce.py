@@ -1,0 +1,384 @@
+"""``squeezelab reproduce``: the study's sweep (Sec. V B-D), its figures, summary table and trend report.
+
+Cases, all built from ``scenes/study_squeeze.toml`` (the V2/L2/W2 compound cell):
+
+* velocities V1/V2/V3 = 200/400/700 mm/s at L2, W2 (Fig. 6 of the study);
+* constriction widths W1/W2/W3 = 0.3/0.4/0.5 D at V2, L2 (Fig. 8);
+* constriction lengths L1/L2/L3 = 0.15/0.30/0.45 L at V2, W2, with x0 from Table I (Fig. 10);
+* the simple cell (no nucleus, no Morse contact) at V2/L2/W2 (Fig. 12).
+
+V2/L2/W2 is shared by the three sweeps, so there are 8 distinct runs. Each case's scene is hashed
+(SHA-256 of its canonical JSON); its output ``DIR/cases/<case>-<hash>.h5`` is reused when it exists and
+finished, so an interrupted sweep resumes where it stopped and a changed scene is rerun. Cases run in
+local processes (``--jobs``) or on a Dask cluster (``--scheduler``).
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import json
+import os
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+SCENE = Path(__file__).resolve().parents[1] / "scenes" / "study_squeeze.toml"
+D = 12e-6
+L = 64.8e-6
+# (name, sweep groups, scene changes); None in a value removes the key
+CASES = {
+    "V2-L2-W2": {"groups": ("velocity", "width", "length", "cell"), "label": "V2 L2 W2 (compound)",
+                 "set": {}},
+    "V1": {"groups": ("velocity",), "label": "V1 = 200 mm/s",
+           "set": {"reporter.target_velocity": 0.2, "fluid.driving.body_force": [0.6e8, 0.0, 0.0]}},
+    "V3": {"groups": ("velocity",), "label": "V3 = 700 mm/s",
+           "set": {"reporter.target_velocity": 0.7, "fluid.driving.body_force": [2.1e8, 0.0, 0.0]}},
+    "W1": {"groups": ("width",), "label": "W1 = 0.3 D",
+           "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0]}},
+    "W3": {"groups": ("width",), "label": "W3 = 0.5 D",
+           "set": {"geometry.constriction_width": 0.5 * D, "fluid.driving.body_force": [1.0e8, 0.0, 0.0]}},
+    "L1": {"groups": ("length",), "label": "L1 = 0.15 L",
+           "set": {"geometry.constriction_length": 0.15 * L, "cell_x0": 20.3e-6}},
+    "L3": {"groups": ("length",), "label": "L3 = 0.45 L",
+           "set": {"geometry.constriction_length": 0.45 * L, "cell_x0": 10.3e-6,
+                   "fluid.driving.body_force": [1.4e8, 0.0, 0.0]}},
+    "simple": {"groups": ("cell",), "label": "simple cell (no nucleus)",
+               "set": {"membrane_model.nucleus": None, "components.contact": ["soft-sphere-wall"],
+                       "contact.morse": None}},
+}
+SWEEPS = {  # figure of the study, the cases in order, the label of each
+    "velocity": ("fig6_velocity", ("V1", "V2-L2-W2", "V3"), "V1 / V2 / V3 at L2, W2 (Fig. 6)"),
+    "width": ("fig8_width", ("W1", "V2-L2-W2", "W3"), "W1 / W2 / W3 at V2, L2 (Fig. 8)"),
+    "length": ("fig10_length", ("L1", "V2-L2-W2", "L3"), "L1 / L2 / L3 at V2, W2 (Fig. 10)"),
+    "cell": ("fig12_simple", ("simple", "V2-L2-W2"), "simple vs compound cell at V2, L2, W2 (Fig. 12)"),
+}
+# the study's conclusions: (title, numerator case, denominator case, the study's ratio or None, rule)
+TRENDS = (
+    ("loading rises with velocity (V2 -> V3)", "V3", "V2-L2-W2", 1.6, "ratio > 1"),
+    ("loading rises with velocity (V1 -> V2)", "V2-L2-W2", "V1", None, "ratio > 1"),
+    ("narrower constriction loads more (W2 -> W1)", "W1", "V2-L2-W2", 2.0, "ratio > 1"),
+    ("narrower constriction loads more (W3 -> W2)", "V2-L2-W2", "W3", None, "ratio > 1"),
+    ("longer constriction loads more (L2 -> L3)", "L3", "V2-L2-W2", None, "ratio > 1"),
+    ("longer constriction loads more (L1 -> L2)", "V2-L2-W2", "L1", None, "ratio > 1"),
+    ("compound cell loads more than simple", "V2-L2-W2", "simple", 1.75, "ratio > 1"),
+)
+QUICK = {"membrane_model.cell.vertices": 500, "run.warmup.tolerance": 1e-4, "reporter.velocity_tolerance": 0.06,
+         "output.mesh_interval": 0.0}
+
+
+# ------------------------------------------------------------------------------------------------ scenes
+def _assign(scene: dict, path: str, value):
+    keys = path.split(".")
+    d = scene
+    for k in keys[:-1]:
+        d = d.setdefault(k, {})
+    if value is None:
+        d.pop(keys[-1], None)
+    else:
+        d[keys[-1]] = value
+
+
+def case_scene(name: str, quick: bool = False, base: Path = SCENE) -> dict:
+    """The scene dict of one case (the study scene with the case's changes; coarser with ``quick``)."""
+    scene = tomllib.loads(Path(base).read_text())
+    changes = dict(CASES[name]["set"])
+    x0 = changes.pop("cell_x0", None)
+    for path, value in changes.items():
+        _assign(scene, path, copy.deepcopy(value))
+    mm = scene["membrane_model"]
+    if x0 is not None:
+        for m in ("cell", "nucleus"):
+            if m in mm:
+                mm[m]["center"] = [x0] + list(mm[m]["center"][1:])
+    scene.setdefault("components", {})
+    scene["components"]["pore_model"] = scene["components"].get("pore_model", "md-cgmd")
+    scene["components"]["loading_model"] = scene["components"].get("loading_model", "max-porosity")
+    scene.setdefault("output", {})["fields"] = False
+    if quick:
+        for path, value in QUICK.items():
+            _assign(scene, path, value)
+    return scene
+
+
+def scene_hash(scene: dict, overrides=()) -> str:
+    """SHA-256 (first 12 hex digits) of the scene and the overrides applied to it."""
+    text = json.dumps({"scene": scene, "set": list(overrides)}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def case_path(out_dir, name: str, quick: bool = False, overrides=()) -> Path:
+    return Path(out_dir) / "cases" / f"{name}-{scene_hash(case_scene(name, quick), overrides)}.h5"
+
+
+# ------------------------------------------------------------------------------------------------- runs
+def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
+    """Run one case to ``out`` (in this process; ``overrides`` as ``--set``); returns its summary row."""
+    from core.registry import default_registry
+    from core.runner import Runner
+    from core.scene import load_scene
+    reg = default_registry()
+    t0 = time.perf_counter()
+    runner = Runner(load_scene(scene, reg, list(overrides)), reg, out, quiet=True)
+    code = runner.execute()
+    row = summarize(name, out)
+    row["wall_time_s"] = time.perf_counter() - t0
+    row["exit_code"] = code
+    return row
+
+
+def _worker(args):
+    name, scene, out, overrides, threads = args
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
+    return run_case(name, scene, out, overrides)
+
+
+def summarize(name: str, path) -> dict:
+    """The summary row of one finished (or failed) case, read from its output."""
+    import h5py
+    with h5py.File(path, "r") as h5:
+        a = h5.attrs
+        s = h5["series"] if "series" in h5 else {}
+        drift = 0.0
+        for m in ("cell", "nucleus"):
+            key = f"{m}_volume"
+            if key in s and len(s[key]):
+                v = np.asarray(s[key][()])
+                t = np.asarray(s["time"][()])
+                rel = v[t >= t[0]] / v[0] - 1.0
+                drift = max(drift, float(np.abs(rel).max()))
+        val = lambda k, default=float("nan"): (float(a[k]) if k in a else default)  # noqa: E731
+        status = a["status"].decode() if isinstance(a.get("status"), bytes) else str(a.get("status", "?"))
+        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": status,
+                "target_velocity_m_s": val("target_velocity"),
+                "average_velocity_m_s": val("average_cell_velocity"),
+                "body_force_N_m3": val("body_force"),
+                "max_porosity": val("max_porosity"), "max_porosity_x_m": val("max_porosity_centroid_x"),
+                "concentration_ratio_30s": val("concentration_ratio_final"),
+                "max_volume_drift": drift, "simulated_wall_time_s": val("wall_time"),
+                "failure": str(a["failure"]) if "failure" in a else ""}
+
+
+def _finished(path: Path) -> bool:
+    if not path.is_file():
+        return False
+    import h5py
+    try:
+        with h5py.File(path, "r") as h5:
+            s = h5.attrs.get("status")
+            return (s.decode() if isinstance(s, bytes) else s) == "finished"
+    except OSError:
+        return False
+
+
+def run_sweep(out_dir, cases=tuple(CASES), quick=False, jobs=1, scheduler=None, overrides=(),
+              log=print) -> list[dict]:
+    """Run (or reuse) every case; returns the summary rows in the order of ``cases``."""
+    out_dir = Path(out_dir)
+    (out_dir / "cases").mkdir(parents=True, exist_ok=True)
+    todo, rows = [], {}
+    for name in cases:
+        scene = case_scene(name, quick)
+        path = case_path(out_dir, name, quick, overrides)
+        if _finished(path):
+            rows[name] = summarize(name, path) | {"wall_time_s": float("nan"), "exit_code": 0, "cached": True}
+            log(f"[{name}] cached: {path.name}")
+        else:
+            todo.append((name, scene, str(path)))
+    threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
+    if todo and scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            from core.errors import SceneError
+            raise SceneError("--scheduler", scheduler, 'needs dask: pip install -e ".[cluster]"') from None
+        with Client(scheduler) as client:
+            futures = client.map(run_case, [t[0] for t in todo], [t[1] for t in todo], [t[2] for t in todo],
+                                 [list(overrides)] * len(todo), pure=False)
+            for fut in futures:
+                r = fut.result()
+                rows[r["case"]] = r
+                log(_row_line(r))
+    elif todo and jobs > 1:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            futs = [pool.submit(_worker, (n, s, p, list(overrides), threads)) for n, s, p in todo]
+            for fut in cf.as_completed(futs):
+                r = fut.result()
+                rows[r["case"]] = r
+                log(_row_line(r))
+    else:
+        for n, s, p in todo:
+            log(f"[{n}] running ...")
+            r = run_case(n, s, p, overrides)
+            rows[n] = r
+            log(_row_line(r))
+    for r in rows.values():
+        r.setdefault("cached", False)
+    return [rows[n] for n in cases]
+
+
+def _row_line(r: dict) -> str:
+    if r["status"] != "finished":
+        return f"[{r['case']}] {r['status']}: {r['failure']}"
+    return (f"[{r['case']}] {r['average_velocity_m_s'] * 1e3:.0f} mm/s, max porosity {r['max_porosity']:.3g}, "
+            f"C/Cb(30 s) {r['concentration_ratio_30s']:.3g}, {r['wall_time_s']:.0f} s")
+
+
+# -------------------------------------------------------------------------------------------- reporting
+COLUMNS = (("case", "case"), ("status", "status"), ("average_velocity_m_s", "V avg (m/s)"),
+           ("target_velocity_m_s", "target (m/s)"), ("body_force_N_m3", "body force (N/m^3)"),
+           ("max_porosity", "max porosity"), ("max_porosity_x_m", "at x (m)"),
+           ("concentration_ratio_30s", "C/Cb (30 s)"), ("max_volume_drift", "max volume drift"),
+           ("wall_time_s", "wall time (s)"))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "n/a" if not np.isfinite(v) else f"{v:.4g}"
+    return str(v)
+
+
+def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    out_dir = Path(out_dir)
+    csv_path, md_path = out_dir / "summary.csv", out_dir / "summary.md"
+    tmp = csv_path.with_name(csv_path.name + ".tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow([k for k, _ in COLUMNS] + ["cached", "failure"])
+        for r in rows:
+            w.writerow([r.get(k, "") for k, _ in COLUMNS] + [r.get("cached", False), r.get("failure", "")])
+    os.replace(tmp, csv_path)
+    lines = ["| " + " | ".join(h for _, h in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for r in rows:
+        cells = [_fmt(r.get(k, "")) for k, _ in COLUMNS]
+        if r.get("cached"):
+            cells[-1] = "cached"
+        lines.append("| " + " | ".join(cells) + " |")
+    tmp = md_path.with_name(md_path.name + ".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, md_path)
+    return csv_path, md_path
+
+
+def trend_report(rows: list[dict]) -> list[dict]:
+    """The study's conclusions, each PASS/FAIL with our ratio of C/C_b at 30 s beside the study's."""
+    c = {r["case"]: (r["concentration_ratio_30s"] if r["status"] == "finished" else float("nan")) for r in rows}
+    out = []
+    for title, num, den, study, rule in TRENDS:
+        if num not in c or den not in c:
+            continue
+        a, b = c[num], c[den]
+        ratio = a / b if (np.isfinite(a) and np.isfinite(b) and b > 0) else float("nan")
+        verdict = "n/a" if not np.isfinite(ratio) else ("PASS" if ratio > 1.0 else "FAIL")
+        out.append({"trend": title, "ours": ratio, "study": study, "verdict": verdict,
+                    "cases": f"{num} / {den}"})
+    return out
+
+
+def write_trends(trends: list[dict], out_dir: Path) -> Path:
+    lines = ["| conclusion | cases | our C/Cb ratio | study's | verdict |", "|---|---|---|---|---|"]
+    for t in trends:
+        study = f"{t['study']:.2f}" if t["study"] else "rises (no number)"
+        lines.append(f"| {t['trend']} | {t['cases']} | {_fmt(t['ours'])} | {study} | {t['verdict']} |")
+    path = Path(out_dir) / "trends.md"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
+    """Figs. 6, 8, 10, 12 equivalents: centre velocity, D, H, porosity against the centroid x, and
+    C/C_b against time, one curve per case of the sweep."""
+    import h5py
+
+    from core.plot import MM_S, UM, _constriction, _figure, _save, read_run, released
+    done = {r["case"] for r in rows if r["status"] == "finished"}
+    written = []
+    for group, (stem, names, title) in SWEEPS.items():
+        names = [n for n in names if n in done]
+        if not names:
+            continue
+        fig = _figure(figsize=(7.0, 11.0), layout="constrained")
+        axes = fig.subplots(5, 1)
+        for k, name in enumerate(names):
+            run = read_run(paths[name])
+            s = released(run)
+            x = s["cell_centroid_x"] * UM
+            colour = f"C{k}"
+            with h5py.File(paths[name], "r") as h5:
+                t = np.asarray(h5["series/time"][()])
+                por = np.asarray(h5["series/porosity"][()]) if "porosity" in h5["series"] else None
+                lt = np.asarray(h5["loading/time"][()]) if "loading/time" in h5 else None
+                lc = np.asarray(h5["loading/concentration_ratio"][()]) if lt is not None else None
+            keep = t >= s["time"][0]
+            for ax, key, scale in ((axes[0], "cell_velocity", MM_S), (axes[1], "cell_axial_length", UM),
+                                   (axes[2], "cell_height", UM)):
+                ax.plot(x, s[key] * scale, color=colour, label=CASES[name]["label"])
+            if por is not None:
+                axes[3].plot(x, por[keep][: len(x)], color=colour)
+            if lt is not None:
+                axes[4].plot(lt, lc, color=colour)
+            if k == 0:
+                for ax in axes[:4]:
+                    _constriction(ax, run["attrs"], labels=ax is axes[0])
+        for ax, label in zip(axes, ("centre velocity (mm/s)", "axial length D (µm)", "height H (µm)", "porosity",
+                                    "C / C_b")):
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        for ax in axes[:4]:
+            ax.set_xlabel("cell centroid x (µm)")
+        axes[4].set_xlabel("time after the passage (s)")
+        axes[0].legend(fontsize=8)
+        fig.suptitle(title)
+        written.append(_save(fig, Path(out_dir) / f"{stem}.png"))
+    return written
+
+
+# ---------------------------------------------------------------------------------------------- command
+def add_arguments(p):
+    p.add_argument("--quick", action="store_true", help="coarse cell (500 vertices), shorter warm-up: a smoke test")
+    p.add_argument("--jobs", type=int, default=1, help="cases run in parallel on local processes")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the cases on a Dask distributed cluster (pip install -e '.[cluster]')")
+    p.add_argument("-o", "--output", default="reproduction", help="output folder (default ./reproduction)")
+    p.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of: " + ", ".join(CASES))
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a scene value in every case, e.g. --set membrane_model.cell.vertices=1000")
+
+
+def run(args) -> int:
+    from core.errors import SceneError
+    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
+    unknown = [c for c in cases if c not in CASES]
+    if unknown:
+        raise SceneError("--cases", ",".join(unknown), "must be among: " + ", ".join(CASES))
+    if args.jobs < 1:
+        raise SceneError("--jobs", args.jobs, "must be at least 1")
+    out_dir = Path(args.output)
+    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    t0 = time.perf_counter()
+    from core.registry import default_registry
+    from core.scene import load_scene
+    reg = default_registry()
+    for n in cases:          # bad input is reported before anything runs
+        load_scene(case_scene(n, args.quick), reg, list(args.set))
+    rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log)
+    paths = {n: case_path(out_dir, n, args.quick, args.set) for n in cases}
+    csv_path, md_path = write_tables(rows, out_dir)
+    trends = trend_report(rows)
+    trends_path = write_trends(trends, out_dir)
+    figures = plot_sweeps(rows, out_dir, paths)
+    print(md_path.read_text())
+    for t in trends:
+        study = f"study {t['study']:.2f}" if t["study"] else "study: rises"
+        print(f"{t['verdict']:<4} {t['trend']}: ours {_fmt(t['ours'])} ({study})")
+    print(f"wrote {csv_path}, {md_path}, {trends_path}, " + ", ".join(str(f) for f in figures)
+          + f" in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    failed = [r["case"] for r in rows if r["status"] != "finished"]
+    return 3 if failed else 0

@@ -1,0 +1,67 @@
+"""The reproduction sweep: case scenes, caching by scene hash, the trend report and every output file."""
+import numpy as np
+import pytest
+
+from core.cli import main
+from plugins import reproduce as R
+
+
+def test_case_scenes_follow_table_i_and_the_sweeps():
+    base = R.case_scene("V2-L2-W2")
+    assert base["reporter"]["target_velocity"] == 0.4 and "nucleus" in base["membrane_model"]
+    l1 = R.case_scene("L1")
+    assert l1["geometry"]["constriction_length"] == pytest.approx(0.15 * 64.8e-6)
+    assert l1["membrane_model"]["cell"]["center"][0] == pytest.approx(20.3e-6)       # x0 of Table I
+    assert l1["membrane_model"]["nucleus"]["center"][0] == pytest.approx(20.3e-6)
+    simple = R.case_scene("simple")
+    assert "nucleus" not in simple["membrane_model"] and "morse" not in simple["components"]["contact"]
+    assert "morse" not in simple.get("contact", {})
+    assert R.case_scene("V3")["reporter"]["target_velocity"] == 0.7
+    assert R.case_scene("W1")["geometry"]["constriction_width"] == pytest.approx(3.6e-6)
+    hashes = {R.scene_hash(R.case_scene(n)) for n in R.CASES}
+    assert len(hashes) == len(R.CASES)                                   # 8 distinct runs
+    assert R.scene_hash(base) != R.scene_hash(base, ["membrane_model.cell.vertices=500"])
+    assert R.scene_hash(R.case_scene("V1", quick=True)) != R.scene_hash(R.case_scene("V1"))
+
+
+def test_trend_report_compares_loading_ratios():
+    rows = [{"case": "V2-L2-W2", "status": "finished", "concentration_ratio_30s": 0.2},
+            {"case": "V3", "status": "finished", "concentration_ratio_30s": 0.3},
+            {"case": "simple", "status": "finished", "concentration_ratio_30s": 0.25},
+            {"case": "W1", "status": "failed", "concentration_ratio_30s": np.nan}]
+    t = {x["trend"]: x for x in R.trend_report(rows)}
+    v = t["loading rises with velocity (V2 -> V3)"]
+    assert v["ours"] == pytest.approx(1.5) and v["study"] == 1.6 and v["verdict"] == "PASS"
+    c = t["compound cell loads more than simple"]
+    assert c["ours"] == pytest.approx(0.8) and c["verdict"] == "FAIL"
+    assert t["narrower constriction loads more (W2 -> W1)"]["verdict"] == "n/a"      # W1 failed
+    assert not any("V1" in x["cases"] for x in t.values())                          # V1 not run
+
+
+def test_tiny_sweep_writes_every_file_and_resumes_from_the_cache(tmp_path, capsys):
+    args = ["reproduce", "--quick", "--cases", "V2-L2-W2,simple", "-o", str(tmp_path),
+            "--set", "reporter.target_velocity=0", "--set", "run.warmup.tolerance=1e-3"]
+    code = main(args)
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    for name in ("summary.csv", "summary.md", "trends.md", "fig6_velocity.png", "fig8_width.png",
+                 "fig10_length.png", "fig12_simple.png"):
+        p = tmp_path / name
+        assert p.is_file() and p.stat().st_size > 0, name
+    assert (tmp_path / "fig12_simple.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "compound cell loads more than simple" in (tmp_path / "trends.md").read_text()
+    rows = (tmp_path / "summary.csv").read_text().splitlines()
+    assert len(rows) == 3 and rows[1].startswith("V2-L2-W2,finished")
+    assert len(list((tmp_path / "cases").glob("*.h5"))) == 2
+    # a second call reuses both runs
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert err.count("cached") == 2 and "running" not in err
+
+
+def test_bad_sweep_input_is_reported_before_anything_runs(tmp_path, capsys):
+    assert main(["reproduce", "--cases", "V9", "-o", str(tmp_path)]) == 2
+    assert "V9" in capsys.readouterr().err
+    assert main(["reproduce", "--cases", "V1", "-o", str(tmp_path), "--set", "geometry.width=-1"]) == 2
+    assert "geometry.width" in capsys.readouterr().err
+    assert not (tmp_path / "cases").exists() or not list((tmp_path / "cases").iterdir())

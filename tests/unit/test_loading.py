@@ -1,0 +1,109 @@
+"""Loading model: Eq. 25 against a numerical solution of the ODE it solves, bounds and monotonicity, the
+pore-history ODE against the closed form, and the thickness rule."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from damage_models import loading
+
+D = 3e-15                         # m^2/s
+V = 7.9e-16                       # m^3, cytoplasm of a 12 um cell with a 6 um nucleus
+L = 2e-9                          # m
+BETA = math.log(1e6) / 30.0       # 1/s
+T = np.linspace(0.0, 30.0, 61)
+
+
+def ode_solution(t, pore_area0, volume, thickness, beta):
+    """V dC/dt = D (C_b - C) A_pore(t) / L with A_pore = A0 exp(-beta t), C(0) = 0, in C/C_b."""
+    rhs = lambda s, c: D * pore_area0 * math.exp(-beta * s) / (volume * thickness) * (1.0 - c)  # noqa: E731
+    sol = solve_ivp(rhs, (0.0, float(t[-1])), [0.0], t_eval=t, method="Radau", rtol=1e-11, atol=1e-14)
+    return sol.y[0]
+
+
+def test_decay_rate():
+    b = loading.decay_rate(30.0, 1e-6)
+    assert b == pytest.approx(BETA, rel=1e-14)
+    assert math.exp(-b * 30.0) == pytest.approx(1e-6, rel=1e-12)
+    assert loading.BETA == pytest.approx(0.46051701859880917, rel=1e-14)
+
+
+@pytest.mark.parametrize("pore_area", [1e-14, 3e-11, 3.5e-10, 3e-9])
+def test_closed_form_against_the_ode(pore_area):
+    got = loading.concentration_ratio(T, pore_area, V, L, beta=BETA, diffusivity=D)
+    np.testing.assert_allclose(got, ode_solution(T, pore_area, V, L, BETA), rtol=1e-7, atol=1e-12)
+    assert got[0] == 0.0
+
+
+def test_bounded_and_monotone():
+    phi = np.linspace(0.0, 2.0, 41)
+    area = 4.5e-10
+    c = np.array([loading.concentration_ratio_from_porosity(30.0, p, area, V, 1.0, beta=BETA, diffusivity=D)
+                  for p in phi])
+    assert c[0] == 0.0
+    assert np.all(np.diff(c) > 0)                 # more pores, more drug
+    assert np.all((c >= 0) & (c < 1))
+    ct = loading.concentration_ratio(T, 1e-10, V, L)
+    assert np.all(np.diff(ct) > 0) and ct[-1] < 1
+    # a huge pore area saturates the cell at the buffer concentration
+    assert loading.concentration_ratio(30.0, 1.0, V, L) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_small_pore_limit():
+    """For a small exponent C/C_b -> D A0 (1 - exp(-beta t)) / (beta V L): the uptake of a clamped C = 0."""
+    a = 1e-18
+    got = loading.concentration_ratio(T, a, V, L)
+    lin = D * a * (1 - np.exp(-BETA * T)) / (BETA * V * L)
+    np.testing.assert_allclose(got, lin, rtol=1e-8)
+
+
+def test_thickness_conserves_bilayer_volume():
+    eps = np.array([0.0, 0.5, 1.0, 3.0])
+    h = loading.membrane_thickness(eps, 4e-9)
+    np.testing.assert_allclose(h * (1 + eps), 4e-9, rtol=1e-15)
+    assert loading.membrane_thickness(1.0) == pytest.approx(2e-9)
+
+
+@pytest.mark.parametrize("after", ["end", "max"])
+def test_history_of_a_step_and_the_same_decay_equals_the_closed_form(after):
+    """A history that jumps to A_max at t = 0 and then decays at beta (as recorded during a 100 us passage)
+    continues with the same decay after the passage: the ODE must give Eq. 25."""
+    a_max = 3.5e-10
+    times = np.linspace(0.0, 1e-4, 201)
+    hist = a_max * np.exp(-BETA * times)
+    got = loading.concentration_ratio_history(T, times, hist, V, L, beta=BETA, diffusivity=D, after_passage=after)
+    np.testing.assert_allclose(got, loading.concentration_ratio(T, a_max, V, L, beta=BETA, diffusivity=D),
+                               rtol=1e-7, atol=1e-12)
+    # a single sample: the step itself
+    got1 = loading.concentration_ratio_history(T, [0.0], [a_max], V, L, beta=BETA, diffusivity=D)
+    np.testing.assert_allclose(got1, loading.concentration_ratio(T, a_max, V, L), rtol=1e-7)
+
+
+def test_history_continuations_differ_as_documented():
+    """A passage that ends with half of its maximum: 'end' decays from the end value, 'max' from the maximum;
+    both lie below / at the max-porosity closed form, and 'end' matches Eq. 25 with the end value."""
+    a_max = 2e-10
+    times = np.linspace(0.0, 1e-4, 101)
+    hist = np.where(times < 5e-5, a_max, 0.5 * a_max)
+    end = loading.concentration_ratio_history(T, times, hist, V, L, after_passage="end")
+    mx = loading.concentration_ratio_history(T, times, hist, V, L, after_passage="max")
+    closed_max = loading.concentration_ratio(T, a_max, V, L)
+    closed_end = loading.concentration_ratio(T, 0.5 * a_max, V, L)
+    assert np.all(end < mx + 1e-15)
+    # the 100 us passage adds ~ D A t / (V L) ~ 1e-5: 'end' is Eq. 25 with the end value plus that
+    np.testing.assert_allclose(end[1:], closed_end[1:], rtol=1e-3)
+    np.testing.assert_allclose(mx[1:], closed_max[1:], rtol=1e-3)
+    with pytest.raises(ValueError):
+        loading.concentration_ratio_history(T, times, hist, V, L, after_passage="never")
+
+
+def test_history_with_per_sample_thickness():
+    """The conductance A/L is what counts: doubling A and L together changes nothing."""
+    times = np.linspace(0.0, 1e-4, 51)
+    a = 1e-10 * (1 + np.sin(times * 1e5) ** 2)
+    h = np.full_like(times, L)
+    base = loading.concentration_ratio_history(T, times, a, V, h)
+    twice = loading.concentration_ratio_history(T, times, 2 * a, V, 2 * h)
+    np.testing.assert_allclose(twice, base, rtol=1e-9)
+    assert np.all(loading.concentration_ratio_history(T, times, 0 * a, V, h) == 0.0)
