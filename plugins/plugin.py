@@ -54,7 +54,10 @@ def squeezelab_benchmarks():
 @hookimpl
 def squeezelab_commands():
     from core.registry import CommandSpec
-    from plugins import reproduce
-    return [CommandSpec(name="reproduce", summary="the study's sweep (velocity, width, length, simple cell): "
+    from plugins import chart, reproduce
+    return [CommandSpec(name="chart", summary="speed against accuracy of the V2/L2/W2 case over fidelity settings "
+                                              "(mesh, grid, precision, coupling, collision): PNG + CSV",
+                        add_arguments=chart.add_arguments, run=chart.run),
+            CommandSpec(name="reproduce", summary="the study's sweep (velocity, width, length, simple cell): "
                                                   "figures, summary table and trend report",
                         add_arguments=reproduce.add_arguments, run=reproduce.run)]

@@ -66,7 +66,7 @@ TRENDS = (
     ("longer constriction loads more (L1 -> L2)", "V2-L2-W2", "L1", None, "ratio > 1"),
     ("compound cell loads more than simple", "V2-L2-W2", "simple", 1.75, "ratio > 1"),
 )
-QUICK = {"membrane_model.cell.vertices": 500, "run.warmup.tolerance": 1e-4, "reporter.velocity_tolerance": 0.06,
+QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "reporter.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
 
 
@@ -124,10 +124,24 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     t0 = time.perf_counter()
     runner = Runner(load_scene(scene, reg, list(overrides)), reg, out, quiet=True)
     code = runner.execute()
+    wall = time.perf_counter() - t0
+    _set_attr(out, "run_wall_time", wall)   # the whole case's wall time (warm-up and every passage)
     row = summarize(name, out)
-    row["wall_time_s"] = time.perf_counter() - t0
+    row["wall_time_s"] = wall
     row["exit_code"] = code
     return row
+
+
+def _set_attr(path, key, value):
+    """Add a root attribute to a finished output file atomically (a copy, then a rename)."""
+    import shutil
+
+    import h5py
+    tmp = f"{path}.tmp"
+    shutil.copyfile(path, tmp)
+    with h5py.File(tmp, "r+") as h5:
+        h5.attrs[key] = value
+    os.replace(tmp, path)
 
 
 def _worker(args):
@@ -176,15 +190,20 @@ def _finished(path: Path) -> bool:
 
 def run_sweep(out_dir, cases=tuple(CASES), quick=False, jobs=1, scheduler=None, overrides=(),
               log=print) -> list[dict]:
-    """Run (or reuse) every case; returns the summary rows in the order of ``cases``."""
+    """Run (or reuse) every case of the study's sweep; returns the summary rows in the order of ``cases``."""
+    return run_cases(out_dir, {name: case_scene(name, quick) for name in cases}, jobs, scheduler, overrides, log)
+
+
+def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=print) -> list[dict]:
+    """Run (or reuse from ``out_dir/cases``) the scene of every named case; rows in the order of ``scenes``."""
     out_dir = Path(out_dir)
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
     todo, rows = [], {}
-    for name in cases:
-        scene = case_scene(name, quick)
-        path = case_path(out_dir, name, quick, overrides)
+    for name, scene in scenes.items():
+        path = Path(out_dir) / "cases" / f"{name}-{scene_hash(scene, overrides)}.h5"
         if _finished(path):
-            rows[name] = summarize(name, path) | {"wall_time_s": float("nan"), "exit_code": 0, "cached": True}
+            rows[name] = summarize(name, path) | {"wall_time_s": _attr(path, "run_wall_time"), "exit_code": 0,
+                                                  "cached": True}
             log(f"[{name}] cached: {path.name}")
         else:
             todo.append((name, scene, str(path)))
@@ -219,7 +238,13 @@ def run_sweep(out_dir, cases=tuple(CASES), quick=False, jobs=1, scheduler=None, 
             log(_row_line(r))
     for r in rows.values():
         r.setdefault("cached", False)
-    return [rows[n] for n in cases]
+    return [rows[n] for n in scenes]
+
+
+def _attr(path, key):
+    import h5py
+    with h5py.File(path, "r") as h5:
+        return float(h5.attrs[key]) if key in h5.attrs else float("nan")
 
 
 def _row_line(r: dict) -> str:
