@@ -1,7 +1,8 @@
-"""The ``squeezelab`` command: run | plugins | bench (and commands contributed by plugins).
+"""The ``squeezelab`` command: run | check | plugins | bench (and commands contributed by plugins).
 
 Exit codes: 0 success, 2 bad input (scene, override, option), 3 a run stopped by a failure (blow-up,
-broken invariant; the output file holds the last good state), 130 interrupted.
+broken invariant; the output file holds the last good state), 4 the scene fails its pre-run stability
+check (``squeezelab check``; ``run`` refuses it and runs nothing unless ``--force``), 130 interrupted.
 """
 from __future__ import annotations
 
@@ -19,9 +20,23 @@ def cmd_run(args) -> int:
     from core.scene import load_scene
 
     registry = default_registry()
-    scene = load_scene(args.scene, registry, args.set)
-    out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
-    runner = Runner(scene, registry, out_path)
+    if args.resume or not args.scene:                     # `run --resume OUT.h5 [-o NEW.h5]`
+        if not args.resume or args.scene or args.set:
+            raise SceneError("run", args.scene or args.resume, "give a scene, or --resume OUT.h5 alone (the "
+                             "file's scene is used: no scene file and no --set with --resume)")
+        runner = Runner.resume(args.resume, registry, args.output)
+        out_path = runner.out_path
+    else:
+        scene = load_scene(args.scene, registry, args.set)
+        out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
+        runner = Runner(scene, registry, out_path)
+        if not args.force:                    # the pre-run stability guard: refuse, run nothing (exit 4)
+            from core.stability import check_scene, failed
+            bad = failed(check_scene(runner.sim))
+            if bad:
+                print("error: the scene fails its stability check (`squeezelab check` lists every limit; --force "
+                      "runs it anyway):\n" + "\n".join(f"  {b.path}: {b.message}" for b in bad), file=sys.stderr)
+                return EXIT_UNSTABLE
     code = runner.execute()
     if code == 0:
         sim = runner.sim
@@ -31,6 +46,33 @@ def cmd_run(args) -> int:
               f"Re = {d.get('reynolds_number', 0):.3g}, max lattice Mach {d.get('max_lattice_mach', 0):.3g}",
               file=sys.stderr)
     return code
+
+
+EXIT_UNSTABLE = 4
+"""Exit code of ``check`` and ``run`` for a scene that fails its stability check."""
+
+
+def cmd_check(args) -> int:
+    """``squeezelab check SCENE.toml``: build the scene (nothing is run) and print every stability limit of
+    its components (core.stability) as OK, WARN or FAIL; exit 4 when one fails, else 0."""
+    from core.registry import default_registry
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    from core.stability import check_scene, failed, format_limits
+
+    registry = default_registry()
+    scene = load_scene(args.scene, registry, args.set)
+    limits = check_scene(Simulation(scene, registry))
+    bad = failed(limits)
+    if args.json:
+        print(json.dumps({"scene": args.scene, "ok": not bad, "limits": [lim.as_dict() for lim in limits]},
+                         indent=1))
+    else:
+        print(format_limits(limits))
+        warn = sum(lim.status == "WARN" for lim in limits)
+        print(f"{len(limits)} limits: " + (f"{len(bad)} FAIL, `squeezelab run` refuses this scene (--force runs it)"
+                                         if bad else "all pass") + (f", {warn} WARN" if warn else ""))
+    return EXIT_UNSTABLE if bad else 0
 
 
 def cmd_plugins(args) -> int:
@@ -71,11 +113,22 @@ def build_parser():
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scene (TOML, SI units)")
-    r.add_argument("scene", help="scene file, e.g. scenes/channel.toml")
-    r.add_argument("-o", "--output", help="HDF5 output file (default: <scene name>.h5)")
+    r.add_argument("scene", nargs="?", help="scene file, e.g. scenes/channel.toml")
+    r.add_argument("-o", "--output", help="HDF5 output file (default: <scene name>.h5; with --resume: OUT.h5)")
+    r.add_argument("--resume", metavar="OUT.h5", help="continue an interrupted (or failed) run from the "
+                   "checkpoint in its output file, with the same NUMBA_NUM_THREADS for a bit-identical result")
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scene value by its TOML path, e.g. --set geometry.constriction_width=4.8e-6")
+    r.add_argument("--force", action="store_true", help="run even when the scene fails its stability check "
+                   "(see `squeezelab check`); the run-time checks still stop a blow-up (exit 3)")
     r.set_defaults(func=cmd_run)
+
+    c = sub.add_parser("check", help="build a scene (nothing run) and check its numerical stability limits")
+    c.add_argument("scene", help="scene file, e.g. scenes/study_squeeze.toml")
+    c.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   help="override a scene value by its TOML path, as for run")
+    c.add_argument("--json", action="store_true", help="the limits as JSON")
+    c.set_defaults(func=cmd_check)
 
     pl = sub.add_parser("plugins", help="list every registered component")
     pl.add_argument("--json", action="store_true")

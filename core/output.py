@@ -18,6 +18,7 @@ Layout (all SI; every dataset has a ``unit`` attribute)::
     /meshes/fluid_velocity [k, nx, ny, nz, 3] m/s (only with output.fluid_snapshots)
 
     /<group>/<name>       arrays a component returns from ``datasets()`` (e.g. /loading/time)
+    /checkpoint           the complete state to resume from (core.checkpoint trees; absent once finished)
 
 ``OUT.meshes.xmf`` lists the mesh snapshots as a time series that ParaView plays as an animation.
 
@@ -62,6 +63,14 @@ class SeriesRecorder:
 
     def units_of(self, name: str) -> str:
         return SI_UNIT[self.observables[name].quantity]
+
+    def load(self, group, n: int):
+        """Take the first ``n`` samples of an output file's /series (a resumed run)."""
+        self.time = group["time"][:n].tolist()
+        for name in self.values:
+            if name not in group:
+                raise KeyError(f"/series/{name} is missing")
+            self.values[name] = group[name][:n].tolist()
 
 
 class MeshRecorder:
@@ -111,6 +120,29 @@ class MeshRecorder:
         """Forget the snapshots after ``time`` (a run rewound to an earlier state)."""
         keep = sum(1 for t in self.time if t <= time)
         del self.time[keep:], self.label[keep:], self.frames[keep:], self.fluid_frames[keep:]
+
+    def layout(self) -> dict:
+        """membrane -> its per-snapshot arrays, in order (what ``load`` needs besides the file)."""
+        return {name: list(frame) for name, frame in self.frames[0].items()} if self.frames else {}
+
+    def load(self, group, n: int, layout: dict):
+        """Take the first ``n`` snapshots of an output file's /meshes (a resumed run)."""
+        if group is None or n == 0:
+            return
+        self.time = group["time"][:n].tolist()
+        self.label = list(group["label"].asstr()[:n])
+        self.frames = [{} for _ in range(n)]
+        for name, keys in layout.items():
+            m = group[name]
+            self.triangles[name] = m["triangles"][()]
+            for key in keys:
+                data = m[key][:n]
+                if key != "positions":
+                    self.units[key] = m[key].attrs["unit"]
+                for frame, values in zip(self.frames, data):
+                    frame.setdefault(name, {})[key] = values
+        if "fluid_velocity" in group:
+            self.fluid_frames = list(group["fluid_velocity"][:n])
 
     def write(self, h5):
         if not self.time:
@@ -247,11 +279,17 @@ class OutputFile:
         if self.path.parent and not self.path.parent.exists():
             self.path.parent.mkdir(parents=True, exist_ok=True)
 
-    def maybe_flush(self, interval_s: float, status: str = "running"):
-        if time.monotonic() - self._last_flush >= interval_s:
-            self.flush(status=status, fields=False)
+    def seconds_since_flush(self) -> float:
+        return time.monotonic() - self._last_flush
 
-    def flush(self, status: str, fields: bool = True):
+    def maybe_flush(self, interval_s: float, status: str = "running", checkpoint=None):
+        """Flush when ``interval_s`` wall-clock seconds have passed; ``checkpoint``: a callable giving the
+        checkpoint to write (only called then)."""
+        if time.monotonic() - self._last_flush >= interval_s:
+            self.flush(status=status, fields=False, checkpoint=checkpoint() if checkpoint else None)
+
+    def flush(self, status: str, fields: bool = True, checkpoint: dict | None = None):
+        """Rewrite the whole file; with ``checkpoint`` (a tree, core.runner) also /checkpoint."""
         sim = self.sim
         tmp = self.path.with_name(self.path.name + ".tmp")
         derived = sim.derived()
@@ -294,6 +332,9 @@ class OutputFile:
                     d = h5.create_dataset(name, data=np.asarray(values))
                     d.attrs["unit"] = unit
                     d.attrs["doc"] = doc
+            if checkpoint is not None:
+                from core.checkpoint import write_tree
+                write_tree(h5.create_group("checkpoint"), checkpoint)
         os.replace(tmp, self.path)
         if self.meshes:
             write_mesh_xdmf(self.path, self.meshes)

@@ -4,15 +4,29 @@
 A component may take over the main run by providing ``drive(runner)``: the squeeze reporter does, to
 iterate the body force until the cell's average velocity hits its target. Components with ``finish(sim)``
 are called once the run is over (post-processing such as the drug loading over 30 s).
+
+Checkpoints. Every flush of the output (``output.flush_interval``), an interruption and a failure write
+/checkpoint: the snapshot of every component, the last good state, and where the run stands (its
+*position*: the phase, the stage and its first step, the state of the stage's stop check, the driver's
+own state, the recorders' lengths and the output attributes). Checkpoints are taken at step boundaries,
+after the reporters and the stage's stop check of that step, so every ``due(step)`` picks up where it
+left off; Ctrl-C only asks the run to stop at the next boundary. ``Runner.resume(OUT.h5)`` rebuilds the
+run from the file and ``run()`` continues it: the same operations at the same steps, so the result is
+bit-identical to a run straight through (with the same NUMBA_NUM_THREADS: the threaded membrane and
+coupling kernels sum per-thread buffers, whose order depends on the thread count).
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-from core.errors import SimulationError
+from core.errors import SceneError, SimulationError
 from core.simulation import ROLES, Operation, Simulation
+
+CHECKPOINT_FORMAT = 1
 
 
 class Progress:
@@ -81,42 +95,111 @@ class Runner:
                                             interval=self.meshes.interval))
             sim.subscribe("mark", lambda s, label="": self.meshes.sample(s, label))
         sim.keep_good_state(sim.steps_for(o.good_state_interval))
+        # where the run stood when the good state was kept (right after it, in the same reporter pass)
+        sim.add_operation(Operation("keep-good-position", "reporter", self._keep_good_position,
+                                    interval=sim.steps_for(o.good_state_interval)))
         self.out = OutputFile(self.out_path, sim, self.series, self.meshes if self.meshes else None)
         self.solver = sim.components.get("flow_solver")
         self.stages: list[tuple[str, int, float]] = []
         """(label, steps, wall seconds) of every stage run so far."""
+        # the position of the run (what a checkpoint records besides the components' snapshots)
+        self.phase = "start"
+        """'start', 'warm-up', 'main' (run.steps/duration/until_steady) or 'drive' (a component's drive)."""
+        self.driver_index: int | None = None
+        self.driver_state = None
+        """A driver sets it to a callable returning where it stands (a tree: dicts, lists, arrays, scalars);
+        ``resumed_driver_state()`` gives that back in a resumed run."""
+        self.rewinds = 0
+        self._stage: dict | None = None
+        self._resume: dict | None = None
+        self._stop_requested = False
+        self._stopped_at: int | None = None
+        self.good_position = self.position(checked=False)
+        """The position that goes with ``sim.last_good``."""
 
     # stages ----------------------------------------------------------------------------------------
     def stage(self, label: str, *, steps=None, duration=None, until=None, check_interval: int = 1,
-              roles=ROLES, max_steps=None, eta: bool = True) -> int:
-        """Run one stage with a progress display; the output is rewritten every output.flush_interval s."""
+              roles=ROLES, max_steps=None, eta: bool = True, until_state: dict | None = None) -> int:
+        """Run one stage with a progress display; returns its number of steps. The stop check ``until``
+        runs every ``check_interval`` steps counted from the stage's first step; ``until_state`` is the
+        check's own state (a dict of scalars), kept in checkpoints. The output (with a checkpoint) is
+        rewritten every output.flush_interval s. In a resumed run the stage the checkpoint was taken in
+        goes on from where it stopped."""
+        sim = self.sim
+        limits = [n for n in (steps, sim.steps_for(duration) if duration else None, max_steps) if n]
+        total = min(limits) if limits else None
+        if total is None and until is None:
+            raise SceneError("run", None, "no stop condition: give steps, duration or a steadiness criterion")
+        start, checked = sim.step, True
+        resume = self._resume_stage(label)
+        if resume is not None:
+            start, checked = resume["start"], resume["checked"]
+            if until_state is not None:
+                until_state.update(resume["until_state"] or {})
+        self._stage = {"label": label, "start": start, "until_state": until_state, "keeps": "reporter" in roles}
+        done = sim.step - start
+
+        def check_due(s) -> bool:
+            return until is not None and s.step > start and (s.step - start) % check_interval == 0
+
+        if not checked and check_due(sim) and until(sim):    # the check the checkpoint was taken before
+            return done
+
+        def boundary(s) -> bool:
+            if check_due(s) and until(s):
+                return True
+            self._at_boundary(s)
+            return False
+
+        remaining = None if total is None else total - done
+        if remaining is not None and remaining <= 0:
+            return done
         stream = open("/dev/null", "w") if self.quiet else None
-        target = steps or (self.sim.steps_for(duration) if duration else None) or max_steps
-        prog = Progress(label, target, self.scene.run.progress_interval, stream=stream)
+        prog = Progress(label, remaining, self.scene.run.progress_interval, stream=stream)
         prog.eta = eta
-        flush_every = self.scene.output.flush_interval
-
-        def cb(s, taken, tgt):
-            prog(s, taken, tgt)
-            if taken % 100 == 0:
-                self.out.maybe_flush(flush_every)
-
         taken = {"n": 0}
 
         def cb_count(s, t, tgt):
             taken["n"] = t
-            cb(s, t, tgt)
+            prog(s, t, tgt)
 
         t0 = time.perf_counter()
         try:
-            n = self.sim.run(steps=steps, duration=duration, until=until, check_interval=check_interval,
-                             roles=roles, max_steps=max_steps, on_progress=cb_count)
+            n = sim.run(steps=remaining, until=boundary, check_interval=1, roles=roles, on_progress=cb_count)
         finally:
             self.stages.append((label, taken["n"], time.perf_counter() - t0))
-            prog.close(self.sim, taken["n"])
+            prog.close(sim, taken["n"])
             if stream is not None:
                 stream.close()
-        return n
+        return done + n
+
+    @property
+    def stage_label(self) -> str:
+        """The label of the stage under way (or last run): 'warm-up', 'run', 'passage 2', ..."""
+        return self._stage["label"] if self._stage is not None else ""
+
+    def _at_boundary(self, sim):
+        """After a step, its reporters and the stage's stop check: a consistent state. Stop here when asked
+        (Ctrl-C, ``on_step``), else flush the output with a checkpoint when output.flush_interval has passed:
+        preferably at a step where the good state was just kept, which the checkpoint then shares."""
+        try:
+            self.on_step(sim)
+            if self._stop_requested:
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            self._stopped_at = sim.step          # a checkpoint of this very state can be written
+            raise
+        interval = self.scene.output.flush_interval
+        waited = self.out.seconds_since_flush()
+        if waited >= interval:
+            shared = sim.last_good["step"] == sim.step and self.good_position["stage"] is not None \
+                and self.good_position["stage"]["label"] == self._stage["label"]
+            if shared or not self._stage["keeps"] or waited >= 2 * interval:
+                self.out.flush("running", fields=False, checkpoint=self.checkpoint())
+
+    def on_step(self, sim):
+        """Called at every step boundary of every stage (after the stage's stop check); nothing by default.
+        A subclass may raise KeyboardInterrupt here: the run then stops as on Ctrl-C."""
 
     def warm_up(self, roles=("fluid", "reporter"), label: str = "warm-up") -> int:
         """Run the flow alone until steady (run.warmup); an error if it is not steady in max_time."""
@@ -129,7 +212,7 @@ class Runner:
             return reached["steady"]
 
         n = self.stage(label, until=until, check_interval=self.sim.steps_for(w.check_interval), roles=roles,
-                       max_steps=self.sim.steps_for(w.max_time), eta=False)
+                       max_steps=self.sim.steps_for(w.max_time), eta=False, until_state=getattr(pred, "state", None))
         self.log(f"{label}: {'steady' if reached['steady'] else 'NOT steady'} after {n} steps "
                  f"({n * self.scene.units.time_step:.4e} s)")
         if not reached["steady"]:
@@ -142,6 +225,7 @@ class Runner:
         self.sim.restore(snap)
         self.series.truncate(self.sim.time)
         self.meshes.truncate(self.sim.time)
+        self.rewinds += 1
 
     def log(self, msg: str):
         if not self.quiet:
@@ -150,20 +234,33 @@ class Runner:
     # the whole run ---------------------------------------------------------------------------------
     def run(self) -> str:
         """Warm-up and main run; returns the final status ('finished'). Raises SimulationError or
-        KeyboardInterrupt after writing the output (see ``execute`` for the handling ``run`` uses)."""
+        KeyboardInterrupt after writing the output (see ``execute`` for the handling ``run`` uses).
+        A resumed runner (``Runner.resume``) skips what was done before its checkpoint."""
         sim, run_cfg = self.sim, self.scene.run
-        self.out.flush("running", fields=False)
-        if run_cfg.warmup.enabled and hasattr(self.solver, "steady_state"):
+        resumed = self._resume["phase"] if self._resume is not None else "start"
+        if self._resume is None:
+            self.out.flush("running", fields=False, checkpoint=self.checkpoint())
+        if resumed in ("start", "warm-up") and run_cfg.warmup.enabled and hasattr(self.solver, "steady_state"):
+            self.phase = "warm-up"
             n = self.warm_up()
             self.out.attrs.update(warmup_steps=n, warmup_time=n * self.scene.units.time_step, warmup_converged=True)
         drivers = [c for c in sim.all_components() if hasattr(c, "drive")]
         if run_cfg.steps or run_cfg.duration or run_cfg.until_steady:
+            self.phase = "main"
             until = self.solver.steady_state(run_cfg.warmup.tolerance) if run_cfg.until_steady else None
             self.stage("run", steps=run_cfg.steps or None, duration=run_cfg.duration or None, until=until,
-                       check_interval=sim.steps_for(run_cfg.warmup.check_interval))
+                       check_interval=sim.steps_for(run_cfg.warmup.check_interval),
+                       until_state=getattr(until, "state", None))
         elif drivers:
-            for d in drivers:
+            first = self._resume["driver"] if resumed == "drive" else 0
+            for i, d in enumerate(drivers):
+                if i < first:
+                    continue
+                self.phase, self.driver_index, self.driver_state = "drive", i, None
                 self.out.attrs.update(d.drive(self) or {})
+                self.driver_state = None
+        self._resume = None
+        self.phase = "finish"
         for c in sim.all_components():      # post-processing at the end of the run (e.g. drug loading)
             if hasattr(c, "finish"):
                 c.finish(sim)
@@ -172,21 +269,160 @@ class Runner:
 
     def execute(self) -> int:
         """``run()`` with the exit codes of ``squeezelab run``: 0, 3 (failure; last good state written),
-        130 (interrupted; the state reached written)."""
+        130 (interrupted; the state reached written). The first Ctrl-C stops the run at the end of the
+        step under way (a second one at once); the file then holds a checkpoint to resume from."""
         sim = self.sim
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            def on_sigint(signum, frame):
+                if self._stop_requested:
+                    raise KeyboardInterrupt
+                self._stop_requested = True
+                print("stopping at the end of this step (Ctrl-C again to stop at once)", file=sys.stderr, flush=True)
+            previous = signal.signal(signal.SIGINT, on_sigint)
         try:
             self.run()
         except KeyboardInterrupt:
-            self.out.flush("interrupted")
-            print(f"interrupted at step {sim.step}; {self.out_path} holds the state reached", file=sys.stderr)
+            consistent = self._stopped_at == sim.step      # stopped at a step boundary, not inside a step
+            checkpoint = self.checkpoint() if consistent else self.good_checkpoint()
+            self.out.flush("interrupted", checkpoint=checkpoint)
+            if checkpoint is None:
+                note = " (no checkpoint: it was interrupted inside a step, after a rewind)"
+            else:
+                note = (" and a checkpoint of it" if consistent else
+                        f" and a checkpoint of the last good state (step {checkpoint['step']})") + \
+                    f": continue with `squeezelab run --resume {self.out_path}`"
+            print(f"interrupted at step {sim.step}; {self.out_path} holds the state reached{note}", file=sys.stderr)
             return 130
         except SimulationError as e:
             failed_at = sim.step
+            checkpoint = self.good_checkpoint()
             sim.restore(sim.last_good)
             self.out.attrs["failed_at_step"] = failed_at
             self.out.attrs["failure"] = str(e)
-            self.out.flush("failed")
+            self.out.flush("failed", checkpoint=checkpoint)
             print(f"error: {e}\n{self.out_path} holds the last good state, at step {sim.step} (status 'failed')",
                   file=sys.stderr)
             return 3
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
         return 0
+
+    # checkpoints -----------------------------------------------------------------------------------
+    def position(self, checked: bool = True) -> dict:
+        """Where the run stands now (a tree for the checkpoint). ``checked``: the stage's stop check of this
+        step has been done (at a step boundary), or not yet (in the reporters, where the good state is kept)."""
+        st = self._stage
+        if st is not None:
+            st = {"label": st["label"], "start": st["start"],
+                  "until_state": dict(st["until_state"]) if st["until_state"] is not None else None}
+        return {"phase": self.phase, "driver": self.driver_index, "stage": st, "checked": checked,
+                "driver_state": self.driver_state() if self.driver_state is not None else None,
+                "series_samples": len(self.series.time), "mesh_snapshots": len(self.meshes.time),
+                "mesh_layout": self.meshes.layout(), "attrs": dict(self.out.attrs), "rewinds": self.rewinds}
+
+    def _keep_good_position(self, sim):
+        self.good_position = self.position(checked=False)
+
+    def _checkpoint(self, state: dict, position: dict) -> dict:
+        import numba
+        return {"format": CHECKPOINT_FORMAT, "numba_threads": int(numba.get_num_threads()),
+                "step": state["step"], "phase": position["phase"],
+                "stage": position["stage"]["label"] if position["stage"] else "",
+                "components": [f"{type(c).__module__}.{type(c).__qualname__}" for c in self.sim.all_components()],
+                "wall_time": self.sim.wall_time, "state": state, "position": position,
+                "good_state": self.sim.last_good, "good_position": self.good_position}
+
+    def checkpoint(self) -> dict:
+        """The checkpoint of the state now (taken at a step boundary, or between stages)."""
+        return self._checkpoint(self.sim.snapshot(), self.position(checked=True))
+
+    def good_checkpoint(self) -> dict | None:
+        """A checkpoint of the last good state (a failed run, or one stopped in the middle of a step); None
+        when the run was rewound since (the recorders no longer hold what was recorded up to it)."""
+        if self.good_position["rewinds"] != self.rewinds:
+            return None
+        return self._checkpoint(self.sim.last_good, self.good_position)
+
+    def resumed_driver_state(self):
+        """For a component's ``drive``: the state it kept in ``driver_state`` when the checkpoint this run
+        resumes from was taken (once), or None (a fresh start)."""
+        res = self._resume
+        if res is None or res["phase"] != "drive" or res["driver"] != self.driver_index:
+            return None
+        state, res["driver_state"] = res["driver_state"], None
+        return state
+
+    def _resume_stage(self, label: str) -> dict | None:
+        res = self._resume
+        if res is None or res["stage"] is None:
+            return None
+        st = res["stage"]
+        if st["label"] != label:
+            raise RuntimeError(f"the checkpoint was taken in stage {st['label']!r}, but the resumed run reached "
+                               f"{label!r} first")
+        res["stage"] = None
+        return {"start": st["start"], "checked": res["checked"], "until_state": st["until_state"]}
+
+    @classmethod
+    def resume(cls, path, registry, out_path=None, quiet: bool = False) -> "Runner":
+        """A runner that continues the run of the output file ``path`` from its checkpoint (the scene is
+        the file's /scene); ``run()``/``execute()`` then write to ``out_path`` (default: ``path``).
+        SceneError when the file cannot be resumed (not an output, finished, no checkpoint)."""
+        import tomllib
+
+        import h5py
+        import numba
+
+        from core.checkpoint import read_tree
+        from core.scene import load_scene
+        path = Path(path)
+        if not path.is_file():
+            raise SceneError("--resume", str(path), "file not found")
+        try:
+            h5 = h5py.File(path, "r")
+        except OSError as e:
+            raise SceneError("--resume", str(path), f"is not a readable HDF5 file ({e})") from None
+        with h5:
+            status = h5.attrs.get("status", "")
+            status = status.decode() if isinstance(status, bytes) else str(status)
+            if "scene" not in h5:
+                raise SceneError("--resume", str(path), "is not a squeezelab output file (no /scene)")
+            if status == "finished":
+                raise SceneError("--resume", str(path), "is a finished run (status 'finished'): there is nothing "
+                                 "to resume")
+            if "checkpoint" not in h5:
+                raise SceneError("--resume", str(path), f"holds no checkpoint (/checkpoint; status '{status}'), so "
+                                 "it cannot be resumed: run the scene again")
+            ck = read_tree(h5["checkpoint"])
+            if ck.get("format") != CHECKPOINT_FORMAT:
+                raise SceneError("--resume", str(path), f"has a checkpoint of format {ck.get('format')!r}; this "
+                                 f"version reads format {CHECKPOINT_FORMAT}")
+            scene = load_scene(tomllib.loads(h5["scene"][()].decode()), registry)
+            runner = cls(scene, registry, out_path if out_path is not None else path, quiet=quiet)
+            names = [f"{type(c).__module__}.{type(c).__qualname__}" for c in runner.sim.all_components()]
+            if list(ck["components"]) != names:
+                raise SceneError("--resume", str(path), "has a checkpoint of other components than its scene builds "
+                                 "now (written by another version of squeezelab or its plugins?)")
+            threads = int(numba.get_num_threads())
+            if ck["numba_threads"] != threads:
+                print(f"warning: {path} was written with NUMBA_NUM_THREADS={ck['numba_threads']}, this run has "
+                      f"{threads} threads: the threaded kernels then sum in another order and the result is not "
+                      "bit-identical to a run straight through (set NUMBA_NUM_THREADS="
+                      f"{ck['numba_threads']} for that)", file=sys.stderr, flush=True)
+            pos = ck["position"]
+            runner.series.load(h5["series"], pos["series_samples"])
+            runner.meshes.load(h5.get("meshes"), pos["mesh_snapshots"], pos["mesh_layout"])
+        sim = runner.sim
+        sim.restore(ck["state"])
+        sim.last_good = ck["good_state"]
+        sim.wall_time = ck["wall_time"]
+        runner.good_position = ck["good_position"]
+        runner.out.attrs = dict(pos["attrs"])
+        runner.rewinds = pos["rewinds"]
+        runner.phase = pos["phase"]
+        runner._resume = pos
+        runner.log(f"resuming {path} at step {sim.step} ({pos['phase']}"
+                   + (f", {pos['stage']['label']}" if pos["stage"] else "") + ")")
+        return runner

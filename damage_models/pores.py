@@ -358,17 +358,21 @@ class PoreModel:
                                        "per-triangle pore area at the maximum porosity"),
         }
 
+    _HISTORY = ("time", "porosity_history", "pore_area_history", "pore_strain_history", "membrane_strain_history")
+
     def snapshot(self) -> dict:
-        return {"n": len(self.time), "maximum": self.maximum, "porosity": self.porosity,
+        """The whole state: history (copies), maximum (a plain dict of its fields) and the last update's fields."""
+        mx = self.maximum
+        return {"history": {k: list(getattr(self, k)) for k in self._HISTORY},
+                "maximum": None if mx is None else attrs.asdict(mx, recurse=False),
+                "porosity": self.porosity,
                 "fields": (self.strain.copy(), self.weight.copy(), self.pore_area.copy())}
 
     def restore(self, snap: dict):
-        """Back to the snapshot: the history is truncated and the maximum is the one of that moment."""
-        n = snap["n"]
-        for h in (self.time, self.porosity_history, self.pore_area_history, self.pore_strain_history,
-                  self.membrane_strain_history):
-            del h[n:]
-        self.maximum = snap["maximum"]
+        """Back to the snapshot: the history and the maximum are those of that moment."""
+        for k in self._HISTORY:
+            setattr(self, k, list(snap["history"][k]))
+        self.maximum = None if snap["maximum"] is None else PoreMaximum(**snap["maximum"])
         self.porosity = snap["porosity"]
         for dst, src in zip((self.strain, self.weight, self.pore_area), snap["fields"]):
             dst[...] = src

@@ -15,6 +15,7 @@ import numpy as np
 from core.errors import FieldError, SceneError, SimulationError
 from core.scene import finite, in_range, one_of, positive, quantity
 from core.simulation import Field, Observable, Operation
+from core.stability import Limit
 from flowsolvers import kernels
 from flowsolvers.lattice import CS2
 
@@ -60,6 +61,7 @@ class LatticeBoltzmannSolver:
 
     def __init__(self, config: LBMConfig, geometry, collision, units, path=lambda f: f"fluid.{f}"):
         self.config = config
+        self._toml_path = path
         self.geometry = geometry
         self.collision = collision
         self.units = units
@@ -145,8 +147,9 @@ class LatticeBoltzmannSolver:
         self._moments_step = -1
 
     def snapshot(self) -> dict:
-        """A copy of the solver's state (for keeping the last good state of a run)."""
-        snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy()}
+        """A copy of the solver's state (for keeping the last good state of a run, and checkpoints)."""
+        snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy(),
+                "max_mach_seen": self.max_mach_seen}
         for name in _COUPLING_FIELDS:
             arr = getattr(self, name)
             if arr is not None:
@@ -157,6 +160,8 @@ class LatticeBoltzmannSolver:
         self.f[...] = snap["f"]
         self.steps = snap["steps"]
         self.body_force_lattice = snap["body_force"].copy()
+        # the largest Mach number is over the whole run: a rewind does not lower it, a resumed run gets it back
+        self.max_mach_seen = max(self.max_mach_seen, snap.get("max_mach_seen", 0.0))
         for name in _COUPLING_FIELDS:
             if name in snap:
                 getattr(self, name)[...] = snap[name]
@@ -273,6 +278,7 @@ class LatticeBoltzmannSolver:
             state["last"] = None
             return False
 
+        predicate.state = state       # what a checkpoint keeps of a steadiness check in progress
         return predicate
 
     # ------------------------------------------------------------------------------------------
@@ -329,6 +335,209 @@ class LatticeBoltzmannSolver:
                 out[k] = v
         out["geometry"] = self.geometry.description.get("geometry", "")
         return out
+
+
+    # ------------------------------------------------------------------------------------------
+    def expected_flow(self) -> dict:
+        """Quick estimate of the steady flow from the driving and the geometry (lattice units): the peak
+        speed (moving walls add their largest speed), where it is, and the pressure variation along the
+        channel (``lubrication_estimate``)."""
+        d = self.config.driving
+        if d.mode == "body_force":
+            est = lubrication_estimate(self.solid, body_force=float(self.body_force_lattice[0]), nu=self.nu_lattice)
+        else:
+            est = lubrication_estimate(self.solid, nu=self.nu_lattice, mean_velocity=abs(float(
+                self.units.to_lattice(d.mean_velocity, "velocity"))))
+        est["peak"] += self.max_wall_speed
+        return est
+
+    def expected_peak_velocity(self) -> tuple[float, str]:
+        """(peak speed in lattice units, where) of ``expected_flow``."""
+        est = self.expected_flow()
+        return est["peak"], est["where"]
+
+    def stability_limits(self) -> list[Limit]:
+        """The LB method's limits, from the relaxation times and the expected steady flow
+        (``expected_flow``); thresholds measured in core/stability.py:
+
+        * ``units.time_step``: tau - 1/2 >= ``MIN_TAU_MARGIN``. The viscosity nu = (tau - 1/2)/3 is what
+          damps the grid-scale modes; near 1/2 any flow blows up (a TRT channel at tau = 0.5005 and 0.501
+          at an expected Mach number of 0.05, within 2e4 steps);
+        * ``units.time_step``: with TRT, tau- - 1/2 = Lambda / (tau - 1/2) >= ``MIN_TAU_MINUS_MARGIN`` (at
+          tau = 1000, tau- - 1/2 = 2e-4, a slab's flow came out 12 times too fast); with BGK, tau <
+          ``MAX_BGK_TAU``: its bounce-back walls move with tau (the channel's peak speed 26 % high at tau = 2,
+          87 % at 5; a slab blew up at 50);
+        * ``fluid.driving``: the grid Reynolds number u_peak dx / nu < ``MAX_GRID_REYNOLDS``. This sets how
+          close to 1/2 tau may come for a given flow, u dx / nu = 3 u_lattice / (tau - 1/2) (the channel
+          blew up at 87 and above, TRT, and ran at 69 and below); it does not depend on the time step;
+        * ``fluid.driving``: the lattice Mach number u_peak dt / (c_s dx) < ``MAX_EXPECTED_MACH``: the
+          compressibility error grows as Ma^2 (at 0.2 the density varies by 9 % and the peak speed is 2.6 %
+          off its low-Mach value at the same Reynolds number); the run-time check stops at fluid.max_mach;
+        * ``fluid.driving``: the body force per step g dt / c_s < ``MAX_FORCE_PER_STEP`` (a TRT slab at
+          tau = 50-200 blew up at 0.16 and ran at 0.11: at high viscosity a given speed needs a large force);
+        * ``fluid.driving``: the density variation dp / (rho c_s^2) < ``MAX_DENSITY_VARIATION``, dp the
+          pressure drop along the channel (the channel blew up at 1.1 and ran at 0.51)."""
+        u = self.units
+        dt, dx = u.time_step, u.grid_spacing
+        nu_si = self.config.viscosity / self.config.density
+        out = []
+
+        def add(path, value, limit, quantity, text, fix, lower=False):
+            ok = value >= limit if lower else value < limit
+            rel = ("at least" if ok else "below") if lower else ("below" if ok else "above")
+            out.append(Limit(path=path, value=float(value), limit=float(limit), quantity=quantity,
+                             safe=f"{'>=' if lower else '<'} {limit:g}", ok=bool(ok),
+                             message=f"{text}, {rel} {'the margin ' if lower else ''}{limit:g}: to be safe, {fix}"))
+
+        tau_p, tau_m = 1.0 / self.omega_plus, 1.0 / self.omega_minus
+        spec = f"viscosity {self.config.viscosity:.3g} Pa s, grid spacing {dx:.3g} m"
+        dt_min = MIN_TAU_MARGIN * dx * dx / (3.0 * nu_si)          # the time step of tau = 1/2 + margin
+        add("units.time_step", tau_p - 0.5, MIN_TAU_MARGIN, "tau - 1/2",
+            f"time step {dt:.3g} s gives the lattice relaxation time tau = {tau_p:.5g} ({spec}), tau - 1/2 = "
+            f"{tau_p - 0.5:.3g}",
+            f"keep units.time_step at or above {dt_min:.3g} s, lower units.grid_spacing or raise fluid.viscosity",
+            lower=True)
+        if self.omega_minus != self.omega_plus:
+            add("units.time_step", tau_m - 0.5, MIN_TAU_MINUS_MARGIN, "tau- - 1/2",
+                f"time step {dt:.3g} s gives the TRT relaxation time tau- = {tau_m:.5g} (tau = {tau_p:.4g}; {spec}), "
+                f"tau- - 1/2 = {tau_m - 0.5:.3g}",
+                "lower units.time_step or raise collision.magic_parameter (tau- - 1/2 = Lambda / (tau - 1/2))",
+                lower=True)
+        else:
+            dt_max = (MAX_BGK_TAU - 0.5) * dx * dx / (3.0 * nu_si)
+            add("units.time_step", tau_p, MAX_BGK_TAU, "tau (BGK)",
+                f"time step {dt:.3g} s gives the BGK relaxation time tau = {tau_p:.4g} ({spec}), whose bounce-back "
+                "walls move with tau",
+                f"keep units.time_step below {dt_max:.3g} s or use collision = 'trt'")
+        est = self.expected_flow()
+        peak = est["peak"]
+        flow = f"the expected peak velocity {u.from_lattice(peak, 'velocity'):.3g} m/s ({est['where']})"
+        re = peak / self.nu_lattice
+        add(self._path("driving"), re, MAX_GRID_REYNOLDS, "grid Reynolds number u dx / nu",
+            f"{flow} gives the grid Reynolds number u dx / nu = {re:.3g} ({spec}, tau = {tau_p:.4g})",
+            (f"lower the driving {re / MAX_GRID_REYNOLDS:.2g}-fold, units.grid_spacing or raise fluid.viscosity"
+             if re > MAX_GRID_REYNOLDS and math.isfinite(re) else "lower the driving, units.grid_spacing or raise "
+             "fluid.viscosity" if math.isfinite(re) else "add walls or lower the driving"))
+        mach = peak / math.sqrt(CS2)
+        add(self._path("driving"), mach, MAX_EXPECTED_MACH, "expected lattice Mach number",
+            f"{flow} is the lattice Mach number {mach:.3g} at time step {dt:.3g} s and grid spacing {dx:.3g} m",
+            (f"lower the driving or units.time_step below {dt * MAX_EXPECTED_MACH / mach:.3g} s"
+             if 0 < mach < math.inf else "add walls or lower the driving"))
+        g = abs(est["body_force"])
+        kick = g / math.sqrt(CS2)
+        add(self._path("driving"), kick, MAX_FORCE_PER_STEP, "body force per step g dt / c_s",
+            f"the driving accelerates the fluid by {u.from_lattice(g, 'velocity'):.3g} m/s per time step, "
+            f"{kick:.3g} of the lattice sound speed (tau = {tau_p:.4g})",
+            "lower the driving or units.time_step" + (f" below {dt * math.sqrt(MAX_FORCE_PER_STEP / kick):.3g} s "
+                                                     "(it goes as dt^2)" if kick > 0 else ""))
+        drho = est["pressure_range"] / CS2
+        dp_si = u.from_lattice(est["pressure_range"] * self._density_lattice_factor(), "pressure")
+        add(self._path("driving"), drho, MAX_DENSITY_VARIATION, "expected density variation dp / (rho c_s^2)",
+            f"the expected pressure drop along the channel, {dp_si:.3g} Pa, makes the LB density vary by {drho:.3g} "
+            f"of its mean (c_s = dx / (sqrt(3) dt) at time step {dt:.3g} s)",
+            "lower the driving or units.time_step" + (f" below {dt * math.sqrt(MAX_DENSITY_VARIATION / drho):.3g} s "
+                                                     "(it goes as dt^2)" if drho > 0 else ""))
+        return out
+
+    def _path(self, field: str) -> str:
+        return self._toml_path(field)
+
+
+MIN_TAU_MARGIN = 0.005
+"""Smallest tau - 1/2 the guard accepts (calibrated: see core/stability.py)."""
+MIN_TAU_MINUS_MARGIN = 0.001
+"""Smallest TRT tau- - 1/2 the guard accepts (tau <= 188 at Lambda = 3/16; calibrated: core/stability.py)."""
+MAX_BGK_TAU = 2.0
+"""Largest BGK relaxation time the guard accepts (calibrated: core/stability.py)."""
+MAX_FORCE_PER_STEP = 0.05
+"""Largest velocity increment per step of the driving, g dt / c_s (calibrated: core/stability.py)."""
+MAX_EXPECTED_MACH = 0.2
+"""Largest lattice Mach number of the expected peak velocity the guard accepts (calibrated: see
+core/stability.py). The run-time check (fluid.max_mach, 0.35) stops a run that gets faster than that."""
+MAX_DENSITY_VARIATION = 0.2
+"""Largest expected density variation dp / (rho c_s^2) the guard accepts (calibrated: see core/stability.py)."""
+MAX_GRID_REYNOLDS = 40.0
+"""Largest grid Reynolds number u_peak dx / nu of the expected flow the guard accepts (calibrated: see
+core/stability.py)."""
+
+
+def section_flow(fluid: np.ndarray) -> tuple[float, float]:
+    """Unit Poiseuille flow through one cross-section: solves lap(phi) = -1 on the fluid nodes of the 2D
+    mask ``fluid`` (periodic where there is no wall), with the walls halfway between a fluid and a solid
+    node (a solid neighbour counts as -phi, the halfway bounce-back's image). Returns (sum of phi, max phi):
+    with a driving acceleration g and viscosity nu, the flow rate is (g / nu) sum(phi) in nodes and the
+    peak speed (g / nu) max(phi). A section without walls returns (inf, inf)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as sla
+    fluid = np.asarray(fluid, bool)
+    if fluid.all():
+        return math.inf, math.inf
+    a, b = fluid.shape
+    n = int(fluid.sum())
+    if n == 0:
+        return 0.0, 0.0
+    idx = -np.ones((a, b), np.int64)
+    idx[fluid] = np.arange(n)
+    I, J = np.nonzero(fluid)
+    me = idx[I, J]
+    rows, cols, vals = [me], [me], []
+    diag = np.zeros(n)
+    for di, dj in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        nb = idx[(I + di) % a, (J + dj) % b]
+        wall = nb < 0
+        diag += np.where(wall, 2.0, 1.0)
+        rows.append(me[~wall])
+        cols.append(nb[~wall])
+        vals.append(-np.ones(int((~wall).sum())))
+    A = sp.csc_matrix((np.concatenate([diag] + vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+    phi = sla.spsolve(A, np.ones(n))
+    if not np.all(np.isfinite(phi)):      # a fluid region no wall touches: no steady flow
+        return math.inf, math.inf
+    return float(phi.sum()), float(phi.max())
+
+
+def lubrication_estimate(solid: np.ndarray, body_force: float = 0.0, nu: float = 1.0,
+                         mean_velocity: float | None = None) -> dict:
+    """Steady x-flow (lattice units) through the voxel mask ``solid`` [z, y, x] (periodic in x) by
+    lubrication theory: every cross-section carries the same flow rate Q as the Poiseuille flow of its own
+    shape (``section_flow``), driven by the body force g plus the pressure gradient, whose integral over
+    the periodic length vanishes: g - p'(x) = Q nu / q(x), q(x) the unit flow rate of section x, so
+    g L = Q nu sum_x 1/q(x). With a target mean velocity U over the fluid nodes, Q = U n_fluid / L (and g
+    follows). Exact for straight ducts and slabs; for a sudden constriction it leaves out the entrance
+    losses (measured in core/stability.py).
+
+    Returns {"peak": max_x Q phi_max(x) / q(x), "where": a few words, "pressure_range": max - min of p(x)
+    (per unit density: the density varies by 3 x that, c_s^2 = 1/3), "body_force": g}."""
+    nz, ny, nx = solid.shape
+    cache: dict[bytes, tuple[float, float]] = {}
+    q = np.empty(nx)
+    pk = np.empty(nx)
+    for i in range(nx):
+        sec = ~solid[:, :, i]
+        key = np.packbits(sec).tobytes()
+        if key not in cache:
+            cache[key] = section_flow(sec)
+        q[i], pk[i] = cache[key]
+    n_fluid = int((~solid).sum())
+    if mean_velocity is None:
+        if body_force == 0.0:
+            return {"peak": 0.0, "where": "no driving", "pressure_range": 0.0, "body_force": 0.0}
+        if not np.all(np.isfinite(q)):
+            return {"peak": math.inf, "where": "a cross-section without walls: the flow accelerates without bound",
+                    "pressure_range": 0.0, "body_force": body_force}
+        g = abs(body_force)
+        Q = g * nx / (nu * float(np.sum(1.0 / q)))
+    else:
+        Q = mean_velocity * n_fluid / nx
+        if not np.all(np.isfinite(q)):     # plug flow through wall-less sections
+            areas = np.array([float((~solid[:, :, i]).sum()) for i in range(nx)])
+            return {"peak": float(Q / areas.min()), "where": "plug flow", "pressure_range": 0.0, "body_force": 0.0}
+        g = Q * nu * float(np.sum(1.0 / q)) / nx
+    ratio = pk / q
+    i = int(np.argmax(ratio))
+    p = np.cumsum(g - Q * nu / q)
+    return {"peak": float(Q * ratio[i]), "pressure_range": float(p.max() - p.min()), "body_force": g,
+            "where": f"Poiseuille estimate in the narrowest section, {int((~solid[:, :, i]).sum())} nodes"}
 
 
 def make_lbm(config: LBMConfig, context) -> LatticeBoltzmannSolver:

@@ -63,12 +63,12 @@ def signed_distances(points, planes, segments, period, out):
 
 
 @numba.njit(cache=True, fastmath=True, parallel=True)
-def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, h, force_scale,
-                       force):
+def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, floor, h,
+                       force_scale, force):
     """Eq. 26 of the study: U = a d^-n for d < r_cut, d the distance of a vertex to the nearest wall; the
-    force n a d^-(n+1) along grad d is added to ``force`` (times ``force_scale``: SI -> lattice). ``x`` in
-    lattice coordinates, origin/dx/cutoff/h in m. Returns the smallest distance seen (m)."""
-    floor = 1e-3 * cutoff
+    force n a d^-(n+1) along grad d is added to ``force`` (times ``force_scale``: SI -> lattice); closer
+    than ``floor`` the force keeps its value at the floor. ``x`` in lattice coordinates, origin/dx/cutoff/
+    floor/h in m. Returns the smallest distance seen (m)."""
     dist = np.empty(x.shape[0])
     for i in numba.prange(x.shape[0]):
         px = origin[0] + dx * x[i, 0]

@@ -12,7 +12,8 @@ edge, triangle or wing sum to zero):
   (the published form with unit vectors w_A does not sum to zero on non-equilateral triangles);
 * global area (Eq. 9): F = -grad E, E = k_ag (S - S0)^2 / (2 S0);
 * bending (Eq. 10): F = -grad E, E = k_b/2 sum_edges (theta - theta0)^2 over the dihedral angles
-  (the energy-consistent form of Eq. 10);
+  (the energy-consistent form of Eq. 10), except on sliver triangles (a tip closer to the hinge than 0.1
+  times its length), whose gradient is bounded: unbounded, it flung single vertices through the wall;
 * volume (Eq. 11): F = -grad E, E = k_v (V - V0)^2 / (2 V0); grad V = sum over triangles of
   (x_j x x_k)/6, i.e. Eq. 11's S n/3 per vertex.
 """
@@ -21,6 +22,10 @@ from __future__ import annotations
 import math
 
 import numba
+
+
+SLIVER = 0.1
+"""Bending: tip heights below SLIVER x the hinge length count as that height (see _bending)."""
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -161,8 +166,12 @@ def _bending(x, wings, theta0, kb, force, lo, hi):
         n2x, n2y, n2z = _cross(-ex, -ey, -ez, x[d, 0] - x[b, 0], x[d, 1] - x[b, 1], x[d, 2] - x[b, 2])
         crx, cry, crz = _cross(n1x, n1y, n1z, n2x, n2y, n2z)
         theta = math.atan2((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z)
-        n1sq = n1x * n1x + n1y * n1y + n1z * n1z
-        n2sq = n2x * n2x + n2y * n2y + n2z * n2z
+        # |n|/|e| is the height of a tip above the edge: the gradient grows as 1/height. A sliver triangle
+        # (height below SLIVER x |e|) would get an unbounded kick, so its height is floored there; the
+        # forces of the wing still sum to zero.
+        hmin = SLIVER * el * el
+        n1sq = max(n1x * n1x + n1y * n1y + n1z * n1z, hmin * hmin)
+        n2sq = max(n2x * n2x + n2y * n2y + n2z * n2z, hmin * hmin)
         # gradients of theta
         gcx, gcy, gcz = -el * n1x / n1sq, -el * n1y / n1sq, -el * n1z / n1sq
         gdx, gdy, gdz = -el * n2x / n2sq, -el * n2y / n2sq, -el * n2z / n2sq

@@ -15,6 +15,7 @@ import numpy as np
 from core.errors import FieldError, SceneError, SimulationError
 from core.scene import finite, non_negative, positive, quantity
 from core.simulation import Observable, Operation
+from core.stability import Limit, upper_limit
 from membranes import forces as F
 from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_off, sphere
 
@@ -74,11 +75,9 @@ class MembraneModelConfig:
                                        check=positive)
     max_volume_drift: float = quantity(0.1, None, "stop when a membrane's volume drifts by more than this "
                                                   "(relative)", check=positive)
-    max_vertex_speed: float = quantity(0.5, None, "stop when a vertex moves faster than this many grid spacings "
-                                              "per time step (lattice units): a blow-up. Contact kicks (a "
-                                              "nucleus vertex meeting a cell vertex inside the Morse range) "
-                                              "reach about 0.2 for a step or two and are not one",
-                                       check=positive)
+    max_vertex_speed: float = quantity(0.2, None, "stop when a vertex moves faster than this many grid spacings "
+                                              "per time step (lattice units; 0.2 is a lattice Mach number of "
+                                              "0.35): a blow-up", check=positive)
     containment_check_interval: float = quantity(
         1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding-number test: "
                       "about 75 ms for 1000 nucleus and 2000 cell vertices)", check=positive)
@@ -168,6 +167,9 @@ class SpringNetworkMembranes:
         self.origin = origin
         to_lat = lambda p: (np.asarray(p, float) - origin) / dx  # noqa: E731
         self.membranes: list[Membrane] = []
+        self.path = context.path("membrane_model")
+        self.explicit = context.has("integrator")
+        """Whether an explicit integrator moves the vertices (with Newton's equation and the vertex mass)."""
         for mname in ("cell", "nucleus"):
             cfg = getattr(config, mname)
             if cfg is None:
@@ -301,6 +303,64 @@ class SpringNetworkMembranes:
         return {m.name: {"triangles": m.triangles, "positions": self.positions_si(m),
                          "cell_data": {"areal_strain": (self.areal_strain(m), "1")}} for m in self.membranes}
 
+    # stability ---------------------------------------------------------------------------------
+    def stiffness(self, m: Membrane) -> tuple[float, dict[str, float]]:
+        """(k_eff, each term's own) of membrane m in lattice units: the largest eigenvalue of the membrane
+        forces' stiffness matrix at the reference shape (``network_stiffness``; computed once, before the
+        run, while the vertices are at the reference)."""
+        cache = self.__dict__.setdefault("_stiffness", {})
+        if m.name not in cache:          # before the run, the vertices sit at the reference shape
+            ref = m.reference
+            cache[m.name] = network_stiffness(m.x, m.edges, m.triangles, m.wings, k_s=m.k_s, k_al=m.k_al,
+                                              k_ag=m.k_ag, k_b=m.k_b, k_v=m.k_v, area=ref.area, volume=ref.volume)
+        return cache[m.name]
+
+    def omega_dt(self, m: Membrane) -> float:
+        """omega dt of the stiffest mode of membrane m (lattice units: dt = 1): sqrt(k_eff / m)."""
+        return math.sqrt(self.stiffness(m)[0] / m.mass)
+
+    def stability_limits(self) -> list[Limit]:
+        """The explicit integrator's limit on each membrane's stiffest mode: omega dt < 2 (velocity Verlet).
+
+        Derivation: the leapfrog kick-drift v' = v + dt F(x)/m, x' = x + dt v' applied to a linear force
+        F = -K x is stable iff (omega dt)^2 < 4 for every eigenvalue omega^2 of K/m (the amplification
+        matrix [[1 - w^2, 1], [-w^2, 1]] on (x, v dt), w = omega dt, has determinant 1 and trace 2 - w^2).
+        K is the stiffness matrix of the membrane forces at the reference shape, assembled term by term
+        (``stiffness_rows``: k_s per edge, k_v / V0 grad V grad V^T, ...) and its largest eigenvalue found by
+        Lanczos (``network_stiffness``). For two vertices and one spring it is the exact omega^2 = 2 k_s / m;
+        on the study's meshes it matches the largest eigenvalue of the kernels' own Jacobian (finite
+        differences) and the leapfrog runs blow up between omega dt = 1.9 and 2.1 (core/stability.py).
+        The path names the modulus whose own term is stiffest. Only where an explicit integrator moves the
+        vertices (the Peskin IBM's vertices have no mass). Large deformations soften the neo-Hookean springs
+        (kappa < 1) and change the volume term's mode; the reference is the pre-run estimate."""
+        if not self.explicit:
+            return []
+        out = []
+        u = self.units
+        dt = u.time_step
+        alias = {"stretching": "shear_modulus", "bending": "bending_modulus"}
+        for m in self.membranes:
+            k_eff, terms = self.stiffness(m)
+            if not terms:
+                continue
+            w = math.sqrt(k_eff / m.mass)
+            top = max(terms, key=terms.get)
+            field = alias[top] if top in alias and getattr(m.config, alias[top]) is not None else top
+            modulus = {"stretching": m.config.k_s, "bending": m.config.k_b}.get(top, getattr(m.config, top, 0.0))
+            k_si = u.from_lattice(k_eff, "surface_tension")
+            dt_max = 2.0 * math.sqrt(m.config.vertex_mass / k_si) if k_si > 0 else math.inf
+            parts = ", ".join(f"{k} {u.from_lattice(v, 'surface_tension'):.2g}"
+                              for k, v in sorted(terms.items(), key=lambda kv: -kv[1]) if v > 0.01 * k_eff)
+            out.append(upper_limit(
+                f"{self.path}.{m.name}.{field}", w, 2.0, quantity="omega dt", safe="omega dt < 2",
+                message=(f"time step {dt:.3g} s is {'within' if w < 2 else 'above'} the limit {dt_max:.3g} s "
+                         f"(omega dt = {w:.3g}, must stay "
+                         f"below 2) of the explicit velocity Verlet for the {m.name}'s stiffest mode, k_eff = "
+                         f"{k_si:.3g} N/m (terms alone, N/m: {parts}) with {top} = {modulus:.3g} at vertex mass "
+                         f"{m.config.vertex_mass:.3g} kg: lower units.time_step below {dt_max:.3g} s, lower "
+                         f"{self.path}.{m.name}.{field} or raise the vertex_mass")))
+        return out
+
     def derived(self):
         out = {"membrane_model": self.name}
         for m in self.membranes:
@@ -311,6 +371,124 @@ class SpringNetworkMembranes:
             out[f"{m.name}_shear_modulus"] = mods["shear_modulus"]
             out[f"{m.name}_volume_drift"] = m.volume() / m.reference.volume - 1.0
         return out
+
+
+def _group_rows(grads, owners, weights, n):
+    """Sparse [G, 3n] rows sqrt(weight_g) g_g for groups g whose scalar has the gradients ``grads`` [G, k, 3]
+    with respect to their k vertices ``owners`` [G, k]: the term's stiffness is B^T B."""
+    import scipy.sparse as sp
+    G, k = owners.shape
+    rows = np.repeat(np.arange(G), 3 * k)
+    cols = (3 * owners[:, :, None] + np.arange(3)[None, None, :]).ravel()
+    vals = (np.sqrt(weights)[:, None, None] * grads).ravel()
+    return sp.csr_matrix((vals, (rows, cols)), shape=(G, 3 * n))
+
+
+def _dense_row(grad, weight, n):
+    """One global row sqrt(weight) grad [n, 3] (total area, volume) as a sparse [1, 3n] matrix."""
+    import scipy.sparse as sp
+    return sp.csr_matrix(math.sqrt(weight) * grad.reshape(1, 3 * n))
+
+
+def stiffness_rows(x, edges, triangles, wings, k_s=0.0, k_al=0.0, k_ag=0.0, k_b=0.0, k_v=0.0, area=None,
+                   volume=None) -> dict:
+    """The stiffness matrix (minus the Jacobian of the forces) of each term of Eq. 7-11 at the reference
+    shape ``x`` (all strains zero), as B^T B with B a sparse [groups, 3n] matrix per term, in the units of
+    the moduli (lattice units for the model's moduli).
+
+    At the reference each term's stiffness is a sum of outer products c g g^T of the gradients g of the
+    quantity it holds (the first-order part vanishes with the strain):
+
+    * stretching (Eq. 7): per edge, g = grad of the edge length (+-e_hat on its two ends), c = k_s, the
+      neo-Hookean spring's small-strain stiffness (kappa(1) = 1, so dF/dl = k_s at l = l0);
+    * local area (Eq. 8, centroid form): per triangle F_i = -k_al dA m_i / sum |m|^2 has the Jacobian
+      k_al m_i (grad_j A)^T / sum |m|^2; m_i is parallel to grad_i A on an equilateral triangle
+      (m_i = (2 / sqrt 3) grad_i A), so it is taken as c grad A grad A^T with c = k_al |m| / (|grad A| sum |m|^2)
+      (same norm);
+    * global area (Eq. 9) and volume (Eq. 11): one global row each, g = grad S, c = k_ag / S0 and
+      g = grad V, c = k_v / V0 (rank one: the eigenvalue is k_v |grad V|^2 / V0 ~ k_v S^2 / (n V0), i.e.
+      k_v A^2 / V0 per vertex summed over the n vertices, A = S / n);
+    * bending (Eq. 10): per wing, g = grad of the dihedral angle, c = k_b.
+
+    For two vertices and one edge this gives the exact 2 k_s of a single spring."""
+    n = len(x)
+    out = {}
+    if k_s and len(edges):
+        a, b = edges[:, 0], edges[:, 1]
+        e = x[b] - x[a]
+        e /= np.linalg.norm(e, axis=1)[:, None]
+        out["stretching"] = _group_rows(np.stack([-e, e], axis=1), edges, np.full(len(edges), k_s), n)
+    if len(triangles) and (k_al or k_ag or k_v):
+        i, j, k = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+        xi, xj, xk = x[i], x[j], x[k]
+        nrm = np.cross(xj - xi, xk - xi)
+        nn = np.linalg.norm(nrm, axis=1)[:, None]
+        u = nrm / nn
+        # grad_p A = 0.5 n x (x_r - x_q) for (p, q, r) cyclic
+        gA = 0.5 * np.stack([np.cross(u, xk - xj), np.cross(u, xi - xk), np.cross(u, xj - xi)], axis=1)
+        if k_al:
+            g = (xi + xj + xk) / 3.0
+            mvec = np.stack([xi - g, xj - g, xk - g], axis=1)
+            m_norm = np.linalg.norm(mvec.reshape(len(triangles), 9), axis=1)
+            gA_norm = np.linalg.norm(gA.reshape(len(triangles), 9), axis=1)
+            c = k_al * m_norm / (gA_norm * m_norm**2)
+            out["local_area"] = _group_rows(gA, triangles, c, n)
+        if k_ag:
+            grad = np.zeros((n, 3))
+            for q in range(3):
+                np.add.at(grad, triangles[:, q], gA[:, q])
+            S0 = float(nn.sum() / 2.0) if area is None else area
+            out["global_area"] = _dense_row(grad, k_ag / S0, n)
+        if k_v:
+            gV = np.stack([np.cross(xj, xk), np.cross(xk, xi), np.cross(xi, xj)], axis=1) / 6.0
+            grad = np.zeros((n, 3))
+            for q in range(3):
+                np.add.at(grad, triangles[:, q], gV[:, q])
+            V0 = float(np.einsum("ij,ij->i", xi, np.cross(xj, xk)).sum() / 6.0) if volume is None else volume
+            out["volume"] = _dense_row(grad, k_v / abs(V0), n)
+    if k_b and len(wings):
+        a, b, c, d = (x[wings[:, q]] for q in range(4))
+        e = b - a
+        el = np.linalg.norm(e, axis=1)[:, None]
+        n1 = np.cross(e, c - a)
+        n2 = np.cross(-e, d - b)
+        n1sq = (n1 * n1).sum(axis=1)[:, None]
+        n2sq = (n2 * n2).sum(axis=1)[:, None]
+        gc = -el * n1 / n1sq
+        gd = -el * n2 / n2sq
+        t1 = ((c - b) * e).sum(axis=1)[:, None] / el
+        t2 = ((d - b) * e).sum(axis=1)[:, None] / el
+        ga = -(t1 * n1 / n1sq + t2 * n2 / n2sq)
+        gb = -(ga + gc + gd)
+        out["bending"] = _group_rows(np.stack([ga, gb, gc, gd], axis=1), wings, np.full(len(wings), k_b), n)
+    return out
+
+
+def largest_eigenvalue(B) -> float:
+    """Largest eigenvalue of B^T B (B sparse [rows, 3n]): dense for small meshes, else Lanczos."""
+    if B.shape[0] == 0 or B.nnz == 0:
+        return 0.0
+    if B.shape[1] <= 900:
+        K = (B.T @ B).toarray()
+        return float(np.linalg.eigvalsh(K)[-1])
+    import scipy.sparse.linalg as sla
+    op = sla.LinearOperator((B.shape[1], B.shape[1]), matvec=lambda v: B.T @ (B @ v), dtype=float)
+    v0 = np.ones(B.shape[1])
+    return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=v0, maxiter=20 * B.shape[1])[0][0])
+
+
+def network_stiffness(x, edges, triangles, wings, **moduli) -> tuple[float, dict[str, float]]:
+    """(largest eigenvalue of the whole stiffness matrix, largest eigenvalue of each term alone) at the
+    reference shape ``x`` (see ``stiffness_rows``); omega^2 = the first over the vertex mass. The
+    per-term values say which modulus sets the limit; they need not add up to the total (their modes are
+    different: the volume term's is the uniform breathing mode, the stretching term's a grid-scale one)."""
+    import scipy.sparse as sp
+    rows = stiffness_rows(x, edges, triangles, wings, **moduli)
+    if not rows:
+        return 0.0, {}
+    terms = {k: largest_eigenvalue(B) for k, B in rows.items()}
+    total = largest_eigenvalue(sp.vstack(list(rows.values())).tocsr()) if len(rows) > 1 else next(iter(terms.values()))
+    return total, terms
 
 
 def make_oif(config: MembraneModelConfig, context):

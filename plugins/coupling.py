@@ -10,6 +10,7 @@ import numpy as np
 from core.errors import FieldError, SceneError
 from core.scene import one_of, positive, quantity
 from core.simulation import Operation
+from core.stability import Limit, upper_limit
 from plugins import ibm_kernels as K
 
 
@@ -71,6 +72,9 @@ class FrictionIBM:
         self.scale = self.solver.force_field_scale
         self.stencil = cfg.stencil
         self._buffers = None
+        self.cfg = cfg
+        self.path = context.path("fluid_coupling")
+        self.units = units
 
     def exchange(self, sim=None):
         if self.stencil == "trilinear":
@@ -90,10 +94,96 @@ class FrictionIBM:
     def operations(self):
         return [Operation("friction-coupling", "coupling", self.exchange)]
 
+    # stability ---------------------------------------------------------------------------------
+    def vertices_per_node(self) -> float:
+        """Estimated largest sum over vertices of their stencil weights on one lattice node, N_w.
+
+        A membrane with n vertices on the area S has sigma = n / S vertices per dx^2; spread with a kernel
+        phi (the 1D stencil), the vertices' weights on a node at distance d from the membrane add up to
+        sigma phi(d) (the kernel integrates to 1 over the plane), at most sigma phi(0): phi(0) = 1/2 for
+        Peskin's 4-point delta, 1 for trilinear. The densest membrane counts (for the study's nucleus,
+        sigma = 8.8 per um^2: N_w = 4.4; the node sum of its initial mesh is 4.9). A second membrane within
+        the stencil's reach adds to it (the cell 1 um from the nucleus: phi(1) = 1/4 of its sigma); the
+        guard's threshold lies below the measured ones by more than that (core/stability.py)."""
+        peak = DELTA_PEAK[self.stencil]
+        return float(max(m.n / m.reference.area for m in self.model.membranes)) * peak
+
+    def stability_limits(self) -> list[Limit]:
+        """The explicit friction coupling's limits.
+
+        * Vertex side, per membrane: a = zeta dt / m. The leapfrog with F = -K x - zeta v (v the stored
+          half-step velocity) has the amplification matrix [[1 - w^2, 1 - a], [-w^2, 1 - a]] (w = omega dt
+          of the membrane's stiffest mode), determinant 1 - a and trace 2 - a - w^2: stable iff a < 2 and
+          w^2 < 4 - 2 a (a single damped spring blows up at exactly that omega dt, core/stability.py).
+          The build already refuses a >= 1 (the relaxation of u - v then overshoots), so the limit is
+          a < min(1, 2 - w^2 / 2).
+        * Fluid side: the friction of all the vertices that spread onto one node, beta = zeta dt N_w /
+          (rho dx^3) (``vertices_per_node``), is the fraction of the node's velocity difference to the
+          vertices that the coupling removes per step. A lone node would tolerate beta < 2 (the
+          explicit relaxation with the Guo half-force velocity); the LB fluid does far less, and its
+          limit grows with tau - 1/2, i.e. with the viscosity that carries the momentum away. Measured with
+          capsules of 200 to 1600 vertices in a periodic box (springs off, uniform flow; beta = zeta N_w
+          collapses the vertex counts), and on the study's squeeze at 10 to 100 x Eq. 19: with the 4-point
+          delta beta_c = 0.22 at tau = 0.51, 0.41-0.57 at 0.53, 0.79-1.07 at 0.56, 2.25 at 0.65, about 3 from
+          0.8 on; with the trilinear stencil 8 to 15 times lower (0.036 at 0.51, 0.05 at 0.53, 0.18 at 0.8).
+          The guard uses ``friction_beta_limit``, below every measured threshold."""
+        out = []
+        u = self.units
+        dt = u.time_step
+        cfg = self.cfg
+        field = "friction_coefficient" if cfg.friction_coefficient else "scale"
+        for m in self.model.membranes:
+            a = self.zeta / m.mass
+            w = self.model.omega_dt(m)
+            lim = min(1.0, 2.0 - 0.5 * w * w)
+            out.append(upper_limit(
+                f"{self.path}.{field}", a, lim, quantity=f"zeta dt / m ({m.name})",
+                safe=f"zeta dt / m < min(1, 2 - (omega dt)^2 / 2) = {lim:.3g}",
+                message=(f"friction {self.zeta_si:.3g} kg/s at time step {dt:.3g} s and the {m.name}'s vertex mass "
+                         f"{m.config.vertex_mass:.3g} kg gives zeta dt / m = {a:.3g}, "
+                         f"{'below' if a < lim else 'above'} {lim:.3g} (the explicit "
+                         f"friction with the {m.name}'s stiffest mode at omega dt = {w:.3g}): lower "
+                         f"{self.path}.{field}, units.time_step or raise the vertex_mass")))
+        tau = self.solver.tau
+        nw = self.vertices_per_node()
+        rho = self.solver.units.to_lattice(self.solver.config.density, "density")
+        beta = self.zeta * nw / rho
+        beta_c = friction_beta_limit(self.stencil, tau)
+        zeta_max = self.zeta_si * beta_c / beta if beta > 0 else math.inf
+        other = "lower units.time_step" if beta_c >= BETA_CAP[self.stencil] else "raise fluid.viscosity"
+        out.append(upper_limit(
+            f"{self.path}.{field}", beta, beta_c, quantity="zeta dt N_w / (rho dx^3)",
+            safe=f"< {beta_c:.3g} ({self.stencil}, tau = {tau:.3g})",
+            message=(f"friction {self.zeta_si:.3g} kg/s on about {nw:.2g} vertices per lattice node ({self.stencil} "
+                     f"stencil) takes beta = {beta:.3g} of a node's fluid mass per time step, "
+                     f"{'below' if beta < beta_c else 'above'} {beta_c:.3g}, "
+                     f"beyond which the fluid next to the membrane blows up (tau = {tau:.3g}): lower "
+                     f"{self.path}.{field} so that zeta < {zeta_max:.3g} kg/s, use fewer vertices"
+                     + (", use stencil = 'delta4'" if self.stencil == "trilinear" else "") + f" or {other}")))
+        return out
+
     def derived(self):
         return {"fluid_coupling": "friction-ibm", "coupling_stencil": self.stencil,
                 "friction_coefficient": self.zeta_si,
                 "friction_dt_over_mass": self.zeta / self.model.membranes[0].mass}
+
+
+DELTA_PEAK = {"trilinear": 1.0, "delta4": 0.5}
+"""phi(0) of the 1D stencil: the largest weight a membrane's vertices add up to on a node, per vertex/dx^2."""
+
+
+def friction_beta_limit(stencil: str, tau: float) -> float:
+    """The guard's threshold on beta = zeta dt N_w / (rho dx^3) (see FrictionIBM.stability_limits), below every
+    threshold measured at tau = 0.51-1.1 (core/stability.py): 4-point delta min(12 (tau - 1/2), 2.5),
+    trilinear min(0.025 + 0.5 (tau - 1/2), 0.15), 10 to 45 % below them. In the linear part beta / limit does
+    not depend on the time step (both grow with it): zeta N_w / (mu dx) < 36 for the 4-point delta."""
+    x = tau - 0.5
+    if stencil == "delta4":
+        return min(12.0 * x, BETA_CAP["delta4"])
+    return min(0.025 + 0.5 * x, BETA_CAP["trilinear"])
+
+
+BETA_CAP = {"delta4": 2.5, "trilinear": 0.15}
 
 
 class PeskinIBM:

@@ -19,6 +19,7 @@ import numpy as np
 from core.errors import SceneError
 from core.scene import positive, quantity
 from core.simulation import Observable, Operation
+from core.stability import Limit, upper_limit
 
 MORSE, SOFT_SPHERE = 0, 1
 
@@ -144,6 +145,8 @@ class PairRepulsion:
         self.pairs = 0
         self.closest = math.inf
         self.units = units
+        self.solver = context.component("flow_solver") if context.has("flow_solver") else None
+        self.path = context.path("contact")
 
     def add_forces(self, sim=None):
         p0, p1, p2 = self.params
@@ -151,12 +154,70 @@ class PairRepulsion:
                                               self.a.f, self.b.f)
         self.closest = rmin
 
+    def snapshot(self) -> dict:
+        return {"pairs": self.pairs, "closest": self.closest}
+
+    def restore(self, snap: dict):
+        self.pairs, self.closest = snap["pairs"], snap["closest"]
+
     def operations(self):
         return [Operation(f"contact-{self.name}", "forces", self.add_forces)]
 
     def observables(self):
         return {f"{self.name}_pairs": Observable(lambda: float(self.pairs), "dimensionless",
                                                  "vertex pairs within the cut-off")}
+
+    def stability_limits(self) -> list[Limit]:
+        """omega dt of the pair contact at the closest expected distance (a warning).
+
+        Two vertices pressed together with the force F (``plugins.wall.pressing_force``, the larger of the
+        two membranes' areas per vertex) sit where the pair force equals F (``closest_distance``); there the
+        pair's stiffness k = -dF/dr (``pair_stiffness``) acts on the reduced mass, omega^2 = k (1/m_a + 1/m_b),
+        and the explicit integrator needs omega dt < 2. One pair carrying the whole force is the stiffest
+        case (several pairs sharing it sit farther apart, and k/F grows as the distance shrinks)."""
+        from plugins.wall import pressing_force
+        u = self.units
+        p0, p1, p2 = self.params
+        F = max(pressing_force(self.model, self.solver, self.a), pressing_force(self.model, self.solver, self.b))
+        r = closest_distance(self.law, F, p0, p1, p2, self.r_cut)
+        k = pair_stiffness(self.law, r, p0, p1, p2)
+        w = math.sqrt(max(k, 0.0) * (1.0 / self.a.mass + 1.0 / self.b.mass))
+        field = "epsilon" if self.law == MORSE else "strength"
+        dt_max = u.time_step * 2.0 / w if w > 0 else math.inf
+        return [upper_limit(
+            f"{self.path}.{field}", w, 2.0, quantity=f"omega dt ({self.name} contact)", severity="warning",
+            safe="omega dt < 2 at the closest expected distance",
+            message=(f"the {self.name} contact between the {self.a.name} and the {self.b.name} reaches the stiffness "
+                     f"{u.from_lattice(k, 'surface_tension'):.3g} N/m at the closest expected distance "
+                     f"{r * u.grid_spacing:.3g} m (where it balances {u.from_lattice(F, 'force'):.3g} N), omega dt "
+                     f"= {w:.3g} at time step {u.time_step:.3g} s and vertex masses {self.a.config.vertex_mass:.3g}"
+                     f" / {self.b.config.vertex_mass:.3g} kg, {'below' if w < 2 else 'above'} 2: "
+                     f"lower {self.path}.{field} or "
+                     f"units.time_step below {dt_max:.3g} s"))]
+
+
+def pair_stiffness(law, r, p0, p1, p2) -> float:
+    """k = -dF/dr of the pair force at distance r (same units as pair_force). Morse, with
+    y = exp(-alpha (r - r_min)): F = 2 alpha eps (y^2 - y), k = 2 alpha^2 eps (2 y^2 - y); soft sphere
+    F = n a r^-(n+1), k = n (n + 1) a r^-(n+2)."""
+    if law == MORSE:
+        y = math.exp(-p1 * (r - p2))
+        return 2.0 * p1 * p1 * p0 * (2.0 * y * y - y)
+    return p1 * (p1 + 1.0) * p0 * r ** (-p1 - 2.0)
+
+
+def closest_distance(law, force, p0, p1, p2, r_cut) -> float:
+    """The distance at which the repulsion equals ``force`` (at most r_cut; r_cut for no force). Morse:
+    y^2 - y = F / (2 alpha eps) gives y = (1 + sqrt(1 + 2 F / (alpha eps))) / 2, r = r_min - ln(y) / alpha;
+    soft sphere: r = (n a / F)^(1 / (n + 1))."""
+    if force <= 0.0:
+        return r_cut
+    if law == MORSE:
+        y = 0.5 * (1.0 + math.sqrt(1.0 + 2.0 * force / (p1 * p0)))
+        r = p2 - math.log(y) / p1
+    else:
+        r = (p1 * p0 / force) ** (1.0 / (p1 + 1.0))
+    return max(min(r, r_cut), 1e-6 * r_cut)
 
 
 def make_morse(cfg: MorseConfig, context):

@@ -7,7 +7,8 @@ Cases, all built from ``scenes/study_squeeze.toml`` (the V2/L2/W2 compound cell)
 * constriction lengths L1/L2/L3 = 0.15/0.30/0.45 L at V2, W2, with x0 from Table I (Fig. 10);
 * the simple cell (no nucleus, no Morse contact) at V2/L2/W2 (Fig. 12).
 
-V2/L2/W2 is shared by the three sweeps, so there are 8 distinct runs. Each case's scene is hashed
+V2/L2/W2 is shared by the three sweeps. W1 = 3.6 um is only 3 grid nodes at 1 um (voxelised to 3 um), so
+W1 runs at dx = 0.6 um beside a W2 run at that grid: 9 distinct runs. Each case's scene is hashed
 (SHA-256 of its canonical JSON); its output ``DIR/cases/<case>-<hash>.h5`` is reused when it exists and
 finished, so an interrupted sweep resumes where it stopped and a changed scene is rerun. Cases run in
 local processes (``--jobs``) or on a Dask cluster (``--scheduler``).
@@ -37,8 +38,15 @@ CASES = {
            "set": {"reporter.target_velocity": 0.2, "fluid.driving.body_force": [0.6e8, 0.0, 0.0]}},
     "V3": {"groups": ("velocity",), "label": "V3 = 700 mm/s",
            "set": {"reporter.target_velocity": 0.7, "fluid.driving.body_force": [2.1e8, 0.0, 0.0]}},
-    "W1": {"groups": ("width",), "label": "W1 = 0.3 D",
-           "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0]}},
+    # W1 = 3.6 um is 3 nodes at 1 um (voxelised to 3 um, and the cell jams at the entrance): the width
+    # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly; tau 0.6), beside W2 at the same grid
+    "W1": {"groups": ("width",), "label": "W1 = 0.3 D (dx 0.6 um)",
+           "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0],
+                   "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8,
+                   # the 3.6 um slit stretches single edges at its entrance corners past 8
+                   "membrane_model.max_edge_stretch": 20.0}},
+    "W2-fine": {"groups": ("width",), "label": "W2 = 0.4 D (dx 0.6 um)",
+                "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
     "W3": {"groups": ("width",), "label": "W3 = 0.5 D",
            "set": {"geometry.constriction_width": 0.5 * D, "fluid.driving.body_force": [1.0e8, 0.0, 0.0]}},
     "L1": {"groups": ("length",), "label": "L1 = 0.15 L",
@@ -52,7 +60,7 @@ CASES = {
 }
 SWEEPS = {  # figure of the study, the cases in order, the label of each
     "velocity": ("fig6_velocity", ("V1", "V2-L2-W2", "V3"), "V1 / V2 / V3 at L2, W2 (Fig. 6)"),
-    "width": ("fig8_width", ("W1", "V2-L2-W2", "W3"), "W1 / W2 / W3 at V2, L2 (Fig. 8)"),
+    "width": ("fig8_width", ("W1", "W2-fine", "V2-L2-W2", "W3"), "W1 / W2 / W3 at V2, L2 (Fig. 8)"),
     "length": ("fig10_length", ("L1", "V2-L2-W2", "L3"), "L1 / L2 / L3 at V2, W2 (Fig. 10)"),
     "cell": ("fig12_simple", ("simple", "V2-L2-W2"), "simple vs compound cell at V2, L2, W2 (Fig. 12)"),
 }
@@ -60,7 +68,7 @@ SWEEPS = {  # figure of the study, the cases in order, the label of each
 TRENDS = (
     ("loading rises with velocity (V2 -> V3)", "V3", "V2-L2-W2", 1.6, "ratio > 1"),
     ("loading rises with velocity (V1 -> V2)", "V2-L2-W2", "V1", None, "ratio > 1"),
-    ("narrower constriction loads more (W2 -> W1)", "W1", "V2-L2-W2", 2.0, "ratio > 1"),
+    ("narrower constriction loads more (W2 -> W1, dx 0.6 um)", "W1", "W2-fine", 2.0, "ratio > 1"),
     ("narrower constriction loads more (W3 -> W2)", "V2-L2-W2", "W3", None, "ratio > 1"),
     ("longer constriction loads more (L2 -> L3)", "L3", "V2-L2-W2", None, "ratio > 1"),
     ("longer constriction loads more (L1 -> L2)", "V2-L2-W2", "L1", None, "ratio > 1"),

@@ -83,6 +83,12 @@ class ShearDeformation:
         D, ang = self.current()
         self.history.append((sim.time, D, ang))
 
+    def snapshot(self) -> dict:
+        return {"history": np.array(self.history, dtype=np.float64).reshape(-1, 3)}
+
+    def restore(self, snap: dict):
+        self.history = [tuple(h) for h in snap["history"].tolist()]
+
     def steady(self):
         if not self.history:
             D, ang = self.current()

@@ -90,11 +90,20 @@ class SqueezeObservables:
             raise SimulationError(f"at step {sim.step}: the cell blew up (NaN positions); lower units.time_step "
                                   "or the driving force")
 
+    def snapshot(self) -> dict:
+        """The crossing times of the passage under way and the (force, velocity) of the passages before."""
+        return {"crossing": dict(self.crossing), "iterations": [tuple(p) for p in self.iterations]}
+
+    def restore(self, snap: dict):
+        self.crossing = dict(snap["crossing"])
+        self.iterations = [tuple(p) for p in snap["iterations"]]
+
     # the passage, with the velocity target ------------------------------------------------------------
-    def _passage(self, runner, label: str) -> float:
+    def _passage(self, runner, label: str, resume: bool = False) -> float:
         sim = runner.sim
-        self.crossing = {k: None for k in self.crossing}
-        sim.notify("mark", label="x_0")
+        if not resume:                # a resumed passage has its crossings and its x_0 snapshot already
+            self.crossing = {k: None for k in self.crossing}
+            sim.notify("mark", label="x_0")
         n_max = sim.steps_for(self.cfg.max_passage_time)
         n = runner.stage(label, until=self.passed, check_interval=self.interval, max_steps=n_max, eta=False)
         if not self.passed():
@@ -107,20 +116,33 @@ class SqueezeObservables:
 
     def drive(self, runner) -> dict:
         """Run the passage (secant iteration on the body force when target_velocity is set); returns the
-        attributes to record: the force and velocity of each passage and whether the target was met."""
+        attributes to record: the force and velocity of each passage and whether the target was met.
+
+        Where the run stands (the state at the end of the warm-up, the passage, re-warm-up or passage) is
+        kept in ``runner.driver_state`` for checkpoints; a resumed run continues from it."""
         sim, solver, cfg = runner.sim, self.solver, self.cfg
-        start = sim.snapshot()
         force_si = lambda: float(solver.derived()["body_force"])  # noqa: E731
-        self.iterations = []
-        for it in range(cfg.max_iterations):
-            if it:
-                f_next = self._next_force(cfg.target_velocity)
-                runner.rewind(start)
-                solver.scale_flow(f_next / self.iterations[0][0])
-                step0 = sim.step
+        pos = runner.resumed_driver_state()
+        resumed = pos is not None
+        if pos is None:
+            pos = {"start": sim.snapshot(), "iteration": 0, "phase": "passage"}
+            self.iterations = []
+        start, it0, phase0 = pos["start"], pos["iteration"], pos["phase"]
+        runner.driver_state = lambda: dict(pos)
+        for it in range(it0, cfg.max_iterations):
+            here = resumed and it == it0          # the checkpoint was taken in this iteration
+            if it and not (here and phase0 == "passage"):
+                if not here:
+                    f_next = self._next_force(cfg.target_velocity)
+                    passages = self.iterations
+                    runner.rewind(start)
+                    self.iterations = passages    # the rewind restored this reporter too: keep the passages
+                    solver.scale_flow(f_next / self.iterations[0][0])
+                pos.update(iteration=it, phase="re-warm-up")
                 runner.warm_up(roles=("fluid",), label=f"re-warm-up {it}")
-                sim.step = step0          # the re-warm-up stands in for the warm-up: same clock
-            v = self._passage(runner, f"passage {it + 1}")
+                sim.step = start["step"]          # the re-warm-up stands in for the warm-up: same clock
+            pos.update(iteration=it, phase="passage")
+            v = self._passage(runner, f"passage {it + 1}", resume=here and phase0 == "passage")
             self.iterations.append((force_si(), v))
             runner.log(f"passage {it + 1}: body force {force_si():.5g} N/m^3 -> average cell velocity "
                        f"{v:.4g} m/s" + (f" (target {cfg.target_velocity:.4g})" if cfg.target_velocity else ""))

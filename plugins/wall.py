@@ -1,11 +1,14 @@
 """Soft-sphere repulsion between membrane vertices and the channel walls (the study's Eq. 26)."""
 from __future__ import annotations
 
+import math
+
 import attrs
 import numpy as np
 
 from core.scene import positive, quantity
 from core.simulation import Operation
+from core.stability import Limit, upper_limit
 from flowsolvers.wall_distance import add_wall_repulsion
 
 # Eq. 26 gives a = 0.0005 in the study's units ([F][L]^2.2): in SI, 0.0005 * 1e-9 N * (1e-6 m)^2.2.
@@ -18,6 +21,10 @@ class SoftSphereWallConfig:
                                check=positive)
     exponent: float = quantity(1.2, None, "n of U = a r^-n", check=positive)
     cutoff: float = quantity(1e-7, "length", "r_cut (m); study: 0.1 [L]", check=positive)
+    min_distance: float = quantity(5e-8, "length", "closer than this the force stays at its value there: the "
+                                   "potential's stiffness grows as d^-(n+2), and at 50 nm it is still well inside "
+                                   "the explicit integrator's limit for the study's vertex mass and time step "
+                                   "(a vertex pressed closer was launched out of the channel)", check=positive)
 
 
 class SoftSphereWall:
@@ -31,6 +38,8 @@ class SoftSphereWall:
         self.units = context.units
         self.h = 1e-3 * self.units.grid_spacing
         self.min_distance = np.inf
+        self.solver = context.component("flow_solver")
+        self.path = context.path("contact")
 
     def add_forces(self, sim=None):
         u = self.units
@@ -42,14 +51,86 @@ class SoftSphereWall:
         scale = u.to_lattice(1.0, "force")
         for m in self.model.membranes:
             dmin = add_wall_repulsion(m.x, origin, u.grid_spacing, walls.planes, walls.segments, walls.period,
-                                      cfg.strength, cfg.exponent, cfg.cutoff, self.h, scale, m.f)
+                                      cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance, self.h, scale,
+                                      m.f)
             self.min_distance = min(self.min_distance, dmin)
+
+    def snapshot(self) -> dict:
+        return {"min_distance": float(self.min_distance)}
+
+    def restore(self, snap: dict):
+        # the smallest distance is over the whole run: a rewind does not raise it, a resumed run gets it back
+        self.min_distance = min(self.min_distance, snap["min_distance"])
 
     def operations(self):
         return [Operation("wall-repulsion", "forces", self.add_forces)]
 
     def derived(self):
         return {"min_wall_distance": self.min_distance}
+
+    def stability_limits(self) -> list[Limit]:
+        """omega dt of the wall contact at the closest expected distance, per membrane (a warning).
+
+        The contact stiffness is k(d) = n (n + 1) a d^-(n+2) (from U = a d^-n), highest at the force floor
+        ``min_distance`` (closer, the force stays constant). A vertex pressed onto a wall with the force F
+        sits where n a d^-(n+1) = F: ``pressing_force`` estimates F from the driving pressure; the vertex
+        alone moves (the wall is fixed), so omega^2 = k(d) / m, and the explicit integrator needs
+        omega dt < 2. A warning, not a refusal: the pressing force is an estimate."""
+        u = self.units
+        cfg = self.cfg
+        if self.geometry.walls is None:
+            return []
+        f_unit = u.from_lattice(1.0, "force")
+        a = cfg.strength / (f_unit * u.grid_spacing ** (cfg.exponent + 1.0))     # lattice
+        n = cfg.exponent
+        cut = u.to_lattice(cfg.cutoff, "length")
+        floor = u.to_lattice(cfg.min_distance, "length")
+        solver = self.solver
+        out = []
+        worst = None
+        for m in self.model.membranes:
+            F = pressing_force(self.model, solver, m)
+            d = min((n * a / F) ** (1.0 / (n + 1.0)), cut) if F > 0 else cut
+            d = max(d, floor)
+            k = n * (n + 1.0) * a * d ** (-n - 2.0)
+            w = math.sqrt(k / m.mass)
+            if worst is None or w > worst[0]:
+                worst = (w, m, F, d, k)
+        if worst is None:
+            return out
+        w, m, F, d, k = worst
+        path = self.path
+        dt_max = u.time_step * 2.0 / w
+        out.append(upper_limit(
+            f"{path}.strength", w, 2.0, quantity="omega dt (wall contact)", severity="warning",
+            safe="omega dt < 2 at the closest expected distance",
+            message=(f"the wall repulsion a = {cfg.strength:.3g} N m^{n + 1:g} reaches the stiffness "
+                     f"{u.from_lattice(k, 'surface_tension'):.3g} N/m at the closest expected distance "
+                     f"{d * u.grid_spacing:.3g} m (where it balances {F * f_unit:.3g} N pressing a {m.name} vertex "
+                     f"of {m.config.vertex_mass:.3g} kg), omega dt = {w:.3g} at time step {u.time_step:.3g} s, "
+                     f"{'below' if w < 2 else 'above'} 2: lower {path}.strength, raise {path}.min_distance or "
+                     f"lower units.time_step below {dt_max:.3g} s")))
+        return out
+
+
+PRESSURE_CONCENTRATION = 10.0
+"""How many times the driving pressure over a vertex's area a vertex is pressed with at the closest
+approach. In the study's passage the closest vertices felt 3.1-6.1 times it from the wall (115 nm with the
+scene's wall, 16 nm with Eq. 26's) and 0.4-1.0 times it from the other membrane (Morse, 0.93-0.98 um):
+10 puts the expected closest distance nearer than all of them (core/stability.py)."""
+
+
+def pressing_force(model, solver, m) -> float:
+    """The force (lattice units) expected to press a vertex of membrane m onto a wall or another membrane:
+    PRESSURE_CONCENTRATION x the driving pressure |f| L (body force times the periodic length: the pressure
+    drop the flow puts across the channel, and so across a cell that blocks it) x the area per vertex
+    S / n of m. Zero without a flow solver or driving."""
+    if solver is None:
+        return 0.0
+    rho = solver.units.to_lattice(solver.config.density, "density")
+    f = float(np.abs(solver.body_force_lattice).max()) * rho
+    length = solver.geometry.shape[0]
+    return PRESSURE_CONCENTRATION * f * length * m.reference.area / m.n
 
 
 def make_soft_sphere_wall(cfg, context):

@@ -1,6 +1,5 @@
 """The speed-accuracy chart: settings, the Pareto front, and the chart files from synthetic results."""
 import numpy as np
-import pytest
 
 from plugins import chart as C
 

@@ -70,8 +70,10 @@ def test_run_writes_the_documented_layout(tmp_path):
 
 def test_blow_up_stops_with_a_message_and_keeps_a_readable_file(tmp_path):
     (tmp_path / "s.toml").write_text(SCENE)
-    r = squeezelab("run", "s.toml", "-o", "out.h5", "--set", "fluid.driving.body_force=[3e11, 0.0, 0.0]",
-                   "--set", "fluid.stability_check_interval=10", cwd=tmp_path)
+    unstable = ["--set", "fluid.driving.body_force=[3e11, 0.0, 0.0]", "--set", "fluid.stability_check_interval=10"]
+    r = squeezelab("run", "s.toml", "-o", "out.h5", *unstable, cwd=tmp_path)
+    assert r.returncode == 4 and not (tmp_path / "out.h5").exists()     # the guard refuses it
+    r = squeezelab("run", "s.toml", "-o", "out.h5", "--force", *unstable, cwd=tmp_path)
     assert r.returncode == 3
     assert "Traceback" not in r.stderr and "lattice Mach number" in r.stderr
     with h5py.File(tmp_path / "out.h5") as h5:

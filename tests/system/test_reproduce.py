@@ -19,7 +19,7 @@ def test_case_scenes_follow_table_i_and_the_sweeps():
     assert R.case_scene("V3")["reporter"]["target_velocity"] == 0.7
     assert R.case_scene("W1")["geometry"]["constriction_width"] == pytest.approx(3.6e-6)
     hashes = {R.scene_hash(R.case_scene(n)) for n in R.CASES}
-    assert len(hashes) == len(R.CASES)                                   # 8 distinct runs
+    assert len(hashes) == len(R.CASES) == 9                              # 9 distinct runs
     assert R.scene_hash(base) != R.scene_hash(base, ["membrane_model.cell.vertices=500"])
     assert R.scene_hash(R.case_scene("V1", quick=True)) != R.scene_hash(R.case_scene("V1"))
 
@@ -28,13 +28,14 @@ def test_trend_report_compares_loading_ratios():
     rows = [{"case": "V2-L2-W2", "status": "finished", "concentration_ratio_30s": 0.2},
             {"case": "V3", "status": "finished", "concentration_ratio_30s": 0.3},
             {"case": "simple", "status": "finished", "concentration_ratio_30s": 0.25},
-            {"case": "W1", "status": "failed", "concentration_ratio_30s": np.nan}]
+            {"case": "W1", "status": "failed", "concentration_ratio_30s": np.nan},
+            {"case": "W2-fine", "status": "finished", "concentration_ratio_30s": 0.2}]
     t = {x["trend"]: x for x in R.trend_report(rows)}
     v = t["loading rises with velocity (V2 -> V3)"]
     assert v["ours"] == pytest.approx(1.5) and v["study"] == 1.6 and v["verdict"] == "PASS"
     c = t["compound cell loads more than simple"]
     assert c["ours"] == pytest.approx(0.8) and c["verdict"] == "FAIL"
-    assert t["narrower constriction loads more (W2 -> W1)"]["verdict"] == "n/a"      # W1 failed
+    assert t["narrower constriction loads more (W2 -> W1, dx 0.6 um)"]["verdict"] == "n/a"   # W1 failed
     assert not any("V1" in x["cases"] for x in t.values())                          # V1 not run
 
 

@@ -210,3 +210,15 @@ def test_membrane_checks_name_what_broke(make_sim):
                                           nucleus={"vertices": 100, "radius": 2.5e-6, "center": [10.5e-6, 8e-6, 8e-6]}))
     with pytest.raises(SceneError, match="outside the cell"):
         make_sim(bad)
+
+
+def test_bending_force_on_a_sliver_triangle_is_bounded_and_sums_to_zero():
+    """A tip almost on its hinge (height 1e-6 of the hinge) must not get a kick 1e6 times the usual."""
+    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1e-6, 1e-7], [0.5, -0.8, 0.3]])
+    wings = np.array([[0, 1, 2, 3]])
+    f = np.zeros_like(x)
+    F.add_bending(x, wings, np.array([0.0]), 1.0, f)
+    theta = abs(dihedral_angles(x, wings)[0])
+    # |grad theta| at a tip is 1 / max(height, SLIVER |e|) = 1 / 0.1 here
+    assert np.linalg.norm(f[2]) <= theta / F.SLIVER * (1 + 1e-9)
+    np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12)

@@ -1,0 +1,267 @@
+"""Checkpoints and `squeezelab run --resume`: a run stopped anywhere (Ctrl-C, a kill between flushes, an
+interruption in the middle of a step, a failure) and resumed gives the run straight through, bit for bit.
+Run with NUMBA_NUM_THREADS=1 (resuming needs the thread count of the interrupted run)."""
+import os
+import shutil
+import signal
+import tomllib
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from core.cli import main
+from core.runner import Runner
+from core.scene import load_scene
+from core.simulation import Operation
+
+STUDY = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+
+# the study's channel, smaller; driven to a mean velocity, so the warm-up's steadiness check rescales the
+# force (state of its own), then a main run of run.steps
+CHANNEL = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+           "components": {"flow_solver": "lbm-d3q19", "collision": "trt", "geometry": "channel"},
+           "fluid": {"driving": {"mode": "mean_velocity", "mean_velocity": 0.1, "tolerance": 1e-3}},
+           "geometry": {"length": 16e-6, "width": 8e-6, "depth": 8e-6, "constriction_length": 4e-6,
+                        "constriction_width": 4e-6},
+           "run": {"steps": 600, "warmup": {"tolerance": 1e-4, "check_interval": 1e-6, "max_time": 2e-3}},
+           "output": {"series_interval": 1e-7, "good_state_interval": 5e-7}}
+WARMUP_STEPS = 3400     # of CHANNEL, checked below
+
+
+class Interrupting(Runner):
+    """Stops at the boundary of step ``stop[1]`` of the stage ``stop[0]`` as Ctrl-C does; ``hard``: raises
+    KeyboardInterrupt in the middle of that step instead (the file then keeps the last good state)."""
+
+    stop = None
+    hard = None
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self._arm()
+
+    def _arm(self):
+        def boom(sim):
+            if self.hard == (self.stage_label, sim.step):
+                raise KeyboardInterrupt
+        self.sim.add_operation(Operation("test-hard-interrupt", "fluid", boom))   # after the LB step
+
+    def on_step(self, sim):
+        if self.stop == (self.stage_label, sim.step):
+            raise KeyboardInterrupt
+
+
+def differences(a, b) -> list:
+    """Everything that differs between two output files, bit for bit: datasets (with their attributes)
+    and root attributes, except the wall-clock ones."""
+    out = []
+    with h5py.File(a) as A, h5py.File(b) as B:
+        names = {}
+        for f, h in (("a", A), ("b", B)):
+            found = []
+            h.visititems(lambda n, o: found.append(n) if isinstance(o, h5py.Dataset) else None)
+            names[f] = set(found)
+        out += [f"only in one file: {n}" for n in sorted(names["a"] ^ names["b"])]
+        for n in sorted(names["a"] & names["b"]):
+            x, y = A[n][()], B[n][()]
+            if isinstance(x, bytes) or getattr(x, "dtype", None) == object:
+                same = np.array_equal(np.asarray(x, dtype=object), np.asarray(y, dtype=object))
+            else:
+                same = x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
+            if not same:
+                out.append(f"dataset {n}")
+            if dict(A[n].attrs) != dict(B[n].attrs):
+                out.append(f"attributes of {n}")
+        for k in sorted(set(A.attrs) | set(B.attrs)):
+            if k in ("wall_time", "run_wall_time"):
+                continue
+            x, y = A.attrs.get(k), B.attrs.get(k)
+            if x is None or y is None or np.asarray(x).tobytes() != np.asarray(y).tobytes():
+                out.append(f"attribute {k}: {x!r} != {y!r}")
+    return out
+
+
+def checkpoint_at(path):
+    with h5py.File(path) as h5:
+        c = h5["checkpoint"].attrs
+        return h5.attrs["status"], c["phase"], c["stage"], int(c["step"])
+
+
+# ------------------------------------------------------------------------------------ a plain fluid run
+@pytest.fixture(scope="module")
+def channel(registry, tmp_path_factory):
+    d = tmp_path_factory.mktemp("channel")
+    straight = Runner(load_scene(CHANNEL, registry), registry, d / "straight.h5", quiet=True)
+    assert straight.execute() == 0
+    with h5py.File(d / "straight.h5") as h5:
+        assert h5.attrs["status"] == "finished" and "checkpoint" not in h5     # a finished file keeps none
+        assert h5.attrs["warmup_steps"] == WARMUP_STEPS and h5.attrs["steps"] == WARMUP_STEPS + 600
+    return d
+
+
+@pytest.mark.parametrize("stops", [
+    [("stop", "warm-up", 3)],                                    # just after the start
+    [("stop", "warm-up", 1250)],                                 # between two steadiness checks
+    [("stop", "warm-up", 1300)],                                 # right after one
+    [("stop", "warm-up", 3350)],                                 # between the last two (the check's state)
+    [("stop", "run", WARMUP_STEPS + 250)],                       # the main run
+    [("stop", "run", WARMUP_STEPS + 600)],                       # its very last step
+    [("hard", "warm-up", 1234)],                                 # in a step: back to the good state at 1200,
+    [("hard", "run", WARMUP_STEPS + 377)],                       # before that step's check
+    [("hard", "run", WARMUP_STEPS + 20)],                        # back to the warm-up's last step, unchecked
+    [("stop", "warm-up", 700), ("hard", "warm-up", 2777), ("stop", "run", WARMUP_STEPS + 1)],   # chained
+], ids=lambda s: "+".join(f"{k}-{st}-{n}" for k, st, n in s))
+def test_a_fluid_run_resumes_bit_for_bit(channel, registry, tmp_path, stops):
+    path = None
+    for i, (kind, stage, step) in enumerate(stops):
+        out = tmp_path / f"part{i}.h5"
+        r = Interrupting.resume(path, registry, out, quiet=True) if path else \
+            Interrupting(load_scene(CHANNEL, registry), registry, out, quiet=True)
+        setattr(r, kind, (stage, step))
+        assert r.execute() == 130
+        expect = step if kind == "stop" else step // 50 * 50       # the good state is kept every 50 steps
+        assert checkpoint_at(out) == ("interrupted", "main" if expect > WARMUP_STEPS else "warm-up",
+                                      "run" if expect > WARMUP_STEPS else "warm-up", expect)
+        path = out
+    final = Runner.resume(path, registry, tmp_path / "resumed.h5", quiet=True)
+    assert final.execute() == 0
+    assert differences(channel / "straight.h5", tmp_path / "resumed.h5") == []
+
+
+def test_a_kill_between_flushes_resumes_from_the_last_flush(registry, tmp_path):
+    """The periodic flush writes a checkpoint; a copy of the file taken later (as a kill leaves it) resumes."""
+    scene = dict(CHANNEL, output=dict(CHANNEL["output"], flush_interval=3600.0))
+    kill_at = WARMUP_STEPS + 300
+
+    class Killed(Runner):
+        def on_step(self, sim):
+            if sim.step == kill_at - 101:
+                self.out._last_flush -= 3600.0    # a flush is due: at the next good-state step, kill_at - 100
+            if sim.step == kill_at:
+                shutil.copy(self.out_path, tmp_path / "killed.h5")
+
+    r = Killed(load_scene(scene, registry), registry, tmp_path / "run.h5", quiet=True)
+    assert r.execute() == 0
+    assert checkpoint_at(tmp_path / "killed.h5") == ("running", "main", "run", kill_at - 100)
+    assert Runner.resume(tmp_path / "killed.h5", registry, quiet=True).execute() == 0    # onto the file itself
+    assert differences(tmp_path / "run.h5", tmp_path / "killed.h5") == []
+
+
+def test_ctrl_c_stops_at_the_end_of_the_step(channel, registry, tmp_path):
+    class CtrlC(Runner):
+        def on_step(self, sim):
+            if sim.step == 2000:
+                os.kill(os.getpid(), signal.SIGINT)       # handled: the run stops at this step's boundary
+
+    handler = signal.getsignal(signal.SIGINT)
+    r = CtrlC(load_scene(CHANNEL, registry), registry, tmp_path / "i.h5", quiet=True)
+    assert r.execute() == 130
+    assert signal.getsignal(signal.SIGINT) is handler                        # put back
+    assert checkpoint_at(tmp_path / "i.h5") == ("interrupted", "warm-up", "warm-up", 2000)
+    assert Runner.resume(tmp_path / "i.h5", registry, tmp_path / "r.h5", quiet=True).execute() == 0
+    assert differences(channel / "straight.h5", tmp_path / "r.h5") == []
+
+
+def test_a_failed_run_resumes_to_the_same_failure(registry, tmp_path):
+    scene = dict(CHANNEL, fluid={"driving": {"mode": "body_force", "body_force": [3e11, 0.0, 0.0]},
+                                 "stability_check_interval": 10},
+                 run={"steps": 3000, "warmup": {"enabled": False}})
+    assert Runner(load_scene(scene, registry), registry, tmp_path / "f.h5", quiet=True).execute() == 3
+    with h5py.File(tmp_path / "f.h5") as h5:
+        failed_at = h5.attrs["failed_at_step"]
+        assert h5.attrs["status"] == "failed" and h5["checkpoint"].attrs["step"] == h5.attrs["steps"] < failed_at
+    shutil.copy(tmp_path / "f.h5", tmp_path / "g.h5")
+    assert Runner.resume(tmp_path / "g.h5", registry, quiet=True).execute() == 3
+    assert differences(tmp_path / "f.h5", tmp_path / "g.h5") == []
+
+
+# ------------------------------------------------------------------------------------ the squeeze case
+@pytest.fixture(scope="module")
+def squeeze_scene(registry):
+    """The study's case with a coarse simple cell, driven faster: two passages of velocity targeting."""
+    scene = tomllib.loads(STUDY.read_text())
+    scene["membrane_model"]["cell"]["vertices"] = 200
+    del scene["membrane_model"]["nucleus"], scene["contact"]["morse"]
+    scene["components"]["contact"] = ["soft-sphere-wall"]
+    scene["fluid"]["driving"]["body_force"] = [2.4e8, 0.0, 0.0]
+    scene["reporter"].update(target_velocity=0.85, velocity_tolerance=0.04)
+    scene["output"].update(mesh_interval=0.0)
+    return scene
+
+
+def test_a_squeeze_run_interrupted_in_every_stage_resumes_bit_for_bit(squeeze_scene, registry, tmp_path):
+    """A kill in the first passage (the file as its last flush left it), Ctrl-C in the re-warm-up, an
+    interruption in the middle of a step of the second passage: resumed each time, the run is the one
+    straight through, passage forces and velocities, pores, loading and mesh snapshots included."""
+
+    class Straight(Runner):
+        def on_step(self, sim):
+            if self.stage_label == "passage 1" and sim.step == 8000:      # the cell is past x_e
+                self.out.flush("running", fields=False, checkpoint=self.checkpoint())   # as maybe_flush does
+                shutil.copy(self.out_path, tmp_path / "killed.h5")
+
+    s = Straight(load_scene(squeeze_scene, registry), registry, tmp_path / "straight.h5", quiet=True)
+    assert s.execute() == 0
+    assert [label for label, *_ in s.stages] == ["warm-up", "passage 1", "re-warm-up 1", "passage 2"]
+    assert checkpoint_at(tmp_path / "killed.h5") == ("running", "drive", "passage 1", 8000)
+
+    r = Interrupting.resume(tmp_path / "killed.h5", registry, tmp_path / "ctrl-c.h5", quiet=True)
+    r.stop = ("re-warm-up 1", 4800)
+    assert r.execute() == 130
+    assert checkpoint_at(tmp_path / "ctrl-c.h5") == ("interrupted", "drive", "re-warm-up 1", 4800)
+
+    r = Interrupting.resume(tmp_path / "ctrl-c.h5", registry, tmp_path / "hard.h5", quiet=True)
+    r.hard = ("passage 2", 7777)
+    assert r.execute() == 130
+    assert checkpoint_at(tmp_path / "hard.h5") == ("interrupted", "drive", "passage 2", 7700)
+
+    assert Runner.resume(tmp_path / "hard.h5", registry, tmp_path / "resumed.h5", quiet=True).execute() == 0
+    assert differences(tmp_path / "straight.h5", tmp_path / "resumed.h5") == []
+    with h5py.File(tmp_path / "resumed.h5") as h5:
+        assert len(h5.attrs["passage_body_forces"]) == 2 and h5.attrs["target_met"]
+        assert len(h5["pores/porosity"]) > 0 and h5.attrs["max_porosity"] > 0
+        assert "loading/concentration_ratio" in h5
+        assert list(h5["meshes/label"].asstr()[()]) == ["x_0", "x_s", "x_m", "x_e", "x_f"]
+
+
+# ------------------------------------------------------------------------------------ the command line
+@pytest.fixture
+def interrupted(registry, tmp_path):
+    r = Interrupting(load_scene(CHANNEL, registry), registry, tmp_path / "i.h5", quiet=True)
+    r.stop = ("run", WARMUP_STEPS + 100)
+    assert r.execute() == 130
+    return tmp_path / "i.h5"
+
+
+def test_cli_resume_writes_the_new_file(channel, interrupted, tmp_path, capsys):
+    before = interrupted.read_bytes()
+    assert main(["run", "--resume", str(interrupted), "-o", str(tmp_path / "new.h5")]) == 0
+    assert "wrote" in capsys.readouterr().err
+    assert interrupted.read_bytes() == before                       # the interrupted file is left as it was
+    assert differences(channel / "straight.h5", tmp_path / "new.h5") == []
+
+
+def test_cli_refuses_what_cannot_be_resumed(channel, interrupted, tmp_path, capsys):
+    assert main(["run", "--resume", str(channel / "straight.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "finished" in err and "nothing to resume" in err and "Traceback" not in err
+    shutil.copy(interrupted, tmp_path / "bare.h5")
+    with h5py.File(tmp_path / "bare.h5", "r+") as h5:
+        del h5["checkpoint"]
+    assert main(["run", "--resume", str(tmp_path / "bare.h5")]) == 2
+    assert "holds no checkpoint" in capsys.readouterr().err
+    assert main(["run", "--resume", str(interrupted), "--set", "run.steps=10"]) == 2
+    assert "no --set with --resume" in capsys.readouterr().err
+    assert main(["run", "scene.toml", "--resume", str(interrupted)]) == 2
+    assert main(["run", "--resume", str(tmp_path / "missing.h5")]) == 2
+    assert "file not found" in capsys.readouterr().err
+
+
+def test_another_thread_count_is_warned_about(interrupted, registry, capsys):
+    import numba
+    with h5py.File(interrupted, "r+") as h5:
+        h5["checkpoint"].attrs["numba_threads"] = numba.get_num_threads() + 3
+    Runner.resume(interrupted, registry, quiet=True)
+    err = capsys.readouterr().err
+    assert "warning" in err and f"NUMBA_NUM_THREADS={numba.get_num_threads() + 3}" in err

@@ -1,0 +1,62 @@
+"""`squeezelab check` and the guard in `squeezelab run`: the example scenes pass, an unstable variant of the
+study's squeeze is refused (exit 4, nothing written), and with --force the run-time checks stop it (exit 3)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+STUDY = str(ROOT / "scenes" / "study_squeeze.toml")
+# 100 x Eq. 19 friction, no warm-up: the vertices' friction on a lattice node far beyond the fluid's mass
+UNSTABLE = ["--set", "fluid_coupling.scale=100", "--set", "run.warmup.enabled=false"]
+
+
+def squeezelab(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "core.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_check_passes_the_study_scene(tmp_path):
+    r = squeezelab("check", STUDY, cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = [ln for ln in r.stdout.splitlines() if ln[:4] in ("OK  ", "WARN", "FAIL")]
+    assert len(lines) >= 8 and all(ln.startswith("OK") for ln in lines)
+    assert "all pass" in r.stdout
+    r = squeezelab("check", STUDY, "--json", cwd=tmp_path)
+    out = json.loads(r.stdout)
+    assert r.returncode == 0 and out["ok"] is True
+    assert {lim["path"] for lim in out["limits"]} >= {"units.time_step", "fluid.driving", "fluid_coupling.scale",
+                                                       "membrane_model.cell.volume", "contact.morse.epsilon"}
+    assert not list(tmp_path.iterdir())                         # check writes nothing
+
+
+def test_check_refuses_an_unstable_scene(tmp_path):
+    r = squeezelab("check", STUDY, *UNSTABLE, cwd=tmp_path)
+    assert r.returncode == 4, r.stdout + r.stderr
+    assert "FAIL fluid_coupling.scale" in r.stdout and "kg/s" in r.stdout
+    r = squeezelab("check", STUDY, "--set", "units.time_step=2e-7", "--json", cwd=tmp_path)
+    assert r.returncode == 4
+    failed = {lim["path"] for lim in json.loads(r.stdout)["limits"] if lim["status"] == "FAIL"}
+    assert failed == {"fluid.driving", "fluid_coupling.scale"}
+
+
+def test_run_refuses_an_unstable_scene_and_force_runs_it_into_the_runtime_checks(tmp_path):
+    r = squeezelab("run", STUDY, "-o", "out.h5", *UNSTABLE, cwd=tmp_path)
+    assert r.returncode == 4, r.stderr
+    assert "fluid_coupling.scale" in r.stderr and "--force" in r.stderr and "Traceback" not in r.stderr
+    assert not list(tmp_path.iterdir())                         # nothing run, nothing written
+    r = squeezelab("run", STUDY, "-o", "out.h5", "--force", *UNSTABLE, cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    assert "blew up" in r.stderr
+    with h5py.File(tmp_path / "out.h5") as h5:
+        assert h5.attrs["status"] == "failed"
+        assert 0 < h5.attrs["failed_at_step"] < 1000
+
+
+@pytest.mark.parametrize("scene", ["channel", "poiseuille", "duct", "shear_capsule"])
+def test_check_passes_the_example_scenes(tmp_path, scene):
+    r = squeezelab("check", str(ROOT / "scenes" / f"{scene}.toml"), cwd=tmp_path)
+    assert r.returncode == 0, r.stdout
