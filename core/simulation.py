@@ -242,28 +242,20 @@ class Simulation:
         writers = [op for op in self.operations if op.role in roles and op.role == "reporter"]
         taken = 0
         t0 = _time.perf_counter()
-        clock = _time.perf_counter
-        timing = self.operation_time if self.profile else None
+        if self.profile:       # the same loop, each operation timed (``bench``)
+            clock, timing = _time.perf_counter, self.operation_time
+            ops = [_timed(op, clock, timing) for op in ops]
+            writers = [_timed(op, clock, timing) for op in writers]
         try:
             while target is None or taken < target:
                 step = self.step
                 for op in ops:
                     if op.due(step):
-                        if timing is None:
-                            op.action(self)
-                        else:
-                            t = clock()
-                            op.action(self)
-                            timing[op.name] = timing.get(op.name, 0.0) + clock() - t
+                        op.action(self)
                 self.step += 1
                 for op in writers:
                     if op.due(self.step):
-                        if timing is None:
-                            op.action(self)
-                        else:
-                            t = clock()
-                            op.action(self)
-                            timing[op.name] = timing.get(op.name, 0.0) + clock() - t
+                        op.action(self)
                 taken += 1
                 if on_progress is not None:
                     on_progress(self, taken, target)
@@ -272,6 +264,15 @@ class Simulation:
         finally:
             self.wall_time += _time.perf_counter() - t0
         return taken
+
+
+def _timed(op: Operation, clock, timing: dict) -> Operation:
+    """The operation with its action wrapped to add its wall time to ``timing[op.name]``."""
+    def action(sim):
+        t = clock()
+        op.action(sim)
+        timing[op.name] = timing.get(op.name, 0.0) + clock() - t
+    return attrs.evolve(op, action=action)
 
 
 def steps_per_second(steps: int, seconds: float) -> float:
