@@ -150,6 +150,9 @@ def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
 def add_arguments(p):
     p.add_argument("--quick", action="store_true",
                    help=f"a few settings ({', '.join(QUICK_SETTINGS)}), errors against {QUICK_REFERENCE}")
+    p.add_argument("--settings", default=None, help="comma-separated subset of: " + ", ".join(SETTINGS))
+    p.add_argument("--reference", default=None, help="the setting errors are taken against (default: "
+                                                     f"{FULL_REFERENCE}, or {QUICK_REFERENCE} with --quick)")
     p.add_argument("--jobs", type=int, default=1, help="settings run in parallel on local processes")
     p.add_argument("-o", "--output", default="chart", help="output folder (default ./chart)")
 
@@ -160,6 +163,14 @@ def run(args) -> int:
         raise SceneError("--jobs", args.jobs, "must be at least 1")
     names = QUICK_SETTINGS if args.quick else tuple(SETTINGS)
     reference = QUICK_REFERENCE if args.quick else FULL_REFERENCE
+    if args.settings:
+        names = tuple(n.strip() for n in args.settings.split(",") if n.strip())
+    reference = args.reference or reference
+    unknown = [n for n in names + (reference,) if n not in SETTINGS]
+    if unknown:
+        raise SceneError("--settings", ",".join(unknown), "must be among: " + ", ".join(SETTINGS))
+    if reference not in names:
+        names = names + (reference,)
     out_dir = Path(args.output)
     t0 = time.perf_counter()
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731

@@ -196,6 +196,9 @@ class SqueezeObservables:
                "average_cell_velocity": self.average_velocity()}
         for k, t in self.crossing.items():
             out[f"time_at_{k}"] = t if t is not None else -1.0   # -1: not reached
+        if self.iterations:     # the passages so far: kept in the file of a failed run too
+            f, v = np.array(self.iterations, dtype=float).T
+            out.update(passage_body_forces=f, passage_average_velocities=v)
         return out
 
 
