@@ -41,6 +41,7 @@ SETTINGS = {  # name -> (label, scene changes on the V2/L2/W2 case)
     "bgk": ("BGK", {"components.collision": "bgk", "collision": None}),
     "linear": ("friction, linear stencil", {"fluid_coupling.stencil": "trilinear"}),
     "peskin": ("Peskin IBM", {"components.fluid_coupling": "peskin-ibm", "fluid_coupling": None}),
+    "v3000-dx0.75": ("3000 vertices, dx 0.75 um", {"membrane_model.cell.vertices": 3000, **_dx(0.75e-6)}),
     "v3000-dx0.5": ("3000 vertices, dx 0.5 um", {"membrane_model.cell.vertices": 3000, **_dx(0.5e-6)}),
 }
 FULL_REFERENCE = "v3000-dx0.5"
