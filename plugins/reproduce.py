@@ -42,9 +42,7 @@ CASES = {
     # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly; tau 0.6), beside W2 at the same grid
     "W1": {"groups": ("width",), "label": "W1 = 0.3 D (dx 0.6 um)",
            "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0],
-                   "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8,
-                   # the 3.6 um slit stretches single edges at its entrance corners past 8
-                   "membrane_model.max_edge_stretch": 20.0}},
+                   "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
     "W2-fine": {"groups": ("width",), "label": "W2 = 0.4 D (dx 0.6 um)",
                 "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
     "W3": {"groups": ("width",), "label": "W3 = 0.5 D",
@@ -128,9 +126,15 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     from core.registry import default_registry
     from core.runner import Runner
     from core.scene import load_scene
+    from core.stability import check_scene, failed
     reg = default_registry()
     t0 = time.perf_counter()
     runner = Runner(load_scene(scene, reg, list(overrides)), reg, out, quiet=True)
+    refused = failed(check_scene(runner.sim))
+    if refused:         # the pre-run guard of `squeezelab run`: an unstable setting is not run
+        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "refused",
+                "failure": "refused by the stability guard: " + "; ".join(lim.message for lim in refused),
+                "wall_time_s": float("nan"), "exit_code": 4, **{k: float("nan") for k in _NUMBERS}}
     code = runner.execute()
     wall = time.perf_counter() - t0
     _set_attr(out, "run_wall_time", wall)   # the whole case's wall time (warm-up and every passage)
@@ -138,6 +142,10 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     row["wall_time_s"] = wall
     row["exit_code"] = code
     return row
+
+
+_NUMBERS = ("target_velocity_m_s", "average_velocity_m_s", "body_force_N_m3", "max_porosity", "max_porosity_x_m",
+            "concentration_ratio_30s", "max_volume_drift", "simulated_wall_time_s")
 
 
 def _set_attr(path, key, value):
