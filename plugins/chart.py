@@ -104,6 +104,8 @@ def chart_rows(rows: list[dict], paths: dict, reference: str) -> list[dict]:
 
 
 def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
     from core.plot import _figure, _save
     out_dir = Path(out_dir)
     csv_path = out_dir / "chart.csv"
@@ -134,6 +136,10 @@ def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
                            label="the study's choice")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        lo, hi = np.nanmin(t), np.nanmax(t)
+        ax.set_xticks([v for v in (5, 10, 20, 50, 100, 200, 500, 1000, 2000) if lo / 1.5 <= v <= hi * 1.5])
         ax.set_xlabel("wall time of the whole case (s)")
         ax.set_ylabel("relative error")
         ax.set_title(title, fontsize=9)

@@ -135,6 +135,10 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
         return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "refused",
                 "failure": "refused by the stability guard: " + "; ".join(lim.message for lim in refused),
                 "wall_time_s": float("nan"), "exit_code": 4, **{k: float("nan") for k in _NUMBERS}}
+    # compile (or load from the cache) this setting's kernels first: the wall time is the run's own
+    from core.simulation import Simulation
+    Simulation(load_scene(scene, reg, list(overrides)), reg).run(steps=2)
+    t0 = time.perf_counter()
     code = runner.execute()
     wall = time.perf_counter() - t0
     _set_attr(out, "run_wall_time", wall)   # the whole case's wall time (warm-up and every passage)
