@@ -45,6 +45,14 @@ def cmd_run(args) -> int:
               f"{d.get('relaxation_time', 0):.4f}, mean velocity {d.get('mean_velocity', 0):.4g} m/s, "
               f"Re = {d.get('reynolds_number', 0):.3g}, max lattice Mach {d.get('max_lattice_mach', 0):.3g}",
               file=sys.stderr)
+        results = [(k, label, fmt) for k, label, fmt in (
+            ("average_cell_velocity", "average cell velocity", "{:.4g} m/s"),
+            ("max_porosity", "maximum porosity", "{:.3g}"),
+            ("concentration_ratio_final", "C/C_b at the end of the loading", "{:.3g}"),
+            ("cell_volume_drift", "cell volume drift", "{:+.2%}"),
+            ("nucleus_volume_drift", "nucleus volume drift", "{:+.2%}")) if k in d]
+        if results:
+            print("  " + ", ".join(f"{label} {fmt.format(float(d[k]))}" for k, label, fmt in results), file=sys.stderr)
     return code
 
 
