@@ -116,7 +116,8 @@ class SqueezeObservables:
 
     def drive(self, runner) -> dict:
         """Run the passage (secant iteration on the body force when target_velocity is set); returns the
-        attributes to record: the force and velocity of each passage and whether the target was met.
+        attributes to record: the target and whether it was met (the force and velocity of each passage are
+        in derived()).
 
         Where the run stands (the state at the end of the warm-up, the passage, re-warm-up or passage) is
         kept in ``runner.driver_state`` for checkpoints; a resumed run continues from it."""
@@ -148,14 +149,12 @@ class SqueezeObservables:
                        f"{v:.4g} m/s" + (f" (target {cfg.target_velocity:.4g})" if cfg.target_velocity else ""))
             if not cfg.target_velocity or abs(v / cfg.target_velocity - 1.0) <= cfg.velocity_tolerance:
                 break
-        met = (not cfg.target_velocity) or abs(v / cfg.target_velocity - 1.0) <= cfg.velocity_tolerance
-        if not met:
+        if cfg.target_velocity and abs(v / cfg.target_velocity - 1.0) > cfg.velocity_tolerance:
             raise SimulationError(f"the average cell velocity {v:.4g} m/s is not within reporter.velocity_tolerance "
                                   f"= {cfg.velocity_tolerance:g} of the target {cfg.target_velocity:g} m/s after "
                                   f"reporter.max_iterations = {cfg.max_iterations} passages")
-        f, v = np.array(self.iterations).T
-        return {"passage_body_forces": f, "passage_average_velocities": v, "target_velocity": cfg.target_velocity,
-                "target_met": met}
+        # the passages' forces and velocities are in derived(), written with every flush
+        return {"target_velocity": cfg.target_velocity, "target_met": True}
 
     def _next_force(self, target: float) -> float:
         """Secant step on V(f); the first step (or a degenerate secant) assumes V proportional to f."""
