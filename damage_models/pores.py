@@ -97,12 +97,12 @@ _SQRT2 = math.sqrt(2.0)
 _SQRT3PI = math.sqrt(3.0 * math.pi)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _probability(eps, mean, std):
     return 0.5 * math.erfc((mean - eps) / (_SQRT2 * std))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _radius(area, area0, k_a, gamma):
     d = area - area0
     if d <= 0.0:
@@ -113,21 +113,21 @@ def _radius(area, area0, k_a, gamma):
     return 2.0 * math.sqrt(d / (3.0 * math.pi)) * math.cos(math.acos(c) / 3.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def probability_kernel(eps, mean, std, out):
     """Eq. 20 for every entry of ``eps`` into ``out``."""
     for t in range(eps.shape[0]):
         out[t] = _probability(eps[t], mean, std)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def radius_kernel(area, area0, k_a, gamma, out):
     """Eq. 21 (the larger root; 0 where there is none) for every (area, area0) pair into ``out`` (SI)."""
     for t in range(area.shape[0]):
         out[t] = _radius(area[t], area0[t], k_a, gamma)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def pore_kernel(x, tri, area0, area_scale, mode, mean, std, k_a, gamma, strain, weight, pore_area):
     """Per-triangle areal strain, model weight and pore area of a membrane.
 

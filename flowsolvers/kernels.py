@@ -276,7 +276,7 @@ class StreamCollide:
         self.kernel(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, self.threads)
 
 
-@numba.njit(cache=True, boundscheck=False)
+@numba.njit(cache=True, error_model="numpy", boundscheck=False)
 def apply_bounce_back(f, link_dst, link_src, link_term):
     """Halfway bounce-back (with moving-wall term) as a pre-pass over the boundary links.
 
@@ -289,7 +289,7 @@ def apply_bounce_back(f, link_dst, link_src, link_term):
         flat[link_dst[n]] = flat[link_src[n]] + link_term[n]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def boundary_links(solid, wall_velocity):
     """Boundary links of a solid mask (array axes a0=z, a1=y, a2=x, all periodic).
 
@@ -339,7 +339,7 @@ def boundary_links(solid, wall_velocity):
     return dst, src, dirs, term
 
 
-@numba.njit(cache=True, parallel=True, fastmath=False)
+@numba.njit(cache=True, error_model="numpy", parallel=True, fastmath=False)
 def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out):
     """Density and velocity of the stored (post-collision) populations.
 

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _distance(px, py, pz, planes, segments, period):
     d = math.inf
     p = (px, py, pz)
@@ -56,13 +56,13 @@ def _distance(px, py, pz, planes, segments, period):
     return d
 
 
-@numba.njit(cache=True, fastmath=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def signed_distances(points, planes, segments, period, out):
     for i in numba.prange(points.shape[0]):
         out[i] = _distance(points[i, 0], points[i, 1], points[i, 2], planes, segments, period)
 
 
-@numba.njit(cache=True, fastmath=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, floor, h,
                        force_scale, force):
     """Eq. 26 of the study: U = a d^-n for d < r_cut, d the distance of a vertex to the nearest wall; the

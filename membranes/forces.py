@@ -28,12 +28,12 @@ SLIVER = 0.1
 """Bending: tip heights below SLIVER x the hinge length count as that height (see _bending)."""
 
 
-@numba.njit(cache=True, fastmath=True, inline="always")
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
 def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def neo_hookean_kappa(lam):
     """kappa(lambda) = (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3) of Eq. 7 (without pow calls)."""
     r = math.sqrt(lam)
@@ -41,7 +41,7 @@ def neo_hookean_kappa(lam):
     return (r + 1.0 / (lam * lam * r)) / (lam + 1.0 / l3)
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _stretching(x, edges, l0, ks, neo_hookean, force, lo, hi):
     for e in range(lo, hi):
         a, b = edges[e, 0], edges[e, 1]
@@ -60,23 +60,23 @@ def _stretching(x, edges, l0, ks, neo_hookean, force, lo, hi):
         force[b, 2] -= f * dz
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_stretching(x, edges, l0, ks, neo_hookean, force):
     """Eq. 7 on every edge."""
     _stretching(x, edges, l0, ks, neo_hookean, force, 0, edges.shape[0])
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def surface_area(x, tri):
     return surface_and_volume(x, tri)[0]
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def volume(x, tri):
     return surface_and_volume(x, tri)[1]
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def areal_strain(x, tri, area0, out):
     """Per-triangle areal strain (A - A0)/A0 into ``out``."""
     for t in range(tri.shape[0]):
@@ -86,7 +86,7 @@ def areal_strain(x, tri, area0, out):
         out[t] = 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz) / area0[t] - 1.0
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_local_area(x, tri, area0, kal, force):
     """Eq. 8, centroid form (momentum conserving)."""
     for t in range(tri.shape[0]):
@@ -107,7 +107,7 @@ def add_local_area(x, tri, area0, kal, force):
             force[v, 2] += fac * (x[v, 2] - gz)
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_global_area(x, tri, s0, kag, force):
     """Eq. 9 global part: F = -k_ag (S - S0)/S0 grad S. Returns S."""
     s = surface_area(x, tri)
@@ -129,7 +129,7 @@ def add_global_area(x, tri, s0, kag, force):
     return s
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_volume(x, tri, v0, kv, force):
     """Eq. 11: F = -k_v (V - V0)/V0 grad V. Returns V."""
     v = volume(x, tri)
@@ -144,7 +144,7 @@ def add_volume(x, tri, v0, kv, force):
     return v
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_bending(x, wings, theta0, kb, force):
     """Eq. 10 as F = -grad of k_b/2 (theta - theta0)^2 per wing (a, b, c, d): edge a-b, tips c and d.
 
@@ -156,7 +156,7 @@ def add_bending(x, wings, theta0, kb, force):
     _bending(x, wings, theta0, kb, force, 0, wings.shape[0])
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _bending(x, wings, theta0, kb, force, lo, hi):
     for w in range(lo, hi):
         a, b, c, d = wings[w, 0], wings[w, 1], wings[w, 2], wings[w, 3]
@@ -195,7 +195,7 @@ def _bending(x, wings, theta0, kb, force, lo, hi):
         force[b, 2] -= fac * (gaz + gcz + gdz)
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def surface_and_volume(x, tri):
     """Total area and enclosed volume in one pass."""
     s = 0.0
@@ -210,7 +210,7 @@ def surface_and_volume(x, tri):
     return s, v / 6.0
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
     """Local area (Eq. 8), global area (Eq. 9) and volume (Eq. 11) in one pass over the triangles.
 
@@ -223,7 +223,7 @@ def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
     return s, v
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _area_and_volume(x, tri, area0, kal, cg, cv, force, lo, hi):
     for t in range(lo, hi):
         i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
@@ -252,7 +252,7 @@ def _area_and_volume(x, tri, area0, kal, cg, cv, force, lo, hi):
             force[p, 2] += cl * (x[p, 2] - gz) + cg * az2 + cv * vz
 
 
-@numba.njit(cache=True, fastmath=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def winding_numbers(points, x, tri, out):
     """Generalised winding number of each point with respect to the closed mesh (x, tri): 1 inside,
     0 outside (the sum of the triangles' signed solid angles, Van Oosterom & Strackee 1983, over 4 pi)."""
@@ -274,7 +274,7 @@ def winding_numbers(points, x, tri, out):
         out[p] = total / (4.0 * math.pi)
 
 
-@numba.njit(cache=True, fastmath=True, parallel=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag, v0, kv, wings, theta0, kb,
                         force, buffers):
     """All of Eq. 7-11 on ``buffers.shape[0]`` threads: each thread adds a share of the edges, triangles

@@ -63,10 +63,14 @@ class FrictionIBM:
         self.zeta_si = zeta_si
         self.zeta = units.to_lattice(zeta_si, "friction")
         for m in self.model.membranes:
-            if self.zeta / m.mass >= 1.0:
+            # at zeta dt / m >= 2 the explicit friction update v <- (1 - zeta dt / m) v grows without bound
+            # whatever the rest of the scene; between 1 and 2 the slip changes sign every step, which the
+            # guard refuses (stability_limits) but --force may run
+            if self.zeta / m.mass >= 2.0:
                 raise SceneError(context.path("fluid_coupling", "friction_coefficient"), zeta_si,
                                  f"gives zeta dt / m = {self.zeta / m.mass:.3g} for the {m.name}; the explicit "
-                                 "coupling needs it well below 1: raise vertex_mass or lower units.time_step")
+                                 "friction update is unstable at 2 and above and the guard asks for less than 1: "
+                                 "raise vertex_mass or lower units.time_step")
         self.u = self.solver.request_velocity_field()
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale

@@ -12,13 +12,13 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _wrap(i, n):
     i = i % n
     return i + n if i < 0 else i
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def interpolate_trilinear(field, pos, out):
     """out[v, d] = trilinear interpolation of field[d] at pos[v] (the study's linear interpolation)."""
     n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
@@ -44,7 +44,7 @@ def interpolate_trilinear(field, pos, out):
         out[v, 2] = az
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def spread_trilinear(field, pos, force, scale):
     """field[d] += scale * force[v, d] distributed with the trilinear weights of pos[v]."""
     n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
@@ -66,7 +66,7 @@ def spread_trilinear(field, pos, force, scale):
                     field[2, kz, ky, kx] += w * force[v, 2]
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def peskin_phi4(r):
     """Peskin's 4-point regularised delta function (Peskin 2002, Acta Numerica, Eq. 6.27)."""
     r = abs(r)
@@ -77,7 +77,7 @@ def peskin_phi4(r):
     return 0.0
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def interpolate_delta4(field, pos, out):
     n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
     for v in range(pos.shape[0]):
@@ -101,7 +101,7 @@ def interpolate_delta4(field, pos, out):
         out[v, 2] = az
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def spread_delta4(field, pos, force, scale):
     n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
     for v in range(pos.shape[0]):
@@ -121,7 +121,7 @@ def spread_delta4(field, pos, force, scale):
                     field[2, kz, ky, kx] += w * force[v, 2]
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def friction_exchange(u_vertex, v, zeta, force_vertex, force_fluid):
     """Eq. 18: F = zeta (u - v) added to the vertex; -F stored in force_fluid (to be spread)."""
     for i in range(v.shape[0]):
@@ -131,7 +131,7 @@ def friction_exchange(u_vertex, v, zeta, force_vertex, force_fluid):
             force_fluid[i, d] = -fr
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def friction_trilinear(u, pos, v, zeta, force_vertex, field, scale):
     """One pass of Eq. 18 per vertex: interpolate u (trilinear), F = zeta (u - v) onto the vertex, -F
     spread with the same weights. Same result as interpolate_trilinear + friction_exchange +
@@ -173,7 +173,7 @@ def friction_trilinear(u, pos, v, zeta, force_vertex, field, scale):
             field[2, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frz
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _delta4_stencil(p, n, w, k):
     """The 4 weights (Peskin's phi4) and wrapped node indices of one axis for position p."""
     b = int(math.floor(p)) - 1
@@ -182,7 +182,7 @@ def _delta4_stencil(p, n, w, k):
         k[a] = _wrap(b + a, n)
 
 
-@numba.njit(cache=True, fastmath=True, boundscheck=False)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, ff, scale, lo, hi):
     """Eq. 18 with the 4-point delta for vertices lo..hi-1; uf, ff are the flat [3, nodes] fields."""
     wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
@@ -222,7 +222,7 @@ def _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, ff, scale
             ff[2, o] += c * frz
 
 
-@numba.njit(cache=True, fastmath=True, boundscheck=False)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def friction_delta4(u, pos, v, zeta, force_vertex, field, scale):
     """One pass of Eq. 18 per vertex with the 4-point delta: same result as interpolate_delta4 +
     friction_exchange + spread_delta4, with the separable weights evaluated once per axis (12 instead of
@@ -233,7 +233,7 @@ def friction_delta4(u, pos, v, zeta, force_vertex, field, scale):
                            field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0])
 
 
-@numba.njit(cache=True, fastmath=True, boundscheck=False, parallel=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
 def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffers):
     """friction_delta4 on several threads: each spreads into its own buffer [3, nodes] of ``buffers``
     [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding)."""

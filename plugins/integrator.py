@@ -6,7 +6,7 @@ import numba
 from core.simulation import Operation
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def leapfrog(x, v, f, inv_mass):
     """Kick-drift (dt = 1): v(t + 1/2) = v(t - 1/2) + F(t)/m, x(t + 1) = x(t) + v(t + 1/2)."""
     for i in range(x.shape[0]):

@@ -24,7 +24,7 @@ from core.stability import Limit, upper_limit
 MORSE, SOFT_SPHERE = 0, 1
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def pair_force(law, r, p0, p1, p2):
     """-dU/dr (positive = repulsive). Morse: p0 = eps, p1 = alpha, p2 = r_min; soft sphere: a, n, -."""
     if law == MORSE:
@@ -33,7 +33,7 @@ def pair_force(law, r, p0, p1, p2):
     return p1 * p0 * r ** (-p1 - 1.0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def build_cell_list(x, h):
     """Bin the points x [N, 3] into cubes of side h: (origin, dims, start [nbins + 1], order [N])."""
     lo = np.empty(3)
@@ -61,7 +61,7 @@ def build_cell_list(x, h):
     return lo, dims, count, order
 
 
-@numba.njit(cache=True, fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
     """Add the pair forces between the points xa and xb (within r_cut) to fa and fb.
 
@@ -184,7 +184,15 @@ class PairRepulsion:
         w = math.sqrt(max(k, 0.0) * (1.0 / self.a.mass + 1.0 / self.b.mass))
         field = "epsilon" if self.law == MORSE else "strength"
         dt_max = u.time_step * 2.0 / w if w > 0 else math.inf
-        return [upper_limit(
+        hold = r / self.r_cut
+        holds = Limit(
+            path=f"{self.path}.{field}", value=hold, limit=HOLD_FRACTION, ok=bool(hold >= HOLD_FRACTION),
+            safe=f">= {HOLD_FRACTION}", quantity=f"closest expected distance / r_cut ({self.name} contact)",
+            message=(f"the {self.name} contact balances the expected pressing force {u.from_lattice(F, 'force'):.3g} N "
+                     f"only at {r * u.grid_spacing:.3g} m, {hold:.2g} of its cut-off {self.r_cut * u.grid_spacing:.3g}"
+                     f" m ({'its largest force is below it' if hold <= 2e-6 else 'deep inside its range'}): the "
+                     f"{self.b.name} can slip between the {self.a.name}'s vertices; raise {self.path}.{field}"))
+        return [holds, upper_limit(
             f"{self.path}.{field}", w, 2.0, quantity=f"omega dt ({self.name} contact)", severity="warning",
             safe="omega dt < 2 at the closest expected distance",
             message=(f"the {self.name} contact between the {self.a.name} and the {self.b.name} reaches the stiffness "
@@ -194,6 +202,13 @@ class PairRepulsion:
                      f" / {self.b.config.vertex_mass:.3g} kg, {'below' if w < 2 else 'above'} 2: "
                      f"lower {self.path}.{field} or "
                      f"units.time_step below {dt_max:.3g} s"))]
+
+
+HOLD_FRACTION = 0.1
+"""The contact must balance the expected pressing force farther out than this fraction of its cut-off.
+Measured on the study's squeeze with a 500-vertex cell (``squeezelab stability-map``, family contact):
+Morse epsilon 1e-16 J and below (the largest Morse force, at r = 0, below the pressing force) let
+nucleus vertices out of the cell; 1e-15 J (balance at 0.22 r_cut) and above kept the nucleus in."""
 
 
 def pair_stiffness(law, r, p0, p1, p2) -> float:

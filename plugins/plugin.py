@@ -54,10 +54,13 @@ def squeezelab_benchmarks():
 @hookimpl
 def squeezelab_commands():
     from core.registry import CommandSpec
-    from plugins import chart, reproduce
+    from plugins import chart, reproduce, stability_map
     return [CommandSpec(name="chart", summary="speed against accuracy of the V2/L2/W2 case over fidelity settings "
                                               "(mesh, grid, precision, coupling, collision): PNG + CSV",
                         add_arguments=chart.add_arguments, run=chart.run),
             CommandSpec(name="reproduce", summary="the study's sweep (velocity, width, length, simple cell): "
                                                   "figures, summary table and trend report",
-                        add_arguments=reproduce.add_arguments, run=reproduce.run)]
+                        add_arguments=reproduce.add_arguments, run=reproduce.run),
+            CommandSpec(name="stability-map", summary="where the methods fail (LB tau and Mach, integrator, friction, "
+                                                      "mesh vs grid, contact), run against the guard: PNG + CSV",
+                        add_arguments=stability_map.add_arguments, run=stability_map.run)]

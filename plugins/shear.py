@@ -12,7 +12,7 @@ from core.scene import in_range, positive, quantity
 from core.simulation import Observable, Operation
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def volume_moments(x, tri):
     """Volume V, first moment and second moment tensor (about the origin) of a closed oriented mesh,
     from the tetrahedra (0, a, b, c) of its triangles."""

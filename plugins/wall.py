@@ -88,9 +88,12 @@ class SoftSphereWall:
         solver = self.solver
         out = []
         worst = None
+        held = None
         for m in self.model.membranes:
             F = pressing_force(self.model, solver, m)
             d = min((n * a / F) ** (1.0 / (n + 1.0)), cut) if F > 0 else cut
+            if held is None or d < held[0]:
+                held = (d, m, F)
             d = max(d, floor)
             k = n * (n + 1.0) * a * d ** (-n - 2.0)
             w = math.sqrt(k / m.mass)
@@ -100,7 +103,19 @@ class SoftSphereWall:
             return out
         w, m, F, d, k = worst
         path = self.path
+        d_held, m_held, F_held = held
         dt_max = u.time_step * 2.0 / w
+        f_floor = n * a * floor ** (-n - 1.0)
+        f_floor = n * a * floor ** (-n - 1.0)
+        ratio = f_floor / F_held if F_held > 0 else math.inf
+        out.append(Limit(
+            path=f"{path}.strength", value=ratio, limit=WALL_HOLD, ok=bool(ratio >= WALL_HOLD), safe=f">= {WALL_HOLD}",
+            quantity="largest wall force / expected pressing force",
+            message=(f"the wall repulsion a = {cfg.strength:.3g} N m^{n + 1:g} stops growing at its force floor "
+                     f"{path}.min_distance = {cfg.min_distance:.3g} m, at {f_floor * f_unit:.3g} N, {ratio:.2g} of the "
+                     f"expected pressing force {F_held * f_unit:.3g} N on a {m_held.name} vertex: the vertex can be "
+                     f"pushed into the wall; raise {path}.strength above "
+                     f"{cfg.strength * WALL_HOLD / ratio:.3g} or lower {path}.min_distance")))
         out.append(upper_limit(
             f"{path}.strength", w, 2.0, quantity="omega dt (wall contact)", severity="warning",
             safe="omega dt < 2 at the closest expected distance",
@@ -112,6 +127,11 @@ class SoftSphereWall:
                      f"lower units.time_step below {dt_max:.3g} s")))
         return out
 
+
+WALL_HOLD = 0.5
+"""The wall's largest force (at its floor, min_distance) must be at least this fraction of the expected
+pressing force (which takes 10 x the driving pressure where 3.1-6.1 x was measured: PRESSURE_CONCENTRATION).
+Measured with ``squeezelab stability-map`` (family contact, the study's squeeze with a 500-vertex cell)."""
 
 PRESSURE_CONCENTRATION = 10.0
 """How many times the driving pressure over a vertex's area a vertex is pressed with at the closest

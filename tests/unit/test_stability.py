@@ -266,6 +266,29 @@ def test_pair_stiffness_and_closest_distance(law, params, r_cut):
     assert P.closest_distance(law, 0.0, *params, r_cut) == r_cut
 
 
+def _hold_limits(registry, overrides):
+    sim = build(registry, SCENES / "study_squeeze.toml", ["membrane_model.cell.vertices=500", *overrides])
+    return {lim.quantity.split(" (")[0]: lim for lim in check_scene(sim) if "closest expected distance /" in
+            lim.quantity or "largest wall force" in lim.quantity}
+
+
+def test_contact_hold_limits(registry):
+    """The Morse force is bounded, 2 alpha eps (e^(2 alpha r_min) - e^(alpha r_min)) at r = 0: a pressing
+    force above it has no balance point, and the guard refuses (the map's 1e-16 J let the nucleus out). The
+    wall's force stops growing at min_distance: its largest force is linear in the strength a."""
+    eps, alpha, rmin = 1e-3, 2.0, 1.0
+    f_max = 2 * alpha * eps * (math.exp(2 * alpha * rmin) - math.exp(alpha * rmin))
+    assert P.closest_distance(P.MORSE, 0.999 * f_max, eps, alpha, rmin, rmin) == pytest.approx(0.0, abs=1e-3)
+    assert P.closest_distance(P.MORSE, 1.001 * f_max, eps, alpha, rmin, rmin) == 1e-6 * rmin
+    weak = _hold_limits(registry, ["contact.morse.epsilon=1e-16", "contact.soft-sphere-wall.strength=5e-26"])
+    ok = _hold_limits(registry, ["contact.morse.epsilon=1e-14"])
+    d, w = "closest expected distance / r_cut", "largest wall force / expected pressing force"
+    assert weak[d].fails and weak[d].path == "contact.morse.epsilon" and not ok[d].fails
+    assert weak[w].fails and weak[w].path == "contact.soft-sphere-wall.strength" and not ok[w].fails
+    assert weak[w].value == pytest.approx(ok[w].value * 5e-26 / 5e-24, rel=1e-9)
+    assert "raise contact.soft-sphere-wall.strength above" in weak[w].message
+
+
 # --------------------------------------------------------------------------------------------------
 # The records and the collection
 
