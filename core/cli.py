@@ -28,6 +28,7 @@ def cmd_run(args) -> int:
         out_path = runner.out_path
     else:
         scene = load_scene(args.scene, registry, args.set)
+        _report_fidelity(scene, registry, args.scene)
         out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
         runner = Runner(scene, registry, out_path)
         if not args.force:                    # the pre-run stability guard: refuse, run nothing (exit 4)
@@ -56,6 +57,13 @@ def cmd_run(args) -> int:
     return code
 
 
+def _report_fidelity(scene, registry, scene_path):
+    """Say which chart setting ``[fidelity] mode = "auto"`` chose (stderr)."""
+    if scene.fidelity is not None and scene.fidelity.chosen:
+        from core.fidelity import describe
+        print(describe(scene.raw, registry, Path(scene_path).resolve().parent), file=sys.stderr)
+
+
 EXIT_UNSTABLE = 4
 """Exit code of ``check`` and ``run`` for a scene that fails its stability check."""
 
@@ -70,6 +78,7 @@ def cmd_check(args) -> int:
 
     registry = default_registry()
     scene = load_scene(args.scene, registry, args.set)
+    _report_fidelity(scene, registry, args.scene)
     limits = check_scene(Simulation(scene, registry))
     bad = failed(limits)
     if args.json:

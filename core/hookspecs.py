@@ -52,3 +52,9 @@ def squeezelab_benchmarks():
 @hookspec
 def squeezelab_commands():
     """Return an iterable of :class:`core.registry.CommandSpec`: extra ``squeezelab`` subcommands."""
+
+
+@hookspec
+def squeezelab_fidelity_charts():
+    """Return a dict ``{name: path}`` of speed-accuracy charts (``chart.csv`` files of ``squeezelab chart``)
+    that a scene's ``[fidelity] mode = "auto"`` may choose its setting from (``chart = NAME``)."""

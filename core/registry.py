@@ -73,6 +73,8 @@ class Registry:
         self._components: dict[tuple[str, str], ComponentSpec] = {}
         self.benchmarks: dict[str, BenchmarkSpec] = {}
         self.commands: dict[str, CommandSpec] = {}
+        self.charts: dict[str, str] = {}
+        """name -> path of a speed-accuracy chart (``[fidelity] chart = NAME``)."""
         self._collect()
 
     def _provider_of(self, plugin) -> str:
@@ -97,6 +99,14 @@ class Registry:
         for impl in self.pm.hook.squeezelab_commands.get_hookimpls():
             for c in impl.function() or ():
                 self.commands[c.name] = attrs.evolve(c, provider=self._provider_of(impl.plugin))
+        for impl in self.pm.hook.squeezelab_fidelity_charts.get_hookimpls():
+            for name, path in (impl.function() or {}).items():
+                if name in self.charts:
+                    raise SceneError("fidelity.chart", name, f"registered twice (again by {self._provider_of(impl.plugin)!r})")
+                self.charts[name] = str(path)
+
+    def fidelity_charts(self) -> dict[str, str]:
+        return dict(self.charts)
 
     def kinds(self) -> tuple[str, ...]:
         return KINDS

@@ -243,6 +243,8 @@ class Scene:
     source: str = ""
     """The scene as TOML text (after --set overrides), stored in every output file."""
     raw: dict = attrs.field(factory=dict, eq=False)
+    fidelity: object = attrs.field(default=None, eq=False)
+    """core.fidelity.FidelityConfig: 'as-given', or 'auto' with the chart setting it chose (``chosen``)."""
 
 
 def parse_override(text: str) -> tuple[str, object]:
@@ -321,6 +323,14 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     """
     raw = read_toml(source) if not isinstance(source, dict) else copy.deepcopy(source)
     raw = apply_overrides(raw, overrides or [])
+    if "fidelity" in raw:                 # [fidelity] mode = "auto": the chart's setting (core/fidelity.py)
+        from core.fidelity import resolve, structure_fidelity
+        base = None if isinstance(source, dict) else Path(source).resolve().parent
+        raw = resolve(raw, registry, base, keep=[parse_override(t)[0] for t in overrides or []])
+        fidelity = structure_fidelity(raw["fidelity"])
+    else:
+        from core.fidelity import FidelityConfig
+        fidelity = FidelityConfig()
     known_kinds = registry.kinds()
     chosen = raw.get("components", {})
     if not isinstance(chosen, dict):
@@ -353,10 +363,10 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
                         components[req_kind] = registry.get(req_kind, default, path=f"components.{req_kind}").name
                         changed = True
     table_kinds = {table_of(k): k for k in components}
-    allowed_top = set(CORE_TABLES) | {"components"} | set(table_kinds)
+    allowed_top = set(CORE_TABLES) | {"components", "fidelity"} | set(table_kinds)
     for key in raw:
         if key not in allowed_top:
-            all_tables = sorted(set(CORE_TABLES) | {"components"} | {table_of(k) for k in known_kinds})
+            all_tables = sorted(set(CORE_TABLES) | {"components", "fidelity"} | {table_of(k) for k in known_kinds})
             if key in {table_of(k) for k in known_kinds}:
                 raise SceneError(key, raw[key], "configures no component of this scene; name one in [components]")
             raise SceneError(key, raw[key], "unknown table; allowed: " + ", ".join(all_tables))
@@ -396,4 +406,4 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     full = dict(raw)
     full["components"] = {k: list(v) if isinstance(v, tuple) else v for k, v in components.items()}
     return Scene(units=core["units"], run=core["run"], output=core["output"], components=components,
-                 configs=configs, source=dump_toml(full), raw=full)
+                 configs=configs, source=dump_toml(full), raw=full, fidelity=fidelity)

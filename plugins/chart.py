@@ -11,6 +11,7 @@ time of the whole case. Runs are cached like the reproduction's (``DIR/cases``).
 from __future__ import annotations
 
 import csv
+import json
 import os
 import sys
 import time
@@ -112,12 +113,14 @@ def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     keys = ["setting", "label", "wall_time_s", "reference"] + [k for k, _ in OBSERVABLES] + [f"error_{k}" for k, _ in OBSERVABLES]
     tmp = csv_path.with_name(csv_path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys + ["pareto_" + k for k, _ in OBSERVABLES])
+        w = csv.DictWriter(f, fieldnames=keys + ["pareto_" + k for k, _ in OBSERVABLES] + ["changes"])
         w.writeheader()
         fronts = {k: pareto([r["wall_time_s"] for r in crows], [r[f"error_{k}"] if not r["reference"] else np.nan
                                                                 for r in crows]) for k, _ in OBSERVABLES}
         for i, r in enumerate(crows):
-            w.writerow(r | {"pareto_" + k: bool(fronts[k][i]) for k, _ in OBSERVABLES})
+            # the scene changes that make the setting: what [fidelity] mode = "auto" applies (core/fidelity.py)
+            w.writerow(r | {"pareto_" + k: bool(fronts[k][i]) for k, _ in OBSERVABLES}
+                       | {"changes": json.dumps(SETTINGS[r["setting"]][1])})
     os.replace(tmp, csv_path)
     fig = _figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 3).ravel()

@@ -64,3 +64,10 @@ def squeezelab_commands():
             CommandSpec(name="stability-map", summary="where the methods fail (LB tau and Mach, integrator, friction, "
                                                       "mesh vs grid, contact), run against the guard: PNG + CSV",
                         add_arguments=stability_map.add_arguments, run=stability_map.run)]
+
+
+@hookimpl
+def squeezelab_fidelity_charts():
+    from pathlib import Path
+    # `squeezelab chart` on the study's V2/L2/W2 case (README, "Speed against accuracy")
+    return {"study": Path(__file__).resolve().parent / "data" / "study_chart.csv"}

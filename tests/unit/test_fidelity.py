@@ -1,0 +1,96 @@
+"""[fidelity] mode = "auto": the cheapest setting of a speed-accuracy chart within the tolerance."""
+import csv
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from core.errors import SceneError
+from core.fidelity import choose, describe, read_chart
+from core.scene import load_scene
+
+STUDY = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+
+
+def write_chart(path, rows):
+    keys = ["setting", "label", "wall_time_s", "reference", "error_a", "error_b", "changes"]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r | {"changes": json.dumps(r["changes"])})
+    return path
+
+
+@pytest.fixture
+def chart(tmp_path):
+    return write_chart(tmp_path / "chart.csv", [
+        {"setting": "fine", "label": "fine", "wall_time_s": 100, "reference": True, "error_a": 0, "error_b": 0,
+         "changes": {"membrane_model.cell.vertices": 3000}},
+        {"setting": "mid", "label": "mid", "wall_time_s": 30, "reference": False, "error_a": 0.02, "error_b": 0.04,
+         "changes": {"membrane_model.cell.vertices": 1500}},
+        {"setting": "cheap", "label": "cheap", "wall_time_s": 10, "reference": False, "error_a": 0.01,
+         "error_b": 0.09, "changes": {"membrane_model.cell.vertices": 500, "fluid.precision": "f32"}},
+        {"setting": "slow-bad", "label": "slow", "wall_time_s": 50, "reference": False, "error_a": 0.2,
+         "error_b": 0.2, "changes": {}}])
+
+
+def test_choose_takes_the_cheapest_setting_within_the_tolerance(chart):
+    rows = read_chart(chart)
+    assert choose(rows, 0.1)["setting"] == "cheap"
+    assert choose(rows, 0.05)["setting"] == "mid"
+    assert choose(rows, 0.01)["setting"] == "fine"               # only the reference meets it
+    assert choose(rows, 0.05, ["a"])["setting"] == "cheap"        # b does not count
+    assert choose(rows, 0.05)["worst_error"] == pytest.approx(0.04)
+    with pytest.raises(SceneError, match="fidelity.observables"):
+        choose(rows, 0.05, ["c"])
+
+
+def scene_with(fidelity: dict) -> dict:
+    raw = tomllib.loads(STUDY.read_text())
+    raw["fidelity"] = fidelity
+    return raw
+
+
+def test_auto_applies_the_chosen_changes_and_records_them(registry, chart):
+    s = load_scene(scene_with({"mode": "auto", "tolerance": 0.1, "chart": str(chart)}), registry)
+    assert s.fidelity.chosen == "cheap"
+    assert s.raw["membrane_model"]["cell"]["vertices"] == 500 and s.raw["fluid"]["precision"] == "f32"
+    assert 'chosen = "cheap"' in s.source
+    again = load_scene(s.raw, registry)                          # a resumed run does not choose again
+    assert again.raw == s.raw
+    kept = load_scene(scene_with({"mode": "auto", "tolerance": 0.1, "chart": str(chart)}), registry,
+                      ["membrane_model.cell.vertices=1000"])     # --set wins over the chart
+    assert kept.raw["membrane_model"]["cell"]["vertices"] == 1000 and kept.raw["fluid"]["precision"] == "f32"
+    text = describe(s.raw, registry)
+    assert "'cheap'" in text and "b 9.0%" in text and "extrapolation" in text
+    plain = load_scene(scene_with({"mode": "as-given", "tolerance": 0.1, "chart": str(chart)}), registry)
+    assert plain.fidelity.chosen == "" and plain.raw["membrane_model"]["cell"]["vertices"] == 2000
+
+
+def test_the_study_chart_is_registered_and_each_of_its_settings_builds(registry):
+    rows = read_chart(registry.fidelity_charts()["study"])
+    assert sum(r["reference"] for r in rows) == 1
+    for r in rows:
+        raw = tomllib.loads(STUDY.read_text())
+        raw["fidelity"] = {"mode": "auto", "chosen": r["setting"]}
+        for path, value in r["changes"].items():
+            node = raw
+            *head, last = path.split(".")
+            for k in head:
+                node = node.setdefault(k, {})
+            node.pop(last, None) if value is None else node.__setitem__(last, value)
+        load_scene(raw, registry)                                # valid scene tables
+    tight = load_scene(scene_with({"mode": "auto", "tolerance": 0.001}), registry)
+    assert next(r for r in rows if r["setting"] == tight.fidelity.chosen)["reference"]
+
+
+@pytest.mark.parametrize("table, field", [({"mode": "fast"}, "fidelity.mode"),
+                                          ({"mode": "auto", "tolerance": 1.5}, "fidelity.tolerance"),
+                                          ({"mode": "auto", "chart": "nowhere.csv"}, "fidelity.chart"),
+                                          ({"mode": "auto", "speed": 1}, "fidelity.speed")])
+def test_bad_fidelity_tables_name_the_field(registry, table, field):
+    with pytest.raises(SceneError) as e:
+        load_scene(scene_with(table), registry)
+    assert e.value.path == field
