@@ -87,7 +87,8 @@ def test_unknown_name_lists_the_available_ones(registry):
 
 def test_every_hook_is_documented():
     hooks = [n for n in dir(hookspecs) if n.startswith("squeezelab_")]
-    assert hooks == ["squeezelab_benchmarks", "squeezelab_commands", "squeezelab_components"]
+    assert hooks == ["squeezelab_benchmarks", "squeezelab_commands", "squeezelab_components",
+                     "squeezelab_fidelity_charts"]
     for h in hooks:
         assert getattr(hookspecs, h).__doc__
 
