@@ -102,6 +102,9 @@ class Runner:
         self.solver = sim.components.get("flow_solver")
         self.stages: list[tuple[str, int, float]] = []
         """(label, steps, wall seconds) of every stage run so far."""
+        self.stage_operation_time: list[dict] = []
+        """``sim.operation_time`` (cumulative) at the end of each stage of ``stages``: with ``sim.profile``
+        on, the time of each operation within a stage is the difference to the stage before."""
         # the position of the run (what a checkpoint records besides the components' snapshots)
         self.phase = "start"
         """'start', 'warm-up', 'main' (run.steps/duration/until_steady) or 'drive' (a component's drive)."""
@@ -168,6 +171,7 @@ class Runner:
             n = sim.run(steps=remaining, until=boundary, check_interval=1, roles=roles, on_progress=cb_count)
         finally:
             self.stages.append((label, taken["n"], time.perf_counter() - t0))
+            self.stage_operation_time.append(dict(sim.operation_time))    # cumulative (``sim.profile``)
             prog.close(sim, taken["n"])
             if stream is not None:
                 stream.close()

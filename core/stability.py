@@ -22,8 +22,12 @@ The providers (derivations in their docstrings):
 * plugins/wall.py, plugins/pair_contact.py: omega dt of the contact stiffness at the closest expected
   distance (warnings).
 
-Measured (NUMBA_NUM_THREADS = 1; "blew up": NaN, a vertex faster than 0.5 dx per step, or lattice Mach
-above fluid.max_mach within the run; scripts not kept, set-ups described here and in the providers):
+``squeezelab stability-map`` (plugins/stability_map.py) reruns the failure modes below as families of
+runs, each point against the guard, and writes the map (CSV + PNG; README "Stability map"); its
+``--quick`` form is a test (tests/system/test_stability_map.py: no unstable point passes the guard).
+
+Measured when the limits were set (NUMBA_NUM_THREADS = 1; "blew up": NaN, a vertex faster than 0.5 dx per
+step, or lattice Mach above fluid.max_mach within the run):
 
 | case | set-up | stable | unstable | guard's limit |
 |---|---|---|---|---|
@@ -43,6 +47,8 @@ above fluid.max_mach within the run; scripts not kept, set-ups described here an
 | friction, study | study_squeeze, fluid_coupling.scale 10-100 (beta 0.16 per 10 x) | 10, 20, 30 x: whole passage | 40 x: nucleus volume drift at step 8679; 50 x: blew at ~600; 100 x: at 79 (also with 10 x the vertex mass: fluid side) | 10 x and 20 x pass, 30 x and up refused |
 | wall contact | study passage; closest vertex-wall distance | 116 nm (scene), 15.9 nm (Eq. 26 values, 0.1 um cut-off) | - | expected closest 93 nm, 9.3 nm (pressing force 10 x driving pressure x area per vertex) |
 | Morse contact | study passage; closest cell-nucleus pair | 0.93 um (eps 1e-15 J), 0.98 um (1e-14 J) | - | expected closest 0.51 um, 0.86 um |
+| Morse hold (map) | study squeeze, 500-v cell, one passage | eps >= 1e-15 J (balance at 0.22 r_cut) | eps <= 3e-16 J: nucleus vertices out of the cell | balance distance >= 0.1 r_cut |
+| wall hold (map) | as above, wall strength a | a >= 5e-24 (largest force / pressing 0.99) | a <= 1e-24 (0.20): a vertex in a wall | largest force / pressing force >= 0.5 |
 
 Over the 180 scenes and variants above (99 ran, 81 blew up or failed) no unstable one passes the guard;
 59 stable ones are refused, most of them the stable ends of the bisections (within 10 % of a blow-up)

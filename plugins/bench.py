@@ -14,6 +14,7 @@ GROUPS = {"fluid": ("fluid", "fluid-stability"),
           "membranes": ("membrane-forces", "integrate", "membrane-check", "nucleus-containment"),
           "contact": ("wall-repulsion", "contact-morse", "contact-soft-sphere-pair"),
           "coupling": ("friction-coupling", "peskin-spread", "peskin-advect"),
+          "damage": ("pores-md-cgmd", "pores-cgmd", "pores-threshold"),
           "reporters": ("squeeze-crossings", "series", "keep-good-state", "mesh-snapshots")}
 
 
@@ -46,23 +47,30 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
     stages = [{"stage": label, "steps": n, "seconds": sec} for label, n, sec in runner.stages]
     coupled_steps = sum(s["steps"] for s in stages if s["stage"].startswith("passage"))
     coupled_time = sum(s["seconds"] for s in stages if s["stage"].startswith("passage"))
-    op = sim.operation_time
+    # each operation's time within the passages (the coupled steps), from the per-stage profile
+    op: dict[str, float] = {}
+    before: dict[str, float] = {}
+    for (label, _, _), cum in zip(runner.stages, runner.stage_operation_time):
+        if label.startswith("passage"):
+            for k, v in cum.items():
+                op[k] = op.get(k, 0.0) + v - before.get(k, 0.0)
+        before = cum
     fluid_only_steps = sum(s["steps"] for s in stages if "warm-up" in s["stage"])
-    # the fluid operation also runs in the warm-ups: split its time by the fluid-only step time
     t_fluid_only = sum(s["seconds"] for s in stages if "warm-up" in s["stage"]) / max(fluid_only_steps, 1)
     split = {}
     for g, names in GROUPS.items():
-        total = sum(op.get(n, 0.0) for n in names)
-        if g == "fluid":
-            total -= t_fluid_only * fluid_only_steps
-        split[g] = 1e3 * max(total, 0.0) / max(coupled_steps, 1)
+        split[g] = 1e3 * sum(op.get(n, 0.0) for n in names) / max(coupled_steps, 1)
     named = {n for names in GROUPS.values() for n in names}
     split["other"] = 1e3 * sum(v for k, v in op.items() if k not in named) / max(coupled_steps, 1)
+    # what the timed operations leave out: the step loop, the progress display, the stop checks
+    split["loop"] = max(1e3 * coupled_time / max(coupled_steps, 1) - sum(split.values()), 0.0)
+    per_op = {k: 1e3 * v / max(coupled_steps, 1) for k, v in sorted(op.items(), key=lambda kv: -kv[1])}
     return {"scene": str(scene_path), "overrides": list(overrides), "exit_code": code,
             "threads": numba.get_num_threads(), "compile_seconds": t_compile, "wall_seconds": wall,
             "stages": stages, "coupled_steps": coupled_steps,
             "coupled_step_ms": 1e3 * coupled_time / max(coupled_steps, 1),
             "fluid_only_step_ms": 1e3 * t_fluid_only, "coupled_step_split_ms": split,
+            "operation_ms_per_coupled_step": per_op,
             "passage_body_forces": [float(f) for f in attrs.get("passage_body_forces", [])],
             "passage_average_velocities": [float(v) for v in attrs.get("passage_average_velocities", [])],
             "vertices": {m.name: m.n for m in sim.components["membrane_model"].membranes},
@@ -86,4 +94,6 @@ def run(args) -> int:
         print(f"  body force {f:.5g} N/m^3 -> average cell velocity {u:.4g} m/s")
     print(f"  coupled step {res['coupled_step_ms']:.3f} ms (fluid-only step {res['fluid_only_step_ms']:.3f} ms): "
           + ", ".join(f"{k} {t:.3f}" for k, t in res["coupled_step_split_ms"].items()) + " ms")
+    print("  by operation (ms per coupled step): "
+          + ", ".join(f"{k} {t:.3f}" for k, t in res["operation_ms_per_coupled_step"].items()))
     return 0 if res["exit_code"] == 0 else 3

@@ -92,7 +92,13 @@ class FrictionIBM:
             return
         if self._buffers is None or self._buffers.shape[0] != threads:
             self._buffers = np.zeros((threads, 3, self.field[0].size), dtype=self.field.dtype)
-        for m in self.model.membranes:
+        ms = self.model.membranes
+        if len(ms) == 2:                 # cell and nucleus: one pass, the buffers cleared and summed once
+            a, b = ms
+            K.friction_delta4_parallel_pair(self.u, a.x, a.v, a.f, b.x, b.v, b.f, self.zeta, self.field, self.scale,
+                                            self._buffers)
+            return
+        for m in ms:
             K.friction_delta4_parallel(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale, self._buffers)
 
     def operations(self):
@@ -112,6 +118,9 @@ class FrictionIBM:
         peak = DELTA_PEAK[self.stencil]
         return float(max(m.n / m.reference.area for m in self.model.membranes)) * peak
 
+    A_MAX = 0.6
+    """Largest zeta dt / m the guard accepts (measured, see ``stability_limits``)."""
+
     def stability_limits(self) -> list[Limit]:
         """The explicit friction coupling's limits.
 
@@ -119,8 +128,11 @@ class FrictionIBM:
           half-step velocity) has the amplification matrix [[1 - w^2, 1 - a], [-w^2, 1 - a]] (w = omega dt
           of the membrane's stiffest mode), determinant 1 - a and trace 2 - a - w^2: stable iff a < 2 and
           w^2 < 4 - 2 a (a single damped spring blows up at exactly that omega dt, core/stability.py).
-          The build already refuses a >= 1 (the relaxation of u - v then overshoots), so the limit is
-          a < min(1, 2 - w^2 / 2).
+          The build refuses a >= 2. Below that the slip u - v relaxes with the factor 1 - a per step and
+          overshoots from a = 1 on; before that the membrane already loses its physics: on a capsule in
+          shear (``squeezelab stability-map``, family friction-mass) the volume drifted by more than 1 %
+          at a = 0.78 and stayed within it at 0.62 and below. So the limit is a < min(A_MAX, 2 - w^2 / 2),
+          A_MAX = 0.6.
         * Fluid side: the friction of all the vertices that spread onto one node, beta = zeta dt N_w /
           (rho dx^3) (``vertices_per_node``), is the fraction of the node's velocity difference to the
           vertices that the coupling removes per step. A lone node would tolerate beta < 2 (the
@@ -139,10 +151,10 @@ class FrictionIBM:
         for m in self.model.membranes:
             a = self.zeta / m.mass
             w = self.model.omega_dt(m)
-            lim = min(1.0, 2.0 - 0.5 * w * w)
+            lim = min(self.A_MAX, 2.0 - 0.5 * w * w)
             out.append(upper_limit(
                 f"{self.path}.{field}", a, lim, quantity=f"zeta dt / m ({m.name})",
-                safe=f"zeta dt / m < min(1, 2 - (omega dt)^2 / 2) = {lim:.3g}",
+                safe=f"zeta dt / m < min({self.A_MAX}, 2 - (omega dt)^2 / 2) = {lim:.3g}",
                 message=(f"friction {self.zeta_si:.3g} kg/s at time step {dt:.3g} s and the {m.name}'s vertex mass "
                          f"{m.config.vertex_mass:.3g} kg gives zeta dt / m = {a:.3g}, "
                          f"{'below' if a < lim else 'above'} {lim:.3g} (the explicit "

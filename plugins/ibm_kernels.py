@@ -253,3 +253,25 @@ def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffer
             ff[0, o] += buffers[t, 0, o]
             ff[1, o] += buffers[t, 1, o]
             ff[2, o] += buffers[t, 2, o]
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
+def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, pos_b, v_b, f_b, zeta, field, scale, buffers):
+    """friction_delta4_parallel for two membranes (cell and nucleus) in one pass: each thread takes its
+    share of both, so the buffers are cleared and summed once per step instead of once per membrane."""
+    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
+    nodes = n0 * n1 * n2
+    uf = u.reshape(3, nodes)
+    nt = buffers.shape[0]
+    na, nb = pos_a.shape[0], pos_b.shape[0]
+    for t in numba.prange(nt):
+        buf = buffers[t]
+        buf[:, :] = 0.0
+        _friction_delta4_range(uf, n0, n1, n2, pos_a, v_a, zeta, f_a, buf, scale, t * na // nt, (t + 1) * na // nt)
+        _friction_delta4_range(uf, n0, n1, n2, pos_b, v_b, zeta, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt)
+    ff = field.reshape(3, nodes)
+    for o in numba.prange(nodes):
+        for t in range(nt):
+            ff[0, o] += buffers[t, 0, o]
+            ff[1, o] += buffers[t, 1, o]
+            ff[2, o] += buffers[t, 2, o]

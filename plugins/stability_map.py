@@ -181,7 +181,7 @@ def friction_family(quick: bool) -> Family:
 
 
 def friction_mass_family(quick: bool) -> Family:
-    masses = (1e-15, 1e-16) if quick else (1e-15, 3e-16, 2e-16, 1.5e-16, 1.2e-16, 1e-16, 7e-17, 5e-17)
+    masses = (1e-15, 1e-16) if quick else (1e-15, 3e-16, 2e-16, 1.5e-16, 1.35e-16, 1.2e-16, 1e-16, 7e-17)
     pts = [Point(family="friction-mass", label=f"vertex mass {m:g} kg", steps=1500 if quick else 3000, y=m,
                  scene=_capsule(0.8, {"fluid_coupling.scale": 1.0, "membrane_model.cell.vertex_mass": m}))
            for m in masses]

@@ -163,3 +163,20 @@ def test_threaded_delta4_friction_equals_the_serial_pass():
     K.friction_delta4_parallel(u, pos, v, 0.3, fb, field_b, 0.9, np.zeros((3, 3, u[0].size)))
     np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_b, field_a, rtol=1e-12, atol=1e-14)
+
+
+def test_two_membrane_pass_equals_one_pass_per_membrane():
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal((3, 6, 7, 9))
+    pos = [rng.uniform(-1, 10, (n, 3)) for n in (211, 97)]
+    v = [rng.standard_normal((n, 3)) for n in (211, 97)]
+    f_serial = [np.zeros((n, 3)) for n in (211, 97)]
+    f_pair = [np.zeros((n, 3)) for n in (211, 97)]
+    field_serial, field_pair = np.zeros_like(u), np.zeros_like(u)
+    for p, w, f in zip(pos, v, f_serial):
+        K.friction_delta4(u, p, w, 0.3, f, field_serial, 0.9)
+    K.friction_delta4_parallel_pair(u, pos[0], v[0], f_pair[0], pos[1], v[1], f_pair[1], 0.3, field_pair, 0.9,
+                                    np.zeros((2, 3, u[0].size)))
+    for a, b in zip(f_pair, f_serial):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(field_pair, field_serial, rtol=1e-12, atol=1e-14)
