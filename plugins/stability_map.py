@@ -14,8 +14,8 @@ and records what happened next to what the guard predicted without running:
 * ``friction-mass``: zeta dt / m (membrane side, the vertex mass) on the same capsule;
 * ``mesh-grid``: the membrane's mean edge length against the grid spacing (vertex count at dx = 1 um),
   the same capsule with no volume modulus: a mesh coarse against the grid lets the fluid through;
-* ``contact`` (not in ``--quick``): the Morse depth epsilon and the wall strength a on the study's
-  squeeze with a 500-vertex cell, one whole passage at a fixed body force.
+* ``contact-morse``, ``contact-wall`` (not in ``--quick``): the Morse depth epsilon and the wall
+  strength a on the study's squeeze with a 500-vertex cell, one whole passage at a fixed body force.
 
 Outcomes: ``stable`` (every step ran, every check passed), ``blew up`` (NaN/Inf, a vertex faster than the
 membrane's max_vertex_speed, the lattice velocity beyond fluid.max_mach) or ``lost physics`` (a volume
@@ -207,22 +207,32 @@ def mesh_grid_family(quick: bool) -> Family:
                   points=pts)
 
 
-def contact_family(quick: bool) -> Family:
-    base = _scene("study_squeeze")
-    base = _with(base, {"membrane_model.cell.vertices": 500, "reporter.target_velocity": 0.0,
-                        "output.mesh_interval": 0.0, "output.fields": False})
-    pts = [Point(family="contact", label=f"Morse epsilon {e:g} J", y=0,
+def _squeeze_500() -> dict:
+    """The study's squeeze with a 500-vertex cell, one passage at the scene's body force."""
+    return _with(_scene("study_squeeze"), {"membrane_model.cell.vertices": 500, "reporter.target_velocity": 0.0,
+                                           "output.mesh_interval": 0.0, "output.fields": False})
+
+
+def morse_family(quick: bool) -> Family:
+    base = _squeeze_500()
+    pts = [Point(family="contact-morse", label=f"Morse epsilon {e:g} J", y=e,
                  scene=_with(base, {"contact.morse.epsilon": e})) for e in (1e-17, 1e-16, 3e-16, 1e-15, 1e-14, 1e-12)]
-    pts += [Point(family="contact", label=f"wall strength {a:g}", y=1,
-                  scene=_with(base, {"contact.soft-sphere-wall.strength": a})) for a in (5e-27, 5e-26, 2e-25, 5e-25, 1e-24, 5e-24, 5e-22)]
-    return Family(name="contact", title="contact laws: Morse depth and wall strength (study squeeze, 500 v, "
-                                        "one passage)",
-                  x="omega dt (", y="contact", y_log=False, y_ticks=((0, "Morse epsilon"), (1, "wall strength")),
-                  points=pts)
+    return Family(name="contact-morse", title="cell-nucleus Morse depth (study squeeze, 500 v, one passage)",
+                  x="closest expected distance / r_cut", y="Morse epsilon (J)", points=pts)
+
+
+def wall_family(quick: bool) -> Family:
+    base = _squeeze_500()
+    pts = [Point(family="contact-wall", label=f"wall strength {a:g}", y=a,
+                 scene=_with(base, {"contact.soft-sphere-wall.strength": a}))
+           for a in (5e-27, 5e-26, 2e-25, 5e-25, 1e-24, 5e-24, 5e-22)]
+    return Family(name="contact-wall", title="wall strength a of Eq. 26 (study squeeze, 500 v, one passage)",
+                  x="largest wall force / expected pressing force", y="wall strength a (N m^2.2)", points=pts)
 
 
 FAMILIES = {"lb": lb_family, "integrator": integrator_family, "friction": friction_family,
-            "friction-mass": friction_mass_family, "mesh-grid": mesh_grid_family, "contact": contact_family}
+            "friction-mass": friction_mass_family, "mesh-grid": mesh_grid_family, "contact-morse": morse_family,
+            "contact-wall": wall_family}
 QUICK_FAMILIES = ("lb", "integrator", "friction", "friction-mass", "mesh-grid")
 
 
@@ -337,14 +347,17 @@ def _run_protocol(scene: dict) -> dict:
 
 
 def _worker(args):
-    p, x, y = args
+    p, x, y, threads = args
+    if threads:     # a pool worker: its share of the cores (set before numba starts its threads)
+        os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
     return run_point(p, x, y)
 
 
 # the map ------------------------------------------------------------------------------------------
 
 def run_map(families: dict[str, Family], jobs: int = 1, log=print) -> list[dict]:
-    tasks = [(p, f.x, f.y if f.y_from_guard else None) for f in families.values() for p in f.points]
+    threads = max(1, (os.cpu_count() or 1) // jobs) if jobs > 1 else 0
+    tasks = [(p, f.x, f.y if f.y_from_guard else None, threads) for f in families.values() for p in f.points]
     rows = []
 
     def report(r):
@@ -430,8 +443,8 @@ def write_png(rows: list[dict], families: dict[str, Family], path: Path) -> Path
         ax.axis("off")
     c = counts(rows)
     fig.suptitle(f"stability map: {c['points']} runs, {c['unstable']} unstable ({len(c['unstable_passed'])} passed "
-                 f"by the guard), {c['stable']} stable ({len(c['stable_refused'])} refused); dashed: the guard's "
-                 f"threshold", fontsize=9)
+                 f"by the guard), {c['stable']} stable ({len(c['stable_refused'])} refused)\nfilled: the guard "
+                 f"passes it, open: the guard refuses it; dashed/dotted: the guard's threshold", fontsize=9)
     return _save(fig, path)
 
 
