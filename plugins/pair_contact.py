@@ -104,6 +104,150 @@ def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
     return pairs, rmin
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
+    """The point q of triangle abc closest to p, as barycentric weights (wa, wb, wc), q = wa a + wb b + wc c.
+    The plane's projection when it falls inside the triangle, else the closest point of the nearest edge."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    # projection onto the plane: solve the 2 x 2 normal equations for (v, w) of q = a + v ab + w ac
+    d00 = abx * abx + aby * aby + abz * abz
+    d01 = abx * acx + aby * acy + abz * acz
+    d11 = acx * acx + acy * acy + acz * acz
+    d20 = apx * abx + apy * aby + apz * abz
+    d21 = apx * acx + apy * acy + apz * acz
+    den = d00 * d11 - d01 * d01
+    if den > 0.0:
+        v = (d11 * d20 - d01 * d21) / den
+        w = (d00 * d21 - d01 * d20) / den
+        if v >= 0.0 and w >= 0.0 and v + w <= 1.0:
+            return 1.0 - v - w, v, w
+    # otherwise the nearest of the three edges (each clamped to its segment)
+    best, wa, wb, wc = math.inf, 1.0, 0.0, 0.0
+    for e in range(3):
+        if e == 0:
+            sx, sy, sz, tx, ty, tz = ax, ay, az, bx, by, bz
+        elif e == 1:
+            sx, sy, sz, tx, ty, tz = bx, by, bz, cx, cy, cz
+        else:
+            sx, sy, sz, tx, ty, tz = cx, cy, cz, ax, ay, az
+        ex, ey, ez = tx - sx, ty - sy, tz - sz
+        ll = ex * ex + ey * ey + ez * ez
+        t = ((px - sx) * ex + (py - sy) * ey + (pz - sz) * ez) / ll if ll > 0.0 else 0.0
+        t = min(1.0, max(0.0, t))
+        qx, qy, qz = sx + t * ex - px, sy + t * ey - py, sz + t * ez - pz
+        dd = qx * qx + qy * qy + qz * qz
+        if dd < best:
+            best = dd
+            if e == 0:
+                wa, wb, wc = 1.0 - t, t, 0.0
+            elif e == 1:
+                wa, wb, wc = 0.0, 1.0 - t, t
+            else:
+                wa, wb, wc = t, 0.0, 1.0 - t
+    return wa, wb, wc
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def add_surface_repulsion(xs, tri, vt_start, vt_list, xp, law, p0, p1, p2, r_cut, fs, fp):
+    """Repel each vertex p of xp from the closest point q of the surface (xs, tri) (outward-oriented
+    triangles) when |p - q| < r_cut: the pair force F(|p - q|) on p, pointing to the inside of the surface,
+    and its reaction on the triangle's three vertices with q's barycentric weights (Newton's third law).
+    A vertex found outside the surface is pushed back in with the force at contact, F(0).
+
+    Returns (vertices within r_cut, smallest distance found, or r_cut if none)."""
+    n_tri = tri.shape[0]
+    lmax = 0.0
+    for t in range(n_tri):
+        for k in range(3):
+            i, j = tri[t, k], tri[t, (k + 1) % 3]
+            dx, dy, dz = xs[i, 0] - xs[j, 0], xs[i, 1] - xs[j, 1], xs[i, 2] - xs[j, 2]
+            lmax = max(lmax, math.sqrt(dx * dx + dy * dy + dz * dz))
+    # a triangle within r_cut of p has every vertex within r_cut + its longest edge of p
+    h = r_cut + lmax
+    lo, dims, start, order = build_cell_list(xs, h)
+    stamp = np.full(n_tri, -1, np.int64)
+    hits = 0
+    rmin = r_cut
+    for i in range(xp.shape[0]):
+        px, py, pz = xp[i, 0], xp[i, 1], xp[i, 2]
+        c0 = int(math.floor((px - lo[0]) / h))
+        c1 = int(math.floor((py - lo[1]) / h))
+        c2 = int(math.floor((pz - lo[2]) / h))
+        best, bt, ba, bb, bc = r_cut * r_cut, -1, 0.0, 0.0, 0.0
+        for a in range(c0 - 1, c0 + 2):
+            if a < 0 or a >= dims[0]:
+                continue
+            for b in range(c1 - 1, c1 + 2):
+                if b < 0 or b >= dims[1]:
+                    continue
+                for c in range(c2 - 1, c2 + 2):
+                    if c < 0 or c >= dims[2]:
+                        continue
+                    cell = (a * dims[1] + b) * dims[2] + c
+                    for s in range(start[cell], start[cell + 1]):
+                        j = order[s]
+                        for q in range(vt_start[j], vt_start[j + 1]):
+                            t = vt_list[q]
+                            if stamp[t] == i:
+                                continue
+                            stamp[t] = i
+                            ia, ib, ic = tri[t, 0], tri[t, 1], tri[t, 2]
+                            wa, wb, wc = closest_point_on_triangle(
+                                px, py, pz, xs[ia, 0], xs[ia, 1], xs[ia, 2], xs[ib, 0], xs[ib, 1], xs[ib, 2],
+                                xs[ic, 0], xs[ic, 1], xs[ic, 2])
+                            qx = wa * xs[ia, 0] + wb * xs[ib, 0] + wc * xs[ic, 0]
+                            qy = wa * xs[ia, 1] + wb * xs[ib, 1] + wc * xs[ic, 1]
+                            qz = wa * xs[ia, 2] + wb * xs[ib, 2] + wc * xs[ic, 2]
+                            dd = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+                            if dd < best:
+                                best, bt, ba, bb, bc = dd, t, wa, wb, wc
+        if bt < 0:
+            continue
+        ia, ib, ic = tri[bt, 0], tri[bt, 1], tri[bt, 2]
+        qx = ba * xs[ia, 0] + bb * xs[ib, 0] + bc * xs[ic, 0]
+        qy = ba * xs[ia, 1] + bb * xs[ib, 1] + bc * xs[ic, 1]
+        qz = ba * xs[ia, 2] + bb * xs[ib, 2] + bc * xs[ic, 2]
+        dx, dy, dz = px - qx, py - qy, pz - qz
+        r = math.sqrt(best)
+        # outward normal of the closest triangle: p on its inner side when (p - q) . n < 0
+        e1x, e1y, e1z = xs[ib, 0] - xs[ia, 0], xs[ib, 1] - xs[ia, 1], xs[ib, 2] - xs[ia, 2]
+        e2x, e2y, e2z = xs[ic, 0] - xs[ia, 0], xs[ic, 1] - xs[ia, 1], xs[ic, 2] - xs[ia, 2]
+        nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+        side = dx * nx + dy * ny + dz * nz
+        if r > 1e-9 * r_cut:
+            ux, uy, uz = dx / r, dy / r, dz / r
+        else:
+            ux, uy, uz = -nx / nn, -ny / nn, -nz / nn
+        mag = pair_force(law, max(r, 1e-6 * r_cut), p0, p1, p2)
+        if side > 0.0:                     # outside: back in, with the force at contact
+            ux, uy, uz = -ux, -uy, -uz
+            mag = pair_force(law, 1e-6 * r_cut, p0, p1, p2)
+        hits += 1
+        rmin = min(rmin, r)
+        fx, fy, fz = mag * ux, mag * uy, mag * uz
+        fp[i, 0] += fx
+        fp[i, 1] += fy
+        fp[i, 2] += fz
+        for k, wk in ((ia, ba), (ib, bb), (ic, bc)):
+            fs[k, 0] -= wk * fx
+            fs[k, 1] -= wk * fy
+            fs[k, 2] -= wk * fz
+    return hits, rmin
+
+
+def vertex_triangles(triangles: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR adjacency vertex -> the triangles that contain it: (start [n + 1], list)."""
+    flat = np.asarray(triangles, dtype=np.int64).ravel()
+    owner = np.repeat(np.arange(len(triangles), dtype=np.int64), 3)
+    order = np.argsort(flat, kind="stable")
+    start = np.zeros(n + 1, np.int64)
+    np.add.at(start, flat + 1, 1)
+    return np.cumsum(start), owner[order]
+
+
 @attrs.frozen(kw_only=True)
 class MorseConfig:
     """Eq. 17 with Table II's values (SI)."""
@@ -114,6 +258,9 @@ class MorseConfig:
     r_min: float = quantity(1e-6, "length", "equilibrium distance r_min (Table II: 1 um)", check=positive)
     r_cut: float = quantity(1e-6, "length", "cut-off (Table II: = r_min, purely repulsive)", check=positive)
     between: tuple[str, str] = quantity(("cell", "nucleus"), None, "the two membranes that repel")
+    surface: bool = quantity(False, doc="repel the second membrane's vertices from the first's surface (the "
+                                        "closest point of its triangles) instead of from its vertices: no gaps "
+                                        "where the first membrane's edges stretch beyond r_cut")
 
 
 @attrs.frozen(kw_only=True)
@@ -128,7 +275,7 @@ class SoftSpherePairConfig:
 class PairRepulsion:
     """A contact between the vertices of two membranes (role 'forces')."""
 
-    def __init__(self, law: int, params, r_cut_si: float, between, context, name: str):
+    def __init__(self, law: int, params, r_cut_si: float, between, context, name: str, surface: bool = False):
         self.model = context.component("membrane_model")
         units = context.units
         by_name = {m.name: m for m in self.model.membranes}
@@ -147,11 +294,19 @@ class PairRepulsion:
         self.units = units
         self.solver = context.component("flow_solver") if context.has("flow_solver") else None
         self.path = context.path("contact")
+        self.surface = surface
+        if surface:
+            self.vt_start, self.vt_list = vertex_triangles(self.a.triangles, self.a.n)
 
     def add_forces(self, sim=None):
         p0, p1, p2 = self.params
-        self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
-                                              self.a.f, self.b.f)
+        if self.surface:
+            self.pairs, rmin = add_surface_repulsion(self.a.x, self.a.triangles, self.vt_start, self.vt_list,
+                                                     self.b.x, self.law, p0, p1, p2, self.r_cut, self.a.f,
+                                                     self.b.f)
+        else:
+            self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
+                                                  self.a.f, self.b.f)
         self.closest = rmin
 
     def snapshot(self) -> dict:
@@ -239,7 +394,7 @@ def make_morse(cfg: MorseConfig, context):
     u = context.units
     # alpha is an inverse length: alpha_lattice = alpha dx. A cut-off beyond r_min adds the attractive tail.
     params = (u.to_lattice(cfg.epsilon, "energy"), cfg.alpha * u.grid_spacing, u.to_lattice(cfg.r_min, "length"))
-    return PairRepulsion(MORSE, params, cfg.r_cut, cfg.between, context, "morse")
+    return PairRepulsion(MORSE, params, cfg.r_cut, cfg.between, context, "morse", surface=cfg.surface)
 
 
 def make_soft_sphere_pair(cfg: SoftSpherePairConfig, context):

@@ -105,3 +105,76 @@ def test_pair_force_is_zero_beyond_the_cut_off():
         fa, fb = np.zeros_like(xa), np.zeros_like(xb)
         pairs, _ = P.add_pair_repulsion(xa, xb, P.MORSE, 10.0, 2.0, 1.0, 1.0, fa, fb)
         assert pairs == 0 and not fa.any() and not fb.any()
+
+
+# --------------------------------------------------------------------------------------------------
+# Surface contact (contact.morse.surface = true): vertices against the closest point of the triangles
+
+MORSE = (1e-3, 2.0, 1.0)             # eps, alpha, r_min (lattice units); r_cut = r_min
+
+
+def _surface(xs, tri, xp):
+    st, lst = P.vertex_triangles(tri, len(xs))
+    fs, fp = np.zeros_like(xs), np.zeros_like(xp)
+    hits, rmin = P.add_surface_repulsion(xs, tri.astype(np.int64), st, lst, xp, P.MORSE, *MORSE, 1.0, fs, fp)
+    return hits, rmin, fs, fp
+
+
+def test_closest_point_on_triangle_against_a_dense_search():
+    rng = np.random.default_rng(5)
+    g = np.linspace(0, 1, 201)
+    v, w = np.meshgrid(g, g)
+    keep = v + w <= 1
+    v, w = v[keep], w[keep]
+    for _ in range(30):
+        a, b, c = rng.normal(size=(3, 3))
+        p = rng.normal(size=3) * 1.5
+        wa, wb, wc = P.closest_point_on_triangle(*p, *a, *b, *c)
+        assert min(wa, wb, wc) >= -1e-12 and wa + wb + wc == pytest.approx(1.0)
+        q = wa * a + wb * b + wc * c
+        dense = (1 - v - w)[:, None] * a + v[:, None] * b + w[:, None] * c
+        d_dense = np.linalg.norm(dense - p, axis=1).min()
+        assert np.linalg.norm(q - p) <= d_dense + 1e-12
+        assert np.linalg.norm(q - p) >= d_dense - 0.01 * np.linalg.norm(b - a - (c - a))
+
+
+def test_surface_contact_has_no_gaps_where_the_vertices_are_far():
+    """A point 0.3 above the middle of a triangle whose corners are 3 away: the vertex-vertex contact sees
+    nothing, the surface contact gives the pair force at 0.3, along the normal, and its reaction."""
+    xs = np.array([[3.0, 0, 0], [-1.5, 2.6, 0], [-1.5, -2.6, 0]])
+    tri = np.array([[0, 1, 2]])                              # normal +z: the inside is z < 0
+    xp = np.array([[0.0, 0.0, -0.3]])
+    fa, fb = np.zeros_like(xs), np.zeros_like(xp)
+    assert P.add_pair_repulsion(xs, xp, P.MORSE, *MORSE, 1.0, fa, fb)[0] == 0
+    hits, rmin, fs, fp = _surface(xs, tri, xp)
+    assert hits == 1 and rmin == pytest.approx(0.3)
+    np.testing.assert_allclose(fp[0], [0, 0, -P.pair_force(P.MORSE, 0.3, *MORSE)], atol=1e-15)
+    np.testing.assert_allclose(fs.sum(axis=0), -fp[0], atol=1e-15)      # Newton's third law
+    # a point pushed through the surface is pushed back in, with the force at contact
+    hits, _, _, fp = _surface(xs, tri, np.array([[0.0, 0.0, 0.2]]))
+    assert hits == 1 and fp[0, 2] == pytest.approx(-P.pair_force(P.MORSE, 1e-6, *MORSE))
+
+
+def test_surface_contact_force_is_minus_the_gradient_of_the_energy():
+    """Inside a sphere near its surface: the force on the point equals -dU/dp, U the Morse energy of its
+    distance to the closest surface point (central differences of the distance)."""
+    from membranes.mesh import sphere
+    mesh = sphere(200)
+    xs = np.asarray(mesh.vertices) * 5.0
+    tri = np.asarray(mesh.triangles)
+    eps, alpha, rmin = MORSE
+    energy = lambda r: eps * (np.exp(-2 * alpha * (r - rmin)) - 2 * np.exp(-alpha * (r - rmin)))  # noqa: E731
+
+    def distance(p):
+        _, r, _, _ = _surface(xs, tri, p[None, :])
+        return r
+
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        d = rng.normal(size=3)
+        p = d / np.linalg.norm(d) * 4.6
+        _, _, fs, fp = _surface(xs, tri, p[None, :])
+        h = 1e-6
+        grad = np.array([(energy(distance(p + h * e)) - energy(distance(p - h * e))) / (2 * h) for e in np.eye(3)])
+        np.testing.assert_allclose(fp[0], -grad, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(fs.sum(axis=0), -fp[0], atol=1e-14)
