@@ -150,32 +150,60 @@ def closest_point_on_triangle(px, py, pz, ax, ay, az, bx, by, bz, cx, cy, cz):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_surface_repulsion(xs, tri, vt_start, vt_list, xp, law, p0, p1, p2, r_cut, fs, fp):
+def _triangle_spheres(xs, tri):
+    """Centroid [T, 3] and bounding radius [T] (largest centroid-vertex distance) of every triangle."""
+    n = tri.shape[0]
+    cen = np.empty((n, 3))
+    rad = np.empty(n)
+    for t in range(n):
+        for d in range(3):
+            cen[t, d] = (xs[tri[t, 0], d] + xs[tri[t, 1], d] + xs[tri[t, 2], d]) / 3.0
+        r = 0.0
+        for k in range(3):
+            v = tri[t, k]
+            r = max(r, math.sqrt((xs[v, 0] - cen[t, 0]) ** 2 + (xs[v, 1] - cen[t, 1]) ** 2
+                                 + (xs[v, 2] - cen[t, 2]) ** 2))
+        rad[t] = r
+    return cen, rad
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def _closest_on(xs, tri, t, px, py, pz):
+    ia, ib, ic = tri[t, 0], tri[t, 1], tri[t, 2]
+    wa, wb, wc = closest_point_on_triangle(px, py, pz, xs[ia, 0], xs[ia, 1], xs[ia, 2], xs[ib, 0], xs[ib, 1],
+                                           xs[ib, 2], xs[ic, 0], xs[ic, 1], xs[ic, 2])
+    qx = wa * xs[ia, 0] + wb * xs[ib, 0] + wc * xs[ic, 0]
+    qy = wa * xs[ia, 1] + wb * xs[ib, 1] + wc * xs[ic, 1]
+    qz = wa * xs[ia, 2] + wb * xs[ib, 2] + wc * xs[ic, 2]
+    return (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2, wa, wb, wc
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
     """Repel each vertex p of xp from the closest point q of the surface (xs, tri) (outward-oriented
     triangles) when |p - q| < r_cut: the pair force F(|p - q|) on p, pointing to the inside of the surface,
     and its reaction on the triangle's three vertices with q's barycentric weights (Newton's third law).
     A vertex found outside the surface is pushed back in with the force at contact, F(0).
 
-    Returns (vertices within r_cut, smallest distance found, or r_cut if none)."""
+    Search: the triangles' bounding spheres. Those up to twice the mean radius are binned by centroid in
+    cubes of r_cut + that radius (27 bins around p cover every one within reach); the few larger ones
+    (stretched) are tested against every p. Returns (vertices within r_cut, smallest distance, or r_cut)."""
     n_tri = tri.shape[0]
-    lmax = 0.0
-    for t in range(n_tri):
-        for k in range(3):
-            i, j = tri[t, k], tri[t, (k + 1) % 3]
-            dx, dy, dz = xs[i, 0] - xs[j, 0], xs[i, 1] - xs[j, 1], xs[i, 2] - xs[j, 2]
-            lmax = max(lmax, math.sqrt(dx * dx + dy * dy + dz * dz))
-    # a triangle within r_cut of p has every vertex within r_cut + its longest edge of p
-    h = r_cut + lmax
-    lo, dims, start, order = build_cell_list(xs, h)
-    stamp = np.full(n_tri, -1, np.int64)
+    cen, rad = _triangle_spheres(xs, tri)
+    big_r = 2.0 * rad.mean()
+    small = np.nonzero(rad <= big_r)[0]
+    big = np.nonzero(rad > big_r)[0]
+    h = r_cut + big_r
+    lo, dims, start, order = build_cell_list(cen[small], h)
     hits = 0
     rmin = r_cut
+    rc2 = r_cut * r_cut
     for i in range(xp.shape[0]):
         px, py, pz = xp[i, 0], xp[i, 1], xp[i, 2]
         c0 = int(math.floor((px - lo[0]) / h))
         c1 = int(math.floor((py - lo[1]) / h))
         c2 = int(math.floor((pz - lo[2]) / h))
-        best, bt, ba, bb, bc = r_cut * r_cut, -1, 0.0, 0.0, 0.0
+        best, bt, ba, bb, bc = rc2, -1, 0.0, 0.0, 0.0
         for a in range(c0 - 1, c0 + 2):
             if a < 0 or a >= dims[0]:
                 continue
@@ -187,22 +215,20 @@ def add_surface_repulsion(xs, tri, vt_start, vt_list, xp, law, p0, p1, p2, r_cut
                         continue
                     cell = (a * dims[1] + b) * dims[2] + c
                     for s in range(start[cell], start[cell + 1]):
-                        j = order[s]
-                        for q in range(vt_start[j], vt_start[j + 1]):
-                            t = vt_list[q]
-                            if stamp[t] == i:
-                                continue
-                            stamp[t] = i
-                            ia, ib, ic = tri[t, 0], tri[t, 1], tri[t, 2]
-                            wa, wb, wc = closest_point_on_triangle(
-                                px, py, pz, xs[ia, 0], xs[ia, 1], xs[ia, 2], xs[ib, 0], xs[ib, 1], xs[ib, 2],
-                                xs[ic, 0], xs[ic, 1], xs[ic, 2])
-                            qx = wa * xs[ia, 0] + wb * xs[ib, 0] + wc * xs[ic, 0]
-                            qy = wa * xs[ia, 1] + wb * xs[ib, 1] + wc * xs[ic, 1]
-                            qz = wa * xs[ia, 2] + wb * xs[ib, 2] + wc * xs[ic, 2]
-                            dd = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
-                            if dd < best:
-                                best, bt, ba, bb, bc = dd, t, wa, wb, wc
+                        t = small[order[s]]
+                        reach = r_cut + rad[t]
+                        if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
+                            continue
+                        dd, wa, wb, wc = _closest_on(xs, tri, t, px, py, pz)
+                        if dd < best:
+                            best, bt, ba, bb, bc = dd, t, wa, wb, wc
+        for t in big:
+            reach = r_cut + rad[t]
+            if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
+                continue
+            dd, wa, wb, wc = _closest_on(xs, tri, t, px, py, pz)
+            if dd < best:
+                best, bt, ba, bb, bc = dd, t, wa, wb, wc
         if bt < 0:
             continue
         ia, ib, ic = tri[bt, 0], tri[bt, 1], tri[bt, 2]
@@ -236,16 +262,6 @@ def add_surface_repulsion(xs, tri, vt_start, vt_list, xp, law, p0, p1, p2, r_cut
             fs[k, 1] -= wk * fy
             fs[k, 2] -= wk * fz
     return hits, rmin
-
-
-def vertex_triangles(triangles: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """CSR adjacency vertex -> the triangles that contain it: (start [n + 1], list)."""
-    flat = np.asarray(triangles, dtype=np.int64).ravel()
-    owner = np.repeat(np.arange(len(triangles), dtype=np.int64), 3)
-    order = np.argsort(flat, kind="stable")
-    start = np.zeros(n + 1, np.int64)
-    np.add.at(start, flat + 1, 1)
-    return np.cumsum(start), owner[order]
 
 
 @attrs.frozen(kw_only=True)
@@ -295,15 +311,12 @@ class PairRepulsion:
         self.solver = context.component("flow_solver") if context.has("flow_solver") else None
         self.path = context.path("contact")
         self.surface = surface
-        if surface:
-            self.vt_start, self.vt_list = vertex_triangles(self.a.triangles, self.a.n)
 
     def add_forces(self, sim=None):
         p0, p1, p2 = self.params
         if self.surface:
-            self.pairs, rmin = add_surface_repulsion(self.a.x, self.a.triangles, self.vt_start, self.vt_list,
-                                                     self.b.x, self.law, p0, p1, p2, self.r_cut, self.a.f,
-                                                     self.b.f)
+            self.pairs, rmin = add_surface_repulsion(self.a.x, self.a.triangles, self.b.x, self.law, p0, p1, p2,
+                                                     self.r_cut, self.a.f, self.b.f)
         else:
             self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
                                                   self.a.f, self.b.f)

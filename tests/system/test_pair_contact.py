@@ -114,9 +114,8 @@ MORSE = (1e-3, 2.0, 1.0)             # eps, alpha, r_min (lattice units); r_cut 
 
 
 def _surface(xs, tri, xp):
-    st, lst = P.vertex_triangles(tri, len(xs))
     fs, fp = np.zeros_like(xs), np.zeros_like(xp)
-    hits, rmin = P.add_surface_repulsion(xs, tri.astype(np.int64), st, lst, xp, P.MORSE, *MORSE, 1.0, fs, fp)
+    hits, rmin = P.add_surface_repulsion(xs, tri.astype(np.int64), xp, P.MORSE, *MORSE, 1.0, fs, fp)
     return hits, rmin, fs, fp
 
 
@@ -178,3 +177,27 @@ def test_surface_contact_force_is_minus_the_gradient_of_the_energy():
         grad = np.array([(energy(distance(p + h * e)) - energy(distance(p - h * e))) / (2 * h) for e in np.eye(3)])
         np.testing.assert_allclose(fp[0], -grad, rtol=1e-5, atol=1e-9)
         np.testing.assert_allclose(fs.sum(axis=0), -fp[0], atol=1e-14)
+
+
+def test_surface_search_finds_the_closest_triangle_of_a_brute_force_search():
+    """A sphere with one region stretched to long triangles (the search's 'big' list) and random points
+    near its surface: the binned search finds the distance of the all-triangles search."""
+    from membranes.mesh import sphere
+    mesh = sphere(300)
+    xs = np.asarray(mesh.vertices, dtype=float) * 5.0
+    xs[xs[:, 0] > 3.5, 0] *= 2.0                              # a stretched cap
+    tri = np.asarray(mesh.triangles)
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        d = rng.normal(size=3)
+        p = xs[rng.integers(len(xs))] * rng.uniform(0.8, 1.02) + 0.2 * d
+        dists = []
+        for a, b, c in xs[tri]:
+            w = P.closest_point_on_triangle(*p, *a, *b, *c)
+            dists.append(np.linalg.norm(w[0] * a + w[1] * b + w[2] * c - p))
+        brute = min(dists)
+        hits, rmin, _, _ = _surface(xs, tri, p[None, :])
+        if brute < 1.0:
+            assert hits == 1 and rmin == pytest.approx(brute, rel=1e-9, abs=1e-12)
+        else:
+            assert hits == 0
