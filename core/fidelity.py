@@ -79,11 +79,15 @@ def read_chart(path) -> list[dict]:
         raise SceneError("fidelity.chart", str(path), "is not a chart of `squeezelab chart` (no changes/wall_time_s "
                                                       "columns)")
     out = []
-    for r in rows:
-        errors = {k[len("error_"):]: float(v) for k, v in r.items() if k.startswith("error_")}
-        out.append({"setting": r["setting"], "label": r.get("label", r["setting"]),
-                    "wall_time_s": float(r["wall_time_s"]), "reference": r.get("reference") == "True",
-                    "errors": errors, "changes": json.loads(r["changes"])})
+    for n, r in enumerate(rows, start=2):
+        try:
+            errors = {k[len("error_"):]: float(v) for k, v in r.items() if k.startswith("error_")}
+            out.append({"setting": r["setting"], "label": r.get("label", r["setting"]),
+                        "wall_time_s": float(r["wall_time_s"]), "reference": r.get("reference") == "True",
+                        "errors": errors, "changes": json.loads(r["changes"])})
+        except (ValueError, TypeError) as e:
+            raise SceneError("fidelity.chart", str(path), f"line {n} (setting {r.get('setting')!r}) is not "
+                             f"readable: {e}") from None
     return out
 
 

@@ -94,3 +94,11 @@ def test_bad_fidelity_tables_name_the_field(registry, table, field):
     with pytest.raises(SceneError) as e:
         load_scene(scene_with(table), registry)
     assert e.value.path == field
+
+
+def test_a_damaged_chart_is_a_clear_error(registry, tmp_path):
+    bad = write_chart(tmp_path / "bad.csv", [
+        {"setting": "x", "label": "x", "wall_time_s": "", "reference": False, "error_a": 0.1, "error_b": 0.1,
+         "changes": {}}])
+    with pytest.raises(SceneError, match="line 2"):
+        read_chart(bad)
