@@ -64,12 +64,12 @@ class FrictionIBM:
         self.zeta = units.to_lattice(zeta_si, "friction")
         for m in self.model.membranes:
             # at zeta dt / m >= 2 the explicit friction update v <- (1 - zeta dt / m) v grows without bound
-            # whatever the rest of the scene; between 1 and 2 the slip changes sign every step, which the
-            # guard refuses (stability_limits) but --force may run
+            # whatever the rest of the scene; the guard (stability_limits) refuses 0.6 and above, where the
+            # membrane loses its volume, but --force may run up to 2
             if self.zeta / m.mass >= 2.0:
                 raise SceneError(context.path("fluid_coupling", "friction_coefficient"), zeta_si,
                                  f"gives zeta dt / m = {self.zeta / m.mass:.3g} for the {m.name}; the explicit "
-                                 "friction update is unstable at 2 and above and the guard asks for less than 1: "
+                                 "friction update is unstable at 2 and above and the guard asks for less than 0.6: "
                                  "raise vertex_mass or lower units.time_step")
         self.u = self.solver.request_velocity_field()
         self.field = self.solver.request_force_field()
@@ -91,7 +91,8 @@ class FrictionIBM:
                 K.friction_delta4(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
             return
         # the spreading goes into float64 buffers even for a float32 field: the scattered float32 stores
-        # cost more than one pass that adds the buffers into the field (0.47 -> 0.37 ms per step, study)
+        # cost more than one pass that adds the buffers into the field (the study's case, float32, kernel
+        # alone: 0.47 -> 0.37 ms per step on two threads)
         if self._buffers is None or self._buffers.shape[0] != threads:
             self._buffers = np.zeros((threads, 3, self.field[0].size), dtype=np.float64)
         ms = self.model.membranes

@@ -320,7 +320,7 @@ def run_point(p: Point, x: str, y: str | None) -> dict:
         except SimulationError as e:
             row.update(outcome=classify(str(e)), message=str(e), steps_run=sim.step)
     solver = sim.components.get("flow_solver")
-    if solver is not None and hasattr(solver, "max_mach_seen"):
+    if p.steps and solver is not None and hasattr(solver, "max_mach_seen"):
         row["max_lattice_mach"] = solver.max_mach_seen          # what the run reached (checked every 100 steps)
     row["wall_time_s"] = time.perf_counter() - t0
     return row
