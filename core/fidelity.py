@@ -127,17 +127,6 @@ def chart_path(name: str, registry, base: Path | None) -> Path:
     return p
 
 
-def _assign(raw: dict, path: str, value):
-    node = raw
-    *head, last = path.split(".")
-    for k in head:
-        node = node.setdefault(k, {})
-    if value is None:
-        node.pop(last, None)
-    else:
-        node[last] = value
-
-
 def resolve(raw: dict, registry, base: Path | None = None, keep=()) -> dict:
     """The scene with the chosen setting's changes applied (``raw`` is not modified); ``keep``: paths the
     user set explicitly, left as they are."""
@@ -150,11 +139,13 @@ def resolve(raw: dict, registry, base: Path | None = None, keep=()) -> dict:
     rows = read_chart(chart_path(cfg.chart, registry, base))
     best = choose(rows, cfg.tolerance, cfg.observables)
     import copy
+
+    from core.scene import set_path
     out = copy.deepcopy(raw)
     kept = set(keep)
     for path, value in best["changes"].items():
         if path not in kept and not any(path.startswith(k + ".") for k in kept):
-            _assign(out, path, value)
+            set_path(out, path, value)
     out["fidelity"] = dict(table) | {"chosen": best["setting"]}
     return out
 

@@ -262,6 +262,19 @@ def parse_override(text: str) -> tuple[str, object]:
     return path, value
 
 
+def set_path(raw: dict, path: str, value):
+    """Set the dotted TOML ``path`` of a scene dict in place (tables created as needed); ``None`` removes
+    the entry. Sweeps and charts describe their settings as such changes."""
+    *head, last = path.split(".")
+    node = raw
+    for k in head:
+        node = node.setdefault(k, {})
+    if value is None:
+        node.pop(last, None)
+    else:
+        node[last] = value
+
+
 def apply_overrides(raw: dict, overrides: list[str]) -> dict:
     raw = copy.deepcopy(raw)
     for text in overrides:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.scene import set_path
 from plugins import reproduce as R
 
 STUDY = "study"
@@ -53,7 +54,7 @@ QUICK_REFERENCE = "v3000"
 def setting_scene(name: str) -> dict:
     scene = R.case_scene("V2-L2-W2")
     for path, value in SETTINGS[name][1].items():
-        R._assign(scene, path, value)
+        set_path(scene, path, value)
     return scene
 
 

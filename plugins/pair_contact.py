@@ -188,7 +188,6 @@ def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
     Search: the triangles' bounding spheres. Those up to twice the mean radius are binned by centroid in
     cubes of r_cut + that radius (27 bins around p cover every one within reach); the few larger ones
     (stretched) are tested against every p. Returns (vertices within r_cut, smallest distance, or r_cut)."""
-    n_tri = tri.shape[0]
     cen, rad = _triangle_spheres(xs, tri)
     big_r = 2.0 * rad.mean()
     small = np.nonzero(rad <= big_r)[0]

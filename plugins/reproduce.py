@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from core.scene import set_path
+
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "study_squeeze.toml"
 D = 12e-6
 L = 64.8e-6
@@ -77,24 +79,13 @@ QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "re
 
 
 # ------------------------------------------------------------------------------------------------ scenes
-def _assign(scene: dict, path: str, value):
-    keys = path.split(".")
-    d = scene
-    for k in keys[:-1]:
-        d = d.setdefault(k, {})
-    if value is None:
-        d.pop(keys[-1], None)
-    else:
-        d[keys[-1]] = value
-
-
 def case_scene(name: str, quick: bool = False, base: Path = SCENE) -> dict:
     """The scene dict of one case (the study scene with the case's changes; coarser with ``quick``)."""
     scene = tomllib.loads(Path(base).read_text())
     changes = dict(CASES[name]["set"])
     x0 = changes.pop("cell_x0", None)
     for path, value in changes.items():
-        _assign(scene, path, copy.deepcopy(value))
+        set_path(scene, path, copy.deepcopy(value))
     mm = scene["membrane_model"]
     if x0 is not None:
         for m in ("cell", "nucleus"):
@@ -106,7 +97,7 @@ def case_scene(name: str, quick: bool = False, base: Path = SCENE) -> dict:
     scene.setdefault("output", {})["fields"] = False
     if quick:
         for path, value in QUICK.items():
-            _assign(scene, path, value)
+            set_path(scene, path, value)
     return scene
 
 

@@ -43,6 +43,8 @@ from pathlib import Path
 import attrs
 import numpy as np
 
+from core.scene import set_path
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ROOT / "scenes"
 OUTCOMES = ("stable", "lost physics", "blew up")
@@ -83,22 +85,10 @@ def _scene(name: str) -> dict:
     return tomllib.loads((SCENES / f"{name}.toml").read_text())
 
 
-def _set(scene: dict, path: str, value) -> dict:
-    node = scene
-    *head, last = path.split(".")
-    for k in head:
-        node = node.setdefault(k, {})
-    if value is None:
-        node.pop(last, None)
-    else:
-        node[last] = value
-    return scene
-
-
 def _with(scene: dict, changes: dict) -> dict:
     out = copy.deepcopy(scene)
     for path, value in changes.items():
-        _set(out, path, value)
+        set_path(out, path, value)
     return out
 
 
