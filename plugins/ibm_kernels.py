@@ -234,6 +234,17 @@ def friction_delta4(u, pos, v, zeta, force_vertex, field, scale):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
+def _add_buffers(ff, buffers):
+    """Sum the per-thread spreading buffers [threads, 3, nodes] into the flat field ff [3, nodes]."""
+    nt = buffers.shape[0]
+    for o in numba.prange(ff.shape[1]):
+        for t in range(nt):
+            ff[0, o] += buffers[t, 0, o]
+            ff[1, o] += buffers[t, 1, o]
+            ff[2, o] += buffers[t, 2, o]
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
 def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffers):
     """friction_delta4 on several threads: each spreads into its own buffer [3, nodes] of ``buffers``
     [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding)."""
@@ -247,12 +258,7 @@ def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffer
         buf[:, :] = 0.0
         _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, buf, scale, t * n // nt,
                                (t + 1) * n // nt)
-    ff = field.reshape(3, nodes)
-    for o in numba.prange(nodes):
-        for t in range(nt):
-            ff[0, o] += buffers[t, 0, o]
-            ff[1, o] += buffers[t, 1, o]
-            ff[2, o] += buffers[t, 2, o]
+    _add_buffers(field.reshape(3, nodes), buffers)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
@@ -269,9 +275,4 @@ def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, pos_b, v_b, f_b, zeta, fie
         buf[:, :] = 0.0
         _friction_delta4_range(uf, n0, n1, n2, pos_a, v_a, zeta, f_a, buf, scale, t * na // nt, (t + 1) * na // nt)
         _friction_delta4_range(uf, n0, n1, n2, pos_b, v_b, zeta, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt)
-    ff = field.reshape(3, nodes)
-    for o in numba.prange(nodes):
-        for t in range(nt):
-            ff[0, o] += buffers[t, 0, o]
-            ff[1, o] += buffers[t, 1, o]
-            ff[2, o] += buffers[t, 2, o]
+    _add_buffers(field.reshape(3, nodes), buffers)

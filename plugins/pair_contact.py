@@ -61,46 +61,52 @@ def build_cell_list(x, h):
     return lo, dims, count, order
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def neighbour_bins(px, py, pz, lo, dims, h, out):
+    """The bins of a cell list (``build_cell_list``, side h) around the point p, the point's own and its
+    26 neighbours that exist, into ``out`` [27]; returns how many."""
+    c0 = int(math.floor((px - lo[0]) / h))
+    c1 = int(math.floor((py - lo[1]) / h))
+    c2 = int(math.floor((pz - lo[2]) / h))
+    n = 0
+    for a in range(max(c0 - 1, 0), min(c0 + 2, dims[0])):
+        for b in range(max(c1 - 1, 0), min(c1 + 2, dims[1])):
+            for c in range(max(c2 - 1, 0), min(c2 + 2, dims[2])):
+                out[n] = (a * dims[1] + b) * dims[2] + c
+                n += 1
+    return n
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
     """Add the pair forces between the points xa and xb (within r_cut) to fa and fb.
 
     Returns (number of pairs within r_cut, smallest distance found, or r_cut if none)."""
     lo, dims, start, order = build_cell_list(xb, r_cut)
+    bins = np.empty(27, np.int64)
     pairs = 0
     rmin = r_cut
     for i in range(xa.shape[0]):
-        c0 = int(math.floor((xa[i, 0] - lo[0]) / r_cut))
-        c1 = int(math.floor((xa[i, 1] - lo[1]) / r_cut))
-        c2 = int(math.floor((xa[i, 2] - lo[2]) / r_cut))
-        for a in range(c0 - 1, c0 + 2):
-            if a < 0 or a >= dims[0]:
-                continue
-            for b in range(c1 - 1, c1 + 2):
-                if b < 0 or b >= dims[1]:
+        for k in range(neighbour_bins(xa[i, 0], xa[i, 1], xa[i, 2], lo, dims, r_cut, bins)):
+            cell = bins[k]
+            for s in range(start[cell], start[cell + 1]):
+                j = order[s]
+                dx = xa[i, 0] - xb[j, 0]
+                dy = xa[i, 1] - xb[j, 1]
+                dz = xa[i, 2] - xb[j, 2]
+                r2 = dx * dx + dy * dy + dz * dz
+                if r2 >= r_cut * r_cut:
                     continue
-                for c in range(c2 - 1, c2 + 2):
-                    if c < 0 or c >= dims[2]:
-                        continue
-                    cell = (a * dims[1] + b) * dims[2] + c
-                    for s in range(start[cell], start[cell + 1]):
-                        j = order[s]
-                        dx = xa[i, 0] - xb[j, 0]
-                        dy = xa[i, 1] - xb[j, 1]
-                        dz = xa[i, 2] - xb[j, 2]
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if r2 >= r_cut * r_cut:
-                            continue
-                        r = math.sqrt(r2)
-                        pairs += 1
-                        rmin = min(rmin, r)
-                        f = pair_force(law, max(r, 1e-6 * r_cut), p0, p1, p2) / max(r, 1e-12)
-                        fa[i, 0] += f * dx
-                        fa[i, 1] += f * dy
-                        fa[i, 2] += f * dz
-                        fb[j, 0] -= f * dx
-                        fb[j, 1] -= f * dy
-                        fb[j, 2] -= f * dz
+                r = math.sqrt(r2)
+                pairs += 1
+                rmin = min(rmin, r)
+                f = pair_force(law, max(r, 1e-6 * r_cut), p0, p1, p2) / max(r, 1e-12)
+                fa[i, 0] += f * dx
+                fa[i, 1] += f * dy
+                fa[i, 2] += f * dz
+                fb[j, 0] -= f * dx
+                fb[j, 1] -= f * dy
+                fb[j, 2] -= f * dz
     return pairs, rmin
 
 
@@ -178,6 +184,19 @@ def _closest_on(xs, tri, t, px, py, pz):
     return (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2, wa, wb, wc
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def _nearer(xs, tri, cen, rad, r_cut, t, px, py, pz, best, bt, ba, bb, bc):
+    """(squared distance, triangle, barycentric weights) of the nearer of the best so far and triangle t;
+    t is skipped when p is beyond r_cut of its bounding sphere."""
+    reach = r_cut + rad[t]
+    if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
+        return best, bt, ba, bb, bc
+    dd, wa, wb, wc = _closest_on(xs, tri, t, px, py, pz)
+    if dd < best:
+        return dd, t, wa, wb, wc
+    return best, bt, ba, bb, bc
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
     """Repel each vertex p of xp from the closest point q of the surface (xs, tri) (outward-oriented
@@ -194,40 +213,18 @@ def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
     big = np.nonzero(rad > big_r)[0]
     h = r_cut + big_r
     lo, dims, start, order = build_cell_list(cen[small], h)
+    bins = np.empty(27, np.int64)
     hits = 0
     rmin = r_cut
-    rc2 = r_cut * r_cut
     for i in range(xp.shape[0]):
         px, py, pz = xp[i, 0], xp[i, 1], xp[i, 2]
-        c0 = int(math.floor((px - lo[0]) / h))
-        c1 = int(math.floor((py - lo[1]) / h))
-        c2 = int(math.floor((pz - lo[2]) / h))
-        best, bt, ba, bb, bc = rc2, -1, 0.0, 0.0, 0.0
-        for a in range(c0 - 1, c0 + 2):
-            if a < 0 or a >= dims[0]:
-                continue
-            for b in range(c1 - 1, c1 + 2):
-                if b < 0 or b >= dims[1]:
-                    continue
-                for c in range(c2 - 1, c2 + 2):
-                    if c < 0 or c >= dims[2]:
-                        continue
-                    cell = (a * dims[1] + b) * dims[2] + c
-                    for s in range(start[cell], start[cell + 1]):
-                        t = small[order[s]]
-                        reach = r_cut + rad[t]
-                        if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
-                            continue
-                        dd, wa, wb, wc = _closest_on(xs, tri, t, px, py, pz)
-                        if dd < best:
-                            best, bt, ba, bb, bc = dd, t, wa, wb, wc
+        best, bt, ba, bb, bc = r_cut * r_cut, -1, 0.0, 0.0, 0.0
+        for k in range(neighbour_bins(px, py, pz, lo, dims, h, bins)):
+            for s in range(start[bins[k]], start[bins[k] + 1]):
+                best, bt, ba, bb, bc = _nearer(xs, tri, cen, rad, r_cut, small[order[s]], px, py, pz,
+                                               best, bt, ba, bb, bc)
         for t in big:
-            reach = r_cut + rad[t]
-            if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
-                continue
-            dd, wa, wb, wc = _closest_on(xs, tri, t, px, py, pz)
-            if dd < best:
-                best, bt, ba, bb, bc = dd, t, wa, wb, wc
+            best, bt, ba, bb, bc = _nearer(xs, tri, cen, rad, r_cut, t, px, py, pz, best, bt, ba, bb, bc)
         if bt < 0:
             continue
         ia, ib, ic = tri[bt, 0], tri[bt, 1], tri[bt, 2]
