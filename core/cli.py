@@ -14,6 +14,22 @@ from pathlib import Path
 from core.errors import SceneError
 
 
+def names_option(flag: str, text: str | None, default, known) -> tuple:
+    """The comma-separated names of a command-line option (``default`` when not given), each checked
+    against ``known``; an unknown one is a SceneError naming the option and the allowed names."""
+    names = tuple(n.strip() for n in text.split(",") if n.strip()) if text else tuple(default)
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise SceneError(flag, ",".join(unknown), "must be among: " + ", ".join(known))
+    return names
+
+
+def jobs_option(jobs: int) -> int:
+    if jobs < 1:
+        raise SceneError("--jobs", jobs, "must be at least 1")
+    return jobs
+
+
 def cmd_run(args) -> int:
     from core.registry import default_registry
     from core.runner import Runner

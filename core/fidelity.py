@@ -157,12 +157,13 @@ def describe(raw: dict, registry, base: Path | None = None) -> str:
     if cfg.mode != "auto":
         return ""
     rows = read_chart(chart_path(cfg.chart, registry, base))
-    best = choose(rows, cfg.tolerance, cfg.observables)
-    if cfg.chosen:
+    if cfg.chosen:                      # what the stored scene ran: named, not chosen again
         best = next((r for r in rows if r["setting"] == cfg.chosen), None)
         if best is None:
             raise SceneError("fidelity.chosen", cfg.chosen, "is not a setting of the chart " + repr(cfg.chart))
         best = best | {"observables": cfg.observables or tuple(sorted(best["errors"]))}
+    else:
+        best = choose(rows, cfg.tolerance, cfg.observables)
     ref = next((r["label"] for r in rows if r["reference"]), "?")
     errs = ", ".join(f"{o} {best['errors'].get(o, 0.0):.1%}" for o in best["observables"])
     return (f"fidelity auto (tolerance {cfg.tolerance:.1%}, chart {cfg.chart!r}): {best['setting']!r} "

@@ -169,17 +169,11 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from core.errors import SceneError
-    if args.jobs < 1:
-        raise SceneError("--jobs", args.jobs, "must be at least 1")
-    names = QUICK_SETTINGS if args.quick else tuple(SETTINGS)
-    reference = QUICK_REFERENCE if args.quick else FULL_REFERENCE
-    if args.settings:
-        names = tuple(n.strip() for n in args.settings.split(",") if n.strip())
-    reference = args.reference or reference
-    unknown = [n for n in names + (reference,) if n not in SETTINGS]
-    if unknown:
-        raise SceneError("--settings", ",".join(unknown), "must be among: " + ", ".join(SETTINGS))
+    from core.cli import jobs_option, names_option
+    jobs_option(args.jobs)
+    names = names_option("--settings", args.settings, QUICK_SETTINGS if args.quick else SETTINGS, SETTINGS)
+    reference = args.reference or (QUICK_REFERENCE if args.quick else FULL_REFERENCE)
+    names_option("--reference", reference, (), SETTINGS)
     if reference not in names:
         names = names + (reference,)
     out_dir = Path(args.output)

@@ -389,13 +389,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from core.errors import SceneError
-    cases = [c.strip() for c in args.cases.split(",") if c.strip()]
-    unknown = [c for c in cases if c not in CASES]
-    if unknown:
-        raise SceneError("--cases", ",".join(unknown), "must be among: " + ", ".join(CASES))
-    if args.jobs < 1:
-        raise SceneError("--jobs", args.jobs, "must be at least 1")
+    from core.cli import jobs_option, names_option
+    cases = list(names_option("--cases", args.cases, CASES, CASES))
+    jobs_option(args.jobs)
     out_dir = Path(args.output)
     log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     t0 = time.perf_counter()

@@ -268,16 +268,34 @@ def classify(message: str) -> str:
 
 
 def run_point(p: Point, x: str, y: str | None) -> dict:
-    """Build the point's scene, ask the guard, run it; the row of the map."""
+    """Build the point's scene, ask the guard, run it; the row of the map. A point with ``steps`` runs
+    its Simulation that many steps; one without runs the scene's own protocol through ``Runner`` (the
+    warm-up, the squeeze passage), whose output goes to a scratch file. The guard asks the very
+    Simulation that is then run."""
+    with tempfile.TemporaryDirectory() as scratch:
+        return _run_point(p, x, y, Path(scratch) / "point.h5")
+
+
+def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
     from core.errors import SceneError, SimulationError
+    from core.runner import Runner
+    from core.scene import load_scene
+    from core.simulation import Simulation
     from core.stability import check_scene, failed
     row = {"family": p.family, "label": p.label, "steps": p.steps, "x_quantity": x, "y_quantity": y or "",
            "x": math.nan, "x_limit": math.nan, "y": p.y, "y_limit": math.nan, "guard": "", "guard_fails": "",
            "guard_warns": "", "outcome": "", "message": "", "steps_run": 0, "wall_time_s": math.nan,
            "max_lattice_mach": math.nan}
     t0 = time.perf_counter()
+    reg = _registry()
+    runner = None
     try:
-        sim = _build(p.scene)
+        scene = load_scene(p.scene, reg)
+        if p.steps:
+            sim = Simulation(scene, reg)
+        else:
+            runner = Runner(scene, reg, scratch, quiet=True)
+            sim = runner.sim
     except SceneError as e:
         row.update(outcome="invalid", message=str(e))
         return row
@@ -298,42 +316,29 @@ def run_point(p: Point, x: str, y: str | None) -> dict:
             row.update(y=lim.value, y_limit=lim.limit)
     with np.errstate(all="ignore"):
         try:
-            if p.steps:
+            if runner is not None:
+                if runner.execute() == 0:
+                    row["outcome"] = "stable"
+                else:
+                    import h5py
+                    with h5py.File(scratch, "r") as h5:
+                        msg = str(h5.attrs.get("failure", h5.attrs.get("message", "")))
+                    row.update(outcome=classify(msg), message=msg)
+                row["steps_run"] = int(sim.step)
+            else:
                 if p.perturb:
                     rng = np.random.default_rng(0)
                     for m in sim.components["membrane_model"].membranes:
                         m.x += p.perturb * rng.standard_normal(m.x.shape)
                 row["steps_run"] = sim.run(steps=p.steps)
                 row["outcome"] = "stable"
-            else:
-                row.update(_run_protocol(p.scene))
         except SimulationError as e:
             row.update(outcome=classify(str(e)), message=str(e), steps_run=sim.step)
     solver = sim.components.get("flow_solver")
-    if p.steps and solver is not None and hasattr(solver, "max_mach_seen"):
+    if runner is None and solver is not None and hasattr(solver, "max_mach_seen"):
         row["max_lattice_mach"] = solver.max_mach_seen          # what the run reached (checked every 100 steps)
     row["wall_time_s"] = time.perf_counter() - t0
     return row
-
-
-def _run_protocol(scene: dict) -> dict:
-    """A whole run through ``Runner`` (warm-up, the squeeze passage), output to a scratch file."""
-    import h5py
-
-    from core.runner import Runner
-    from core.scene import load_scene
-    reg = _registry()
-    with tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "point.h5"
-        runner = Runner(load_scene(scene, reg), reg, out, quiet=True)
-        code = runner.execute()
-        steps = int(runner.sim.step)
-        msg = ""
-        with h5py.File(out, "r") as h5:
-            msg = str(h5.attrs.get("failure", h5.attrs.get("message", "")))
-    if code == 0:
-        return {"outcome": "stable", "steps_run": steps}
-    return {"outcome": classify(msg), "message": msg, "steps_run": steps}
 
 
 def _worker(args):
@@ -447,15 +452,9 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from core.errors import SceneError
-    if args.jobs < 1:
-        raise SceneError("--jobs", args.jobs, "must be at least 1")
-    names = QUICK_FAMILIES if args.quick else tuple(FAMILIES)
-    if args.families:
-        names = tuple(n.strip() for n in args.families.split(",") if n.strip())
-    unknown = [n for n in names if n not in FAMILIES]
-    if unknown:
-        raise SceneError("--families", ",".join(unknown), "must be among: " + ", ".join(FAMILIES))
+    from core.cli import jobs_option, names_option
+    jobs_option(args.jobs)
+    names = names_option("--families", args.families, QUICK_FAMILIES if args.quick else FAMILIES, FAMILIES)
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
