@@ -10,7 +10,15 @@ edge, triangle or wing sum to zero):
 * local area (Eq. 8): the centroid form used by later OIF work (Jancigova et al.), which conserves momentum:
   F_i = -k_al (dS/S0) S0 m_i / sum_j |m_j|^2, with m_i the vector from the triangle's centroid to vertex i
   (the published form with unit vectors w_A does not sum to zero on non-equilateral triangles);
-* global area (Eq. 9): F = -grad E, E = k_ag (S - S0)^2 / (2 S0);
+* global area (Eq. 9): F = -AREA_CONVENTION grad E, E = k_ag (S - S0)^2 / (2 S0);
+
+The two area terms (Eq. 8-9) share one convention, the study's platform's (ESPResSo 4.1.4's OIF): each
+force is AREA_CONVENTION = 1/2 times the gradient of its quadratic energy E = k (S - S0)^2 / (2 S0). For
+the local term this holds to first order in the strain and exactly in virtual work: under a uniform
+dilation x -> (1 + s) x, sum_i F_i . x_i = -k_al (A - A0) for each triangle, where the exact gradient
+would give -2 k_al (A - A0) A / A0. For the global term it holds exactly. So a sphere inflated by an
+areal strain e feels the tension k e / 2 from each term (membranes.model.macroscopic_moduli: K has
+k_al / 2 and k_ag / 2).
 * bending (Eq. 10): F = -grad E, E = k_b/2 sum_edges (theta - theta0)^2 over the dihedral angles
   (the energy-consistent form of Eq. 10), except on sliver triangles (a tip closer to the hinge than 0.1
   times its length), whose gradient is bounded: unbounded, it flung single vertices through the wall;
@@ -26,6 +34,10 @@ import numba
 
 SLIVER = 0.1
 """Bending: tip heights below SLIVER x the hinge length count as that height (see _bending)."""
+
+AREA_CONVENTION = 0.5
+"""The area forces (Eq. 8-9) are this times the gradient of E = k (S - S0)^2 / (2 S0): OIF's convention in
+ESPResSo 4.1.4, the study's platform (its global-area force on a dilated sphere is half the exact gradient)."""
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
@@ -109,9 +121,9 @@ def add_local_area(x, tri, area0, kal, force):
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_global_area(x, tri, s0, kag, force):
-    """Eq. 9 global part: F = -k_ag (S - S0)/S0 grad S. Returns S."""
+    """Eq. 9 global part: F = -AREA_CONVENTION k_ag (S - S0)/S0 grad S. Returns S."""
     s = surface_area(x, tri)
-    fac = -kag * (s - s0) / s0
+    fac = -AREA_CONVENTION * kag * (s - s0) / s0
     for t in range(tri.shape[0]):
         i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
         nx, ny, nz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
@@ -217,7 +229,7 @@ def add_area_and_volume(x, tri, area0, kal, s0, kag, v0, kv, force):
     Same forces as add_local_area + add_global_area + add_volume; returns (S, V) before the move.
     """
     s, v = surface_and_volume(x, tri)
-    cg = -kag * (s - s0) / s0 * 0.5
+    cg = -AREA_CONVENTION * kag * (s - s0) / s0 * 0.5    # 0.5: grad A = 0.5 n x (opposite edge)
     cv = -kv * (v - v0) / v0 / 6.0
     _area_and_volume(x, tri, area0, kal, cg, cv, force, 0, tri.shape[0])
     return s, v
@@ -281,7 +293,7 @@ def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag,
     and wings into its own buffer [N, 3]; the buffers are then summed into ``force``. Same forces as
     add_stretching + add_area_and_volume + add_bending (up to rounding)."""
     s, v = surface_and_volume(x, tri)
-    cg = -kag * (s - s0) / s0 * 0.5
+    cg = -AREA_CONVENTION * kag * (s - s0) / s0 * 0.5    # 0.5: grad A = 0.5 n x (opposite edge)
     cv = -kv * (v - v0) / v0 / 6.0
     nt = buffers.shape[0]
     ne, ntri, nw = edges.shape[0], tri.shape[0], wings.shape[0]

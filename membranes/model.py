@@ -56,9 +56,11 @@ class MembraneConfig:
 
 
 def macroscopic_moduli(k_s: float, k_al: float, k_ag: float) -> dict:
-    """Eq. 12-15: shear modulus G, compression modulus K, Young's modulus Y, Poisson ratio of the network."""
+    """Eq. 12-15: shear modulus G, compression modulus K, Young's modulus Y, Poisson ratio of the network.
+    The area terms enter K as AREA_CONVENTION (k_al + k_ag), the tension their forces give an inflated
+    sphere (membranes.forces)."""
     G = k_s * math.sqrt(3.0) / 4.0
-    K = k_s * math.sqrt(3.0) / 2.0 + k_al / 2.0 + k_ag / 2.0
+    K = k_s * math.sqrt(3.0) / 2.0 + F.AREA_CONVENTION * (k_al + k_ag)
     return {"shear_modulus": G, "compression_modulus": K, "young_modulus": 4 * K * G / (K + G),
             "poisson_ratio": (K - G) / (K + G)}
 
@@ -405,7 +407,8 @@ def stiffness_rows(x, edges, triangles, wings, k_s=0.0, k_al=0.0, k_ag=0.0, k_b=
       k_al m_i (grad_j A)^T / sum |m|^2; m_i is parallel to grad_i A on an equilateral triangle
       (m_i = (2 / sqrt 3) grad_i A), so it is taken as c grad A grad A^T with c = k_al |m| / (|grad A| sum |m|^2)
       (same norm);
-    * global area (Eq. 9) and volume (Eq. 11): one global row each, g = grad S, c = k_ag / S0 and
+    * global area (Eq. 9) and volume (Eq. 11): one global row each, g = grad S, c = k_ag / (2 S0) (the
+      area convention of membranes.forces.AREA_CONVENTION) and
       g = grad V, c = k_v / V0 (rank one: the eigenvalue is k_v |grad V|^2 / V0 ~ k_v S^2 / (n V0), i.e.
       k_v A^2 / V0 per vertex summed over the n vertices, A = S / n);
     * bending (Eq. 10): per wing, g = grad of the dihedral angle, c = k_b.
@@ -438,7 +441,7 @@ def stiffness_rows(x, edges, triangles, wings, k_s=0.0, k_al=0.0, k_ag=0.0, k_b=
             for q in range(3):
                 np.add.at(grad, triangles[:, q], gA[:, q])
             S0 = float(nn.sum() / 2.0) if area is None else area
-            out["global_area"] = _dense_row(grad, k_ag / S0, n)
+            out["global_area"] = _dense_row(grad, F.AREA_CONVENTION * k_ag / S0, n)
         if k_v:
             gV = np.stack([np.cross(xj, xk), np.cross(xk, xi), np.cross(xi, xj)], axis=1) / 6.0
             grad = np.zeros((n, 3))

@@ -79,6 +79,7 @@ def test_forces_are_translation_and_rotation_invariant():
 
 
 def test_stretching_volume_global_area_and_bending_are_energy_gradients():
+    """Each force is -grad of its energy; the global area's is AREA_CONVENTION (1/2, OIF's) times it."""
     x = deformed(amp=0.2)
     ks, kag, kv, kb = 0.7, 0.3, 0.9, 0.05
     kap = lambda s: (np.sqrt(s) + s**-2.5) / (s + s**-3)  # noqa: E731 (Eq. 7)
@@ -91,7 +92,8 @@ def test_stretching_volume_global_area_and_bending_are_energy_gradients():
         "stretching": (stretch_energy, lambda f: F.add_stretching(x, MESH.edges, REF.edge_length, ks, True, f)),
         "volume": (lambda y: kv * (enclosed_volume(y, MESH.triangles) - REF.volume) ** 2 / (2 * REF.volume),
                    lambda f: F.add_volume(x, MESH.triangles, REF.volume, kv, f)),
-        "global_area": (lambda y: kag * (triangle_areas(y, MESH.triangles).sum() - REF.area) ** 2 / (2 * REF.area),
+        "global_area": (lambda y: 0.5 * kag * (triangle_areas(y, MESH.triangles).sum() - REF.area) ** 2
+                        / (2 * REF.area),
                         lambda f: F.add_global_area(x, MESH.triangles, REF.area, kag, f)),
         "bending": (lambda y: 0.5 * kb * ((dihedral_angles(y, MESH.wings) - REF.dihedral_angle) ** 2).sum(),
                     lambda f: F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)),
@@ -138,6 +140,58 @@ def test_local_area_pushes_a_stretched_triangle_back():
     F.add_local_area(x, MESH.triangles, REF.triangle_area, 1.0, f)
     radial = np.einsum("ij,ij->i", f, x / np.linalg.norm(x, axis=1)[:, None])
     assert np.all(radial < 0)
+
+
+@pytest.mark.parametrize("term", ["local_area", "global_area"])
+def test_inflated_sphere_feels_the_tension_of_its_area_modulus(term):
+    """A sphere inflated by 5 % in radius: the virtual work of the area forces under the dilation,
+    sum_i F_i . x_i = -T dS/ds = -2 T S, gives the isotropic tension T. With OIF's convention (ESPResSo 4.1.4,
+    half the gradient of k dS^2 / (2 S0)) T = (k / 2) dS / S0 for the global term, and (k / 2) dS / S for
+    the local term (its per-triangle virtual work is -k_al dA exactly). Independent of the mesh:
+    S0 and S are the mesh's own areas."""
+    from membranes.model import macroscopic_moduli
+    mesh = sphere(2000, 6.0)
+    ref = mesh.reference()
+    x = mesh.vertices * 1.05
+    S = triangle_areas(x, mesh.triangles).sum()
+    f = np.zeros_like(x)
+    k = 0.37
+    if term == "local_area":
+        F.add_local_area(x, mesh.triangles, ref.triangle_area, k, f)
+        K = macroscopic_moduli(0.0, k, 0.0)["compression_modulus"]
+        expected = K * (S - ref.area) / S
+    else:
+        F.add_global_area(x, mesh.triangles, ref.area, k, f)
+        K = macroscopic_moduli(0.0, 0.0, k)["compression_modulus"]
+        expected = K * (S - ref.area) / ref.area
+    assert K == pytest.approx(k / 2)
+    tension = -np.einsum("ij,ij->", f, x) / (2 * S)
+    assert tension == pytest.approx(expected, rel=1e-10)
+    # each vertex is pulled inwards, the radial force near the uniform Laplace share 2 T S / (n R)
+    radial = np.einsum("ij,ij->i", f, x / np.linalg.norm(x, axis=1)[:, None])
+    assert np.median(-radial) == pytest.approx(2 * tension * S / (len(x) * 6.0 * 1.05), rel=0.05)
+
+
+def test_local_area_is_half_the_energy_gradient_on_an_equilateral_triangle():
+    """On an equilateral triangle the centroid form of Eq. 8 points along grad A, and equals OIF's convention:
+    AREA_CONVENTION x (-grad of k_al (A - A0)^2 / (2 A0)) times A0 / A (exactly; 1 to first order in strain)."""
+    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, np.sqrt(3) / 2, 0.0]]) * 1.2
+    tri = np.array([[0, 1, 2]])
+    a0 = np.array([np.sqrt(3) / 4])
+    kal = 0.8
+    f = np.zeros_like(x)
+    F.add_local_area(x, tri, a0, kal, f)
+    area = lambda y: triangle_areas(y, tri).sum()  # noqa: E731
+    energy = lambda y: kal * (area(y) - a0[0]) ** 2 / (2 * a0[0])  # noqa: E731
+    g = np.zeros_like(x)
+    for v in range(3):
+        for d in range(3):
+            h = 1e-6
+            xp, xm = x.copy(), x.copy()
+            xp[v, d] += h
+            xm[v, d] -= h
+            g[v, d] = -(energy(xp) - energy(xm)) / (2 * h)
+    np.testing.assert_allclose(f, F.AREA_CONVENTION * g * a0[0] / area(x), rtol=1e-7, atol=1e-9)
 
 
 def test_volume_term_restores_the_volume():
