@@ -6,19 +6,42 @@ import math
 import attrs
 import numpy as np
 
+from core.errors import FieldError
 from core.scene import positive, quantity
+from core.units import UnitSystem
 from core.simulation import Operation
 from core.stability import Limit, upper_limit
 from flowsolvers.wall_distance import add_wall_repulsion
 
-# Eq. 26 gives a = 0.0005 in the study's units ([F][L]^2.2): in SI, 0.0005 * 1e-9 N * (1e-6 m)^2.2.
-STUDY_A = 0.0005 * 1e-9 * (1e-6) ** 2.2
+def strength_from_model_units(a_model: float, exponent: float, units) -> float:
+    """a of Eq. 26 given in the model units [F][L]^(n+1) (Eq. 2's [F] = 1e-9 N, [L] = 1e-6 m by default) in SI,
+    N m^(n+1): U = a r^-n is an energy [F][L], so a carries [L]^n more. The exponent is fractional (2.2 for
+    n = 1.2); dropping its 0.2 would make the study's a = 0.0005 158 x too large."""
+    return a_model * units.force_scale * units.length_scale ** (exponent + 1.0)
+
+
+STUDY_A_MODEL = 0.0005
+"""Eq. 26's a in the study's model units [F][L]^2.2."""
+STUDY_A = strength_from_model_units(STUDY_A_MODEL, 1.2, UnitSystem.from_study())
+"""The same in SI: 3.15e-26 N m^2.2."""
+
+
+def _strength_given_once(instance, attribute, value):
+    if value is not None and instance.strength is not None:
+        raise FieldError(attribute.name, value, f"give the wall strength once: strength = {instance.strength!r} "
+                                                f"(N m^(n+1)) is given too")
+    if value is not None:
+        positive(instance, attribute, value)
 
 
 @attrs.frozen(kw_only=True)
 class SoftSphereWallConfig:
-    strength: float = quantity(STUDY_A, None, "a of U = a r^-1.2 (N m^2.2); study: 0.0005 [F][L]^2.2",
-                               check=positive)
+    strength: float | None = quantity(None, None, "a of U = a r^-n (N m^(n+1), 2.2 for n = 1.2); default "
+                                      "Eq. 26's 0.0005 [F][L]^2.2 = 3.15e-26 N m^2.2",
+                                      check=attrs.validators.optional(positive))
+    strength_model: float | None = quantity(None, None, "a in the model units [F][L]^(n+1) of [units] (Eq. 26: "
+                                            "0.0005), converted with the exponent n + 1; instead of strength",
+                                            check=_strength_given_once)
     exponent: float = quantity(1.2, None, "n of U = a r^-n", check=positive)
     cutoff: float = quantity(1e-7, "length", "r_cut (m); study: 0.1 [L]", check=positive)
     min_distance: float = quantity(5e-8, "length", "closer than this the force stays at its value there: the "
@@ -32,10 +55,17 @@ class SoftSphereWall:
     signed distance); the force points along the distance gradient."""
 
     def __init__(self, cfg: SoftSphereWallConfig, context):
+        units = context.units
+        if cfg.strength is None:
+            a = STUDY_A if cfg.strength_model is None else strength_from_model_units(cfg.strength_model,
+                                                                                     cfg.exponent, units)
+            cfg = attrs.evolve(cfg, strength=a, strength_model=None)
         self.cfg = cfg
+        self.strength_multiple = cfg.strength / STUDY_A
+        """a as a multiple of Eq. 26's 3.15e-26 N m^2.2 (meaningful for the study's n = 1.2)."""
         self.model = context.component("membrane_model")
         self.geometry = context.component("flow_solver").geometry
-        self.units = context.units
+        self.units = units
         self.h = 1e-3 * self.units.grid_spacing
         self.min_distance = np.inf
         self.solver = context.component("flow_solver")
