@@ -16,7 +16,7 @@ import attrs
 import numba
 import numpy as np
 
-from core.errors import SceneError
+from core.errors import SceneError, SimulationError
 from core.scene import positive, quantity
 from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
@@ -33,11 +33,35 @@ def pair_force(law, r, p0, p1, p2):
     return p1 * p0 * r ** (-p1 - 1.0)
 
 
+MAX_BINS_PER_POINT = 64
+"""A cell list has at most this many bins per point (plus MAX_BINS_FLOOR): a membrane spans a few of its
+radii, so a state that needs more has blown up (vertices flung far apart between two integrity checks)."""
+MAX_BINS_FLOOR = 1 << 20
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _bounded(x, h):
+    """True when the points x fit a cell list of side h (``build_cell_list``'s bound), finite included."""
+    span = 1.0
+    for d in range(3):
+        ext = (x[:, d].max() - x[:, d].min()) / h + 3.0
+        if not math.isfinite(ext):
+            return False
+        span *= ext
+    return span <= MAX_BINS_PER_POINT * x.shape[0] + MAX_BINS_FLOOR
+
+
 @numba.njit(cache=True, error_model="numpy")
 def build_cell_list(x, h):
-    """Bin the points x [N, 3] into cubes of side h: (origin, dims, start [nbins + 1], order [N])."""
+    """Bin the points x [N, 3] into cubes of side h: (origin, dims, start [nbins + 1], order [N], ok).
+
+    Positions are checked before anything is allocated: with a non-finite coordinate or an extent that
+    needs more than MAX_BINS_PER_POINT N + MAX_BINS_FLOOR bins, ok is False and the list is empty (dims 0),
+    so no neighbour is found; the caller reports the blow-up."""
     lo = np.empty(3)
-    dims = np.empty(3, np.int64)
+    dims = np.zeros(3, np.int64)
+    if not _bounded(x, h):
+        return lo, dims, np.zeros(1, np.int64), np.empty(0, np.int64), False
     for d in range(3):
         lo[d] = x[:, d].min() - h
         dims[d] = int((x[:, d].max() + h - lo[d]) / h) + 1
@@ -58,7 +82,7 @@ def build_cell_list(x, h):
     for i in range(x.shape[0]):
         order[fill[bins[i]]] = i
         fill[bins[i]] += 1
-    return lo, dims, count, order
+    return lo, dims, count, order, True
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -81,8 +105,13 @@ def neighbour_bins(px, py, pz, lo, dims, h, out):
 def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
     """Add the pair forces between the points xa and xb (within r_cut) to fa and fb.
 
-    Returns (number of pairs within r_cut, smallest distance found, or r_cut if none)."""
-    lo, dims, start, order = build_cell_list(xb, r_cut)
+    Returns (number of pairs within r_cut, smallest distance found, or r_cut if none); (-1, nan) when
+    the positions have blown up (``build_cell_list``: nothing is added)."""
+    if not _bounded(xa, r_cut):
+        return -1, math.nan
+    lo, dims, start, order, ok = build_cell_list(xb, r_cut)
+    if not ok:
+        return -1, math.nan
     bins = np.empty(27, np.int64)
     pairs = 0
     rmin = r_cut
@@ -206,13 +235,18 @@ def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
 
     Search: the triangles' bounding spheres. Those up to twice the mean radius are binned by centroid in
     cubes of r_cut + that radius (27 bins around p cover every one within reach); the few larger ones
-    (stretched) are tested against every p. Returns (vertices within r_cut, smallest distance, or r_cut)."""
+    (stretched) are tested against every p. Returns (vertices within r_cut, smallest distance, or r_cut);
+    (-1, nan) when the positions have blown up (``build_cell_list``: nothing is added)."""
+    if not (_bounded(xs, r_cut) and _bounded(xp, r_cut)):
+        return -1, math.nan
     cen, rad = _triangle_spheres(xs, tri)
     big_r = 2.0 * rad.mean()
     small = np.nonzero(rad <= big_r)[0]
     big = np.nonzero(rad > big_r)[0]
     h = r_cut + big_r
-    lo, dims, start, order = build_cell_list(cen[small], h)
+    lo, dims, start, order, ok = build_cell_list(cen[small], h)
+    if not ok:
+        return -1, math.nan
     bins = np.empty(27, np.int64)
     hits = 0
     rmin = r_cut
@@ -258,6 +292,17 @@ def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
             fs[k, 1] -= wk * fy
             fs[k, 2] -= wk * fz
     return hits, rmin
+
+
+def blown_up_message(a, b, units, sim) -> str:
+    """Why a contact stopped the run: the spans of the two membranes' positions, SI."""
+    def span(m):
+        ext = np.ptp(m.x, axis=0).max()
+        return f"{units.from_lattice(ext, 'length'):.3g} m" if np.isfinite(ext) else "non-finite positions"
+    step = f"at step {sim.step} " if sim is not None else ""
+    return (f"the membranes blew up {step}between two integrity checks (membrane_model.check_interval): the "
+            f"{a.name} spans {span(a)} and the {b.name} {span(b)}, beyond the contact's neighbour search; "
+            f"`squeezelab check` names the limits the scene exceeds (e.g. fluid_coupling.scale, units.time_step)")
 
 
 @attrs.frozen(kw_only=True)
@@ -316,6 +361,8 @@ class PairRepulsion:
         else:
             self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
                                                   self.a.f, self.b.f)
+        if self.pairs < 0:
+            raise SimulationError(blown_up_message(self.a, self.b, self.units, sim))
         self.closest = rmin
 
     def snapshot(self) -> dict:

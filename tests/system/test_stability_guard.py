@@ -56,6 +56,23 @@ def test_run_refuses_an_unstable_scene_and_force_runs_it_into_the_runtime_checks
         assert 0 < h5.attrs["failed_at_step"] < 1000
 
 
+@pytest.mark.parametrize("scale", [150, 200])
+def test_a_forced_blow_up_ends_in_exit_3_with_the_last_good_state(tmp_path, scale):
+    """At 150 and 200 x Eq. 19 the vertices fly apart between two integrity checks; the Morse contact's cell
+    list once tried to allocate bins for the blown-up extent (MemoryError at 150, ValueError at 200)."""
+    r = squeezelab("run", STUDY, "-o", "out.h5", "--force", "--set", f"fluid_coupling.scale={scale}",
+                   "--set", "run.warmup.enabled=false", cwd=tmp_path)
+    assert r.returncode == 3, r.stderr
+    assert "Traceback" not in r.stderr and "blew up" in r.stderr
+    with h5py.File(tmp_path / "out.h5") as h5:
+        assert h5.attrs["status"] == "failed"
+        assert "blew up" in h5.attrs["failure"]
+        failed_at = h5.attrs["failed_at_step"]
+        assert 0 < failed_at < 1000
+        good = h5["checkpoint"].attrs["step"]
+        assert 0 <= good < failed_at
+
+
 @pytest.mark.parametrize("scene", ["channel", "poiseuille", "duct", "shear_capsule"])
 def test_check_passes_the_example_scenes(tmp_path, scene):
     r = squeezelab("check", str(ROOT / "scenes" / f"{scene}.toml"), cwd=tmp_path)
