@@ -47,6 +47,14 @@ class LatticeGeometry:
     def node_positions(self, axis: int) -> np.ndarray:
         return self.origin[axis] + self.spacing * np.arange(self.shape[axis])
 
+    @property
+    def narrowest_gap(self) -> int:
+        """The fewest fluid nodes across the flow (along y or z) in any cross-section that has fluid: 5 for
+        the study's W2 slit at 1 um. A periodic box with no walls gives its smaller transverse size."""
+        fluid = ~self.solid
+        counts = [fluid.sum(axis=axis) for axis in (1, 2)]
+        return int(min(c[c > 0].min() for c in counts))
+
 
 def _nodes(length: float, dx: float, path: str, minimum: int = 1) -> int:
     """Grid nodes along a length (rounded: the effective length n dx is reported in the output)."""

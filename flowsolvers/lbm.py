@@ -17,6 +17,7 @@ from core.scene import finite, in_range, one_of, positive, quantity
 from core.simulation import Field, Observable, Operation
 from core.stability import Limit
 from flowsolvers import kernels
+from flowsolvers.diagnostics import odd_even_amplitude
 from flowsolvers.lattice import CS2
 
 DTYPES = {"f64": np.float64, "f32": np.float32}
@@ -53,6 +54,11 @@ class LBMConfig:
     max_mach: float = quantity(0.35, None, "stop the run when |u|/c_s exceeds this (lattice Mach number)",
                                check=in_range(0.0, 1.0, lo_open=True))
     stability_check_interval: int = quantity(100, None, "steps between two blow-up checks", check=positive)
+    max_odd_even: float = quantity(
+        1.0, None, "stop the run when the velocity's node-to-node zig-zag (a period-2 mode, which the couplings' "
+                   "stencils cannot see) exceeds this times the fluid's rms speed; a smooth flow stays below 0.2 "
+                   "(0.16 at the centre of a 5-node Poiseuille profile), the V1 passage's mode reached 12",
+        check=positive)
     driving: DrivingConfig = attrs.field(factory=DrivingConfig, metadata={"doc": "driving of the flow"})
 
 
@@ -110,6 +116,8 @@ class LatticeBoltzmannSolver:
         else:
             self.body_force_lattice = np.array([self._initial_force_guess(d.mean_velocity), 0.0, 0.0])
         self.max_mach_seen = 0.0
+        self.max_odd_even_seen = 0.0
+        """Largest odd-even ratio (node-to-node zig-zag / rms speed) met by check_stability."""
 
     # ------------------------------------------------------------------------------------------
     def _density_lattice_factor(self) -> float:
@@ -149,7 +157,7 @@ class LatticeBoltzmannSolver:
     def snapshot(self) -> dict:
         """A copy of the solver's state (for keeping the last good state of a run, and checkpoints)."""
         snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy(),
-                "max_mach_seen": self.max_mach_seen}
+                "max_mach_seen": self.max_mach_seen, "max_odd_even_seen": self.max_odd_even_seen}
         for name in _COUPLING_FIELDS:
             arr = getattr(self, name)
             if arr is not None:
@@ -162,6 +170,7 @@ class LatticeBoltzmannSolver:
         self.body_force_lattice = snap["body_force"].copy()
         # the largest Mach number is over the whole run: a rewind does not lower it, a resumed run gets it back
         self.max_mach_seen = max(self.max_mach_seen, snap.get("max_mach_seen", 0.0))
+        self.max_odd_even_seen = max(self.max_odd_even_seen, snap.get("max_odd_even_seen", 0.0))
         for name in _COUPLING_FIELDS:
             if name in snap:
                 getattr(self, name)[...] = snap[name]
@@ -229,8 +238,18 @@ class LatticeBoltzmannSolver:
         rho, u = self.moments()
         return float(rho[~self.solid].sum())
 
+    def odd_even(self) -> dict:
+        """The node-to-node (period-2) velocity mode now (flowsolvers.diagnostics.odd_even_amplitude): its
+        zig-zag and the fluid's rms speed (lattice units), their ratio, and where it is largest."""
+        zz, rms, c, a, k, j, i = odd_even_amplitude(self.moments()[1], self.solid)
+        ratio = zz / rms if rms > 0 else 0.0
+        g = self.geometry
+        where = tuple(g.origin[d] + g.spacing * n for d, n in enumerate((i, j, k)))
+        return {"zigzag": zz, "rms": rms, "ratio": ratio, "component": "xyz"[c], "axis": "xyz"[a], "where": where}
+
     def check_stability(self, sim=None):
-        """Stop with a clear message on NaN/Inf or a lattice Mach number above ``max_mach``."""
+        """Stop with a clear message on NaN/Inf, a lattice Mach number above ``max_mach``, or a node-to-node
+        velocity mode above ``max_odd_even`` times the rms speed (``odd_even``)."""
         speed = self.max_speed_lattice()
         mach = speed / math.sqrt(CS2)
         if not math.isfinite(mach):
@@ -242,6 +261,18 @@ class LatticeBoltzmannSolver:
                 f"lattice Mach number {mach:.3f} > fluid.max_mach = {self.config.max_mach} at step "
                 f"{self.steps} (|u| = {self.units.from_lattice(speed, 'velocity'):.4g} m/s): the flow is "
                 "too fast for the lattice; lower the driving or units.time_step")
+        oe = self.odd_even()
+        self.max_odd_even_seen = max(self.max_odd_even_seen, oe["ratio"])
+        if oe["ratio"] > self.config.max_odd_even:
+            v = self.units.from_lattice
+            x, y, z = (1e6 * w for w in oe["where"])
+            raise SimulationError(
+                f"a node-to-node (period-2) velocity mode at step {self.steps}: u_{oe['component']} zig-zags by "
+                f"{v(oe['zigzag'], 'velocity'):.3g} m/s from node to node along {oe['axis']} at ({x:.1f}, {y:.1f}, "
+                f"{z:.1f}) um, {oe['ratio']:.3g} x the fluid's rms speed {v(oe['rms'], 'velocity'):.3g} m/s "
+                f"({self._toml_path('max_odd_even')} = {self.config.max_odd_even:g}). A 4-point delta cannot see "
+                "it, so the vertices stay calm while it grows; in a few-node gap it is fed by the friction "
+                "coupling: lower fluid_coupling.scale (`squeezelab check` gives its limit in a slit)")
 
     # ------------------------------------------------------------------------------------------
     def scale_flow(self, factor: float):
@@ -292,6 +323,8 @@ class LatticeBoltzmannSolver:
         return {
             "mean_velocity": Observable(self.mean_velocity_lattice, "velocity", "mean x-velocity of the fluid"),
             "max_velocity": Observable(self.max_speed_lattice, "velocity", "largest fluid speed"),
+            "odd_even_velocity": Observable(lambda: self.odd_even()["zigzag"], "velocity",
+                                            "largest node-to-node zig-zag of the fluid velocity (a period-2 mode)"),
             "fluid_mass": Observable(lambda: self.total_mass_lattice() * self._density_lattice_factor(), "mass",
                                      "total fluid mass"),
             "body_force": Observable(lambda: float(self.body_force_lattice[0] * self._density_lattice_factor()),
@@ -319,6 +352,7 @@ class LatticeBoltzmannSolver:
             "max_lattice_mach": max(self.max_mach_seen, u_max / math.sqrt(CS2),
                                     self.max_wall_speed / math.sqrt(CS2)),
             "reynolds_number": self.units.from_lattice(u_max, "velocity") * L / nu_si,
+            "max_odd_even_ratio": max(self.max_odd_even_seen, self.odd_even()["ratio"]),
             "reynolds_length": L,
             "grid_shape": np.array(self.geometry.shape),
             "grid_spacing": self.units.grid_spacing,

@@ -179,6 +179,17 @@ class FrictionIBM:
                      f"beyond which the fluid next to the membrane blows up (tau = {tau:.3g}): lower "
                      f"{self.path}.{field} so that zeta < {zeta_max:.3g} kg/s, use fewer vertices"
                      + (", use stencil = 'delta4'" if self.stencil == "trilinear" else "") + f" or {other}")))
+        gap = self.solver.geometry.narrowest_gap
+        if gap <= SLIT_NODES:
+            zeta_slit = self.zeta_si * BETA_SLIT / beta if beta > 0 else math.inf
+            out.append(upper_limit(
+                f"{self.path}.{field}", beta, BETA_SLIT, quantity="zeta dt N_w / (rho dx^3) in a slit",
+                severity="warning", safe=f"< {BETA_SLIT} where the flow passes {gap} <= {SLIT_NODES} nodes",
+                message=(f"the flow passes a gap of {gap} nodes; there a node-to-node (period-2) velocity mode "
+                         f"grew once the membrane lined the walls at beta = 0.063 and above (measured, "
+                         f"fluid_coupling.SLIT_ONSET), and this scene has beta = {beta:.3g}: the run-time check "
+                         f"(fluid.max_odd_even) stops the run if it grows; to be clear of it lower "
+                         f"{self.path}.{field} so that zeta < {zeta_slit:.3g} kg/s or refine the grid")))
         return out
 
     def derived(self):
@@ -186,6 +197,18 @@ class FrictionIBM:
                 "friction_coefficient": self.zeta_si,
                 "friction_dt_over_mass": self.zeta / self.model.membranes[0].mass}
 
+
+SLIT_NODES = 6
+"""Gaps of this many fluid nodes or fewer get the slit limit (the mode was measured in 5-node slits)."""
+BETA_SLIT = 0.05
+"""The guard's warning on beta in a slit, below the smallest measured onset (SLIT_ONSET)."""
+SLIT_ONSET = """Where the period-2 mode grew in a 5-node slit (delta4, TRT), beta = zeta dt N_w / (rho dx^3):
+* PC-3 validation, tau 0.53: stable at 2 x Eq. 19 (beta 0.021), grew at 6 x (0.063); tau 0.62: stable at
+  2 x (0.084), grew at 3 x (0.126);
+* study squeeze, tau 0.53: V1 (200 mm/s) grew at 10 x (0.155), not at 5 x (0.078); V2 (400 mm/s) passed at
+  10 x (largest odd-even ratio 0.58).
+The onset depends on more than beta (how long the membrane lines the walls, how close its vertices come),
+so the slit limit is a warning below every onset and the run-time check decides."""
 
 DELTA_PEAK = {"trilinear": 1.0, "delta4": 0.5}
 """phi(0) of the 1D stencil: the largest weight a membrane's vertices add up to on a node, per vertex/dx^2."""

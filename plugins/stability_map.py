@@ -15,17 +15,21 @@ and records what happened next to what the guard predicted without running:
 * ``mesh-grid``: the membrane's mean edge length against the grid spacing (vertex count at dx = 1 um),
   the same capsule with no volume modulus: a mesh coarse against the grid lets the fluid through;
 * ``contact-morse``, ``contact-wall`` (not in ``--quick``): the Morse depth epsilon and the wall
-  strength a on the study's squeeze with a 500-vertex cell, one whole passage at a fixed body force.
+  strength a on the study's squeeze with a 500-vertex cell, one whole passage at a fixed body force;
+* ``odd-even`` (not in ``--quick``): the friction scale against tau and the slit width (5 and 6 nodes) on
+  the same squeeze at V1's body force, where a node-to-node velocity mode grows (fluid.max_odd_even).
 
 Outcomes: ``stable`` (every step ran, every check passed), ``blew up`` (NaN/Inf, a vertex faster than the
 membrane's max_vertex_speed, the lattice velocity beyond fluid.max_mach) or ``lost physics`` (a volume
 drift beyond max_volume_drift, a vertex in a wall, the nucleus outside the cell, an edge stretched past
-max_edge_stretch). The guard *passes* a point when none of its error-level limits fails.
+max_edge_stretch). The guard *passes* a point when none of its error-level limits fails; it *warns* when it
+passes it with a warning on the family's own quantity (the odd-even family's slit limit, a warning because
+the mode's onset depends on more than that number).
 
 Output: ``DIR/stability_map.csv`` (one row per point) and ``DIR/stability_map.png`` (one panel per family:
 the guard's number on x, the swept partner on y; colour = outcome, filled = passed by the guard, the
-guard's threshold dashed). The counts that matter are printed: unstable points the guard passes (must be
-0) and stable points it refuses.
+guard's threshold dashed; a warned point has a thin edge). The counts that matter are printed: unstable
+points the guard passes without a warning (must be 0) and stable points it refuses.
 """
 from __future__ import annotations
 
@@ -220,9 +224,27 @@ def wall_family(quick: bool) -> Family:
                   x="largest wall force / expected pressing force", y="wall strength a (N m^2.2)", points=pts)
 
 
+def odd_even_family(quick: bool) -> Family:
+    """The period-2 mode in a few-node slit: friction scale against tau and the slit width, the study's
+    squeeze with a 500-vertex cell at V1's body force (the mode grew in V1 at 10 x Eq. 19). beta does not
+    depend on the vertex count (zeta ~ sqrt(S) / n, N_w ~ n / S)."""
+    base = _with(_squeeze_500(), {"fluid.driving.body_force": [0.6e8, 0.0, 0.0]})
+    widths = {"W2 (5 nodes)": 0.4 * 12e-6, "W3 (6 nodes)": 0.5 * 12e-6}
+    pts = []
+    for tau in (0.53, 0.56):
+        for wname, w in widths.items():
+            for s in (3.0, 5.0, 10.0, 20.0):
+                pts.append(Point(family="odd-even", label=f"scale {s:g}, tau {tau:g}, {wname}",
+                                 scene=_with(base, {"fluid_coupling.scale": s, "units.time_step": _dt_for_tau(tau),
+                                                    "geometry.constriction_width": w})))
+    return Family(name="odd-even", title="period-2 mode in the slit: friction against tau and slit width "
+                                         "(study squeeze, 500 v, V1's force, one passage)",
+                  x="zeta dt N_w / (rho dx^3) in a slit", y="tau - 1/2", y_from_guard=True, points=pts)
+
+
 FAMILIES = {"lb": lb_family, "integrator": integrator_family, "friction": friction_family,
             "friction-mass": friction_mass_family, "mesh-grid": mesh_grid_family, "contact-morse": morse_family,
-            "contact-wall": wall_family}
+            "contact-wall": wall_family, "odd-even": odd_even_family}
 QUICK_FAMILIES = ("lb", "integrator", "friction", "friction-mass", "mesh-grid")
 
 
@@ -264,7 +286,8 @@ def mean_edge_over_dx(sim) -> float:
 def classify(message: str) -> str:
     """The outcome a run-time check's message stands for."""
     m = message.lower()
-    return "blew up" if ("blew up" in m or "nan" in m or "mach" in m or "faster" in m) else "lost physics"
+    return "blew up" if ("blew up" in m or "nan" in m or "mach" in m or "faster" in m or "period-2" in m) \
+        else "lost physics"
 
 
 def run_point(p: Point, x: str, y: str | None) -> dict:
@@ -301,7 +324,9 @@ def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
         return row
     limits = check_scene(sim)
     bad = failed(limits)
-    row["guard"] = "refuses" if bad else "passes"
+    # a warning on the family's own quantity (the slit limit of the period-2 mode) flags the point too
+    warned = any(lim.status == "WARN" and lim.quantity == x for lim in limits)
+    row["guard"] = "refuses" if bad else ("warns" if warned else "passes")
     row["guard_fails"] = ";".join(sorted({lim.path for lim in bad}))
     row["guard_warns"] = ";".join(sorted({lim.path for lim in limits if lim.status == "WARN"}))
     if x == "edge/dx":
@@ -405,11 +430,12 @@ def write_png(rows: list[dict], families: dict[str, Family], path: Path) -> Path
     for ax, fam in zip(axes, fams):
         rs = [r for r in rows if r["family"] == fam.name and r["outcome"] in COLOURS and math.isfinite(r["x"])]
         for outcome, colour in COLOURS.items():
-            for guard, filled in (("passes", True), ("refuses", False)):
+            for guard, filled, edge in (("passes", True, 1.5), ("warns", True, 0.5), ("refuses", False, 1.5)):
                 sel = [r for r in rs if r["outcome"] == outcome and r["guard"] == guard]
                 if sel:
                     ax.scatter([r["x"] for r in sel], [r["y"] for r in sel], s=45, zorder=3,
-                               facecolors=colour if filled else "none", edgecolors=colour, linewidths=1.5,
+                               facecolors=colour if filled else "none", edgecolors="k" if guard == "warns" else colour,
+                               linewidths=edge,
                                label=f"{outcome}, guard {guard}")
         lim = sorted((r["y"], r["x_limit"]) for r in rs if math.isfinite(r["x_limit"]))
         if lim:

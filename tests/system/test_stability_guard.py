@@ -23,7 +23,10 @@ def test_check_passes_the_study_scene(tmp_path):
     r = squeezelab("check", STUDY, cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     lines = [ln for ln in r.stdout.splitlines() if ln[:4] in ("OK  ", "WARN", "FAIL")]
-    assert len(lines) >= 8 and all(ln.startswith("OK") for ln in lines)
+    assert len(lines) >= 8 and all(ln.startswith("OK") or "in a slit" in ln for ln in lines)
+    # the one warning: the friction in the 5-node slit, above the measured onset of the period-2 mode
+    warned = [ln for ln in lines if ln.startswith("WARN")]
+    assert len(warned) == 1 and warned[0].startswith("WARN fluid_coupling.scale") and "= 0.1554" in warned[0]
     assert "all pass" in r.stdout
     r = squeezelab("check", STUDY, "--json", cwd=tmp_path)
     out = json.loads(r.stdout)
@@ -50,10 +53,25 @@ def test_run_refuses_an_unstable_scene_and_force_runs_it_into_the_runtime_checks
     assert not list(tmp_path.iterdir())                         # nothing run, nothing written
     r = squeezelab("run", STUDY, "-o", "out.h5", "--force", *UNSTABLE, cwd=tmp_path)
     assert r.returncode == 3, r.stderr
-    assert "blew up" in r.stderr
+    assert "blew up" in r.stderr or "period-2" in r.stderr     # the fluid's odd-even check sees it first
     with h5py.File(tmp_path / "out.h5") as h5:
         assert h5.attrs["status"] == "failed"
         assert 0 < h5.attrs["failed_at_step"] < 1000
+
+
+@pytest.mark.parametrize("changes, warned", [
+    ([], True),                                                         # beta 0.155 in the 5-node slit
+    (["fluid_coupling.scale=3"], False),                                # beta 0.047, below the slit limit 0.05
+    (["units.grid_spacing=6e-7", "units.time_step=1.2e-8"], False),     # the slit is 8 nodes at 0.6 um
+])
+def test_the_slit_limit_warns_only_in_a_few_node_gap_above_its_onset(tmp_path, changes, warned):
+    args = [a for c in changes for a in ("--set", c)]
+    r = squeezelab("check", STUDY, *args, "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    slit = [lim for lim in json.loads(r.stdout)["limits"] if lim["quantity"].endswith("in a slit")]
+    assert bool(slit and slit[0]["status"] == "WARN") == warned
+    if slit:
+        assert slit[0]["limit"] == 0.05
 
 
 @pytest.mark.parametrize("scale", [150, 200])

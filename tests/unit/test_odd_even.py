@@ -1,0 +1,60 @@
+"""The node-to-node (period-2) velocity mode: measured on the field, and a run stopped by it."""
+import numpy as np
+import pytest
+
+from core.errors import SimulationError
+from flowsolvers.diagnostics import odd_even_amplitude
+
+
+def slit_flow(ny=7, nz=9, nx=12):
+    """Plane Poiseuille u_x = U (1 - (y/h)^2) across ny - 2 fluid nodes (walls half a node beyond them)."""
+    solid = np.zeros((nz, ny, nx), bool)
+    solid[:, 0, :] = solid[:, -1, :] = True
+    y = np.arange(ny) - (ny - 1) / 2
+    h = (ny - 2) / 2
+    u = np.zeros((3, nz, ny, nx))
+    u[0] = 0.1 * (1 - (y[None, :, None] / h) ** 2)
+    return u, solid
+
+
+def test_smooth_flow_has_only_its_curvature_as_zig_zag():
+    """A 5-node Poiseuille profile: the only extremum is at the centre, where the zig-zag is
+    U - U (1 - 1/h^2) = U / h^2 = 0.16 U (h = 2.5 nodes)."""
+    u, solid = slit_flow()
+    zz, rms, c, a, *_ = odd_even_amplitude(u, solid)
+    assert zz == pytest.approx(0.1 / 2.5 ** 2, rel=1e-12)
+    assert (c, a) == (0, 1)
+    assert rms == pytest.approx(np.sqrt((u[0][~solid] ** 2).mean()), rel=1e-12)
+    assert zz / rms < 0.3
+
+
+def test_an_injected_period_2_mode_is_measured_where_it_is():
+    """u_y = +-A from node to node across the five slit nodes at one (x, z): zig-zag 2 A there."""
+    u, solid = slit_flow()
+    A = 0.05
+    u[1, 4, 1:6, 7] = A * (-1.0) ** np.arange(5)
+    zz, rms, c, a, k, j, i = odd_even_amplitude(u, solid)
+    assert zz == pytest.approx(2 * A, rel=1e-12)
+    assert (c, a, k, i) == (1, 1, 4, 7) and 2 <= j <= 4
+    assert zz / rms > 1.0
+
+
+@pytest.mark.parametrize("mode", [False, True])
+def test_the_flow_solver_stops_a_run_on_the_mode(make_sim, mode):
+    """The channel flow at rest plus a uniform stream: the check passes; with a period-2 mode as large as the
+    stream injected across the slit it stops the run, naming the setting."""
+    sim = make_sim({"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"}})
+    solver = sim.components["flow_solver"]
+    nx, ny, nz = solver.geometry.shape
+    u = np.zeros((nx, ny, nz, 3))
+    u[..., 0] = 0.05
+    if mode:
+        u[nx // 2, :, nz // 2, 1] = 0.05 * (-1.0) ** np.arange(ny)
+    solver.initialize(velocity=u)
+    if not mode:
+        solver.check_stability()
+        assert solver.max_odd_even_seen < 0.2
+        return
+    with pytest.raises(SimulationError, match=r"period-2.*fluid_coupling.scale"):
+        solver.check_stability()
+    assert solver.max_odd_even_seen > 1.0
