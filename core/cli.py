@@ -70,6 +70,9 @@ def cmd_run(args) -> int:
             ("nucleus_volume_drift", "nucleus volume drift", "{:+.2%}")) if k in d]
         if results:
             print("  " + ", ".join(f"{label} {fmt.format(float(d[k]))}" for k, label, fmt in results), file=sys.stderr)
+        for key, note in d.items():          # a model that ran outside the range it was derived for says so
+            if key.endswith("_range") and isinstance(note, str) and note:
+                print(f"  note: {key[:-len('_range')].replace('_', ' ')} outside its data: {note}", file=sys.stderr)
     return code
 
 

@@ -43,6 +43,9 @@ PORE_LIFETIME = 30.0                 # s
 REMAINING_FRACTION = 1e-6
 DIFFUSIVITY = 3e-15                  # m^2/s, Sharei et al. 2013
 THICKNESS = 4e-9                     # m, unstrained bilayer
+THICKNESS_FLOOR = 2.5e-9
+"""Thinner than this (below the ~3 nm hydrophobic core of a bilayer, a stated floor, not a measured one)
+L(eps_A) = L0 / (1 + eps_A) describes no bilayer: the loading is reported as outside the model's range."""
 
 
 def _at_least_two(instance, attribute, value):
@@ -246,12 +249,21 @@ class LoadingModel:
     def finish(self, sim=None):
         self.compute()
 
+    def range_note(self) -> str:
+        """A sentence when the loading used a membrane thinner than THICKNESS_FLOOR ('' otherwise)."""
+        L = self.used.get("membrane_thickness")
+        if L is None or L >= THICKNESS_FLOOR:
+            return ""
+        return (f"the membrane thickness L0 / (1 + eps) = {L * 1e9:.2g} nm at eps = {self.used['thickness_strain']:.2f} "
+                f"is below {THICKNESS_FLOOR * 1e9:g} nm, thinner than a bilayer's core")
+
     def derived(self) -> dict:
         out = {"loading_model": self.name}
         if self.ratio is not None:
             out["concentration_ratio_final"] = float(self.ratio[-1])
             out["loading_duration"] = self.cfg.duration
             out.update(self.used)
+            out["loading_model_range"] = self.range_note()
         return out
 
     def datasets(self) -> dict:

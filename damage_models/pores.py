@@ -63,6 +63,10 @@ MODELS = {"md-cgmd": 0, "cgmd": 1, "threshold": 2}
 
 CRITICAL_STRAIN_MEAN = 1.04
 CRITICAL_STRAIN_STD = 0.07
+STRAIN_DATA_MAX = CRITICAL_STRAIN_MEAN + 3 * CRITICAL_STRAIN_STD
+"""Largest areal strain the pore models are taken to describe: Eq. 20's MD fit reaches eps_c + 3 sigma = 1.25
+(above it P = 1 is an extrapolation); Eq. 21's CGMD data (Tolpekina et al. 2004) stretched the bilayer
+only 70 % beyond its area. A pore at a larger strain is reported as outside the models' data."""
 AREA_COMPRESSIBILITY = 0.25      # N/m  (K_A = 250 mJ/m^2)
 LINE_TENSION = 3.5e-11           # J/m  (the study's k_c)
 
@@ -166,7 +170,9 @@ def pore_kernel(x, tri, area0, area_scale, mode, mean, std, k_a, gamma, strain, 
         if mode == 1 and r == 0.0:
             w = 0.0
         weight[t] = w
-        p = w * math.pi * r * r
+        # a pore cannot take more than the area its triangle gained (Eq. 21's root keeps pi R^2 below
+        # A - A0 by gamma A0 / (K_A R); the bound makes it explicit)
+        p = min(w * math.pi * r * r, max(a_si - a0_si, 0.0))
         pore_area[t] = p
         total_pore += p
         weighted_strain += p * eps
@@ -321,9 +327,36 @@ class PoreModel:
                                        f"sum of pore areas over the {self.cfg.membrane}'s reference area "
                                        f"({self.name}; value of the last pore update)")}
 
+    def outside_data(self) -> dict:
+        """Where the maximum-porosity state lies beyond the models' data: the share of the pore area in
+        triangles strained past STRAIN_DATA_MAX, the largest strain of an open pore, and porosity > 1
+        (more pore area than the reference membrane: its area more than doubled)."""
+        mx = self.maximum
+        if mx is None or mx.pore_area_total <= 0.0:
+            return {"share": 0.0, "max_strain": 0.0, "porosity": 0.0}
+        open_ = mx.pore_area > 0.0
+        beyond = mx.pore_area[mx.strain > STRAIN_DATA_MAX].sum() / mx.pore_area_total
+        return {"share": float(beyond), "max_strain": float(mx.strain[open_].max()), "porosity": mx.porosity}
+
+    def range_note(self) -> str:
+        """A sentence when the pore model ran outside its data ('' inside)."""
+        o = self.outside_data()
+        notes = []
+        if o["share"] > 0.0:
+            notes.append(f"{o['share']:.0%} of the pore area at the maximum porosity lies in triangles strained "
+                         f"beyond {STRAIN_DATA_MAX:.2f} (Eq. 20's MD data; Eq. 21's CGMD data reach 0.7), up to "
+                         f"{o['max_strain']:.2f}")
+        if o["porosity"] > 1.0:
+            notes.append(f"the porosity {o['porosity']:.3g} exceeds 1: more pore area than the reference membrane")
+        return "; ".join(notes)
+
     def derived(self) -> dict:
         mx = self.maximum
+        o = self.outside_data()
         return {"pore_model": self.name,
+                "pore_area_beyond_data": o["share"],
+                "max_open_pore_strain": o["max_strain"],
+                "pore_model_range": self.range_note(),
                 "pore_membrane": self.cfg.membrane,
                 "pore_update_interval": self.interval * self.units.time_step,
                 "max_porosity": mx.porosity if mx else 0.0,

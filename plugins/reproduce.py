@@ -140,7 +140,8 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
 
 
 _NUMBERS = ("target_velocity_m_s", "average_velocity_m_s", "body_force_N_m3", "max_porosity", "max_porosity_x_m",
-            "concentration_ratio_30s", "max_volume_drift", "simulated_wall_time_s")
+            "concentration_ratio_30s", "max_volume_drift", "simulated_wall_time_s", "max_odd_even_ratio",
+            "pore_area_beyond_data", "membrane_thickness_nm")
 
 
 def _set_attr(path, key, value):
@@ -184,6 +185,9 @@ def summarize(name: str, path) -> dict:
                 "max_porosity": val("max_porosity"), "max_porosity_x_m": val("max_porosity_centroid_x"),
                 "concentration_ratio_30s": val("concentration_ratio_final"),
                 "max_volume_drift": drift, "simulated_wall_time_s": val("wall_time"),
+                "max_odd_even_ratio": val("max_odd_even_ratio"),
+                "pore_area_beyond_data": val("pore_area_beyond_data"),
+                "membrane_thickness_nm": val("membrane_thickness") * 1e9,
                 "failure": str(a["failure"]) if "failure" in a else ""}
 
 
@@ -270,7 +274,8 @@ COLUMNS = (("case", "case"), ("status", "status"), ("average_velocity_m_s", "V a
            ("target_velocity_m_s", "target (m/s)"), ("body_force_N_m3", "body force (N/m^3)"),
            ("max_porosity", "max porosity"), ("max_porosity_x_m", "at x (m)"),
            ("concentration_ratio_30s", "C/Cb (30 s)"), ("max_volume_drift", "max volume drift"),
-           ("wall_time_s", "wall time (s)"))
+           ("max_odd_even_ratio", "odd-even ratio"), ("pore_area_beyond_data", "pore area beyond data"),
+           ("membrane_thickness_nm", "L (nm)"), ("wall_time_s", "wall time (s)"))
 
 
 def _fmt(v) -> str:

@@ -107,3 +107,24 @@ def test_history_with_per_sample_thickness():
     twice = loading.concentration_ratio_history(T, times, 2 * a, V, 2 * h)
     np.testing.assert_allclose(twice, base, rtol=1e-9)
     assert np.all(loading.concentration_ratio_history(T, times, 0 * a, V, h) == 0.0)
+
+
+def test_a_membrane_thinner_than_the_floor_is_reported(make_sim):
+    """L = L0 / (1 + eps): at a pore-weighted strain of 1.5, 4 nm / 2.5 = 1.6 nm, below THICKNESS_FLOOR;
+    at 0.2 (3.3 nm) it is not reported."""
+    from damage_models.loading import THICKNESS_FLOOR
+    scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "membrane_model": "oif-neohookean",
+                            "pore_model": "cgmd", "loading_model": "max-porosity"},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [8e-6, 8e-6, 8e-6]}}}
+    for eps, thin in ((0.2, False), (1.5, True)):
+        sim = make_sim(scene)
+        m = sim.components["pore_model"].membrane
+        c = m.x.mean(axis=0)
+        m.x[...] = c + (m.x - c) * np.sqrt(1 + eps)
+        sim.components["pore_model"].record(0.0)
+        sim.components["loading_model"].finish(sim)
+        d = sim.derived()
+        assert d["membrane_thickness"] == pytest.approx(4e-9 / (1 + eps), rel=0.02)
+        assert (d["membrane_thickness"] < THICKNESS_FLOOR) == thin
+        assert bool(d["loading_model_range"]) == thin

@@ -170,3 +170,40 @@ def test_models_differ_only_in_the_weight(mesh):
     md, cg, th = (pores.pore_fields(x, mesh.triangles, a0, m)[2] for m in ("md-cgmd", "cgmd", "threshold"))
     assert np.all(th == 0.0)
     np.testing.assert_allclose(md, cg * norm.cdf(1.0, MEAN, STD), rtol=1e-10)
+
+
+def test_a_pore_never_exceeds_the_area_its_triangle_gained():
+    """Eq. 21: pi R^2 = (A - A0) - gamma A0 / (K_A R) < A - A0 for every root, at strains from the threshold
+    to far beyond the data (the bound in pore_kernel makes it explicit)."""
+    from damage_models.pores import pore_fields
+    a0 = 1.1e-13
+    tri = np.array([[0, 1, 2]])
+    for eps in (0.02, 0.3, 1.0, 2.0, 5.0):
+        s = np.sqrt(1 + eps)
+        x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) * np.sqrt(2 * a0) * s
+        strain, weight, pore = pore_fields(x, tri, np.array([a0]), "cgmd")
+        assert strain[0] == pytest.approx(eps, rel=1e-9)
+        assert 0.0 < pore[0] < eps * a0
+
+
+def test_the_pore_model_says_when_it_ran_beyond_its_data(make_sim):
+    """A cell inflated to areal strain 1.5 (beyond eps_c + 3 sigma = 1.25 of Eq. 20's MD fit) is reported as
+    outside the data, with porosity above 1 (pore area > A0: the area grew 2.5 x); at strain 1.1 it is not."""
+    from damage_models.pores import STRAIN_DATA_MAX
+    assert STRAIN_DATA_MAX == pytest.approx(1.04 + 3 * 0.07)
+    scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "membrane_model": "oif-neohookean",
+                            "pore_model": "md-cgmd"},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [8e-6, 8e-6, 8e-6]}}}
+    for eps, outside in ((1.1, False), (1.5, True)):
+        sim = make_sim(scene)
+        pores = sim.components["pore_model"]
+        m = pores.membrane
+        c = m.x.mean(axis=0)
+        m.x[...] = c + (m.x - c) * np.sqrt(1 + eps)
+        pores.record(0.0)
+        d = sim.derived()
+        assert (d["pore_area_beyond_data"] > 0.9) == outside
+        assert bool(d["pore_model_range"]) == outside
+        if outside:
+            assert d["max_porosity"] > 1.0 and "exceeds 1" in d["pore_model_range"]
