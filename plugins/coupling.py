@@ -35,6 +35,11 @@ class FrictionConfig:
     reference_area: float = quantity(201e-12, "area", "S_ref of Eq. 19 (201 um^2)", check=positive)
     reference_viscosity: float = quantity(1.53e-3, "dynamic_viscosity", "viscosity zeta_ref belongs to",
                                           check=positive)
+    fluid_velocity: str = quantity(
+        "two-step", None, "the fluid velocity the friction reads: 'two-step', the mean (u(t) + u(t - dt)) / 2 of "
+        "the last two steps, centred at t - dt/2 like the vertex's half-step velocity and blind to a mode that "
+        "flips sign every step; 'current', u(t) as the study's platform reads it, which lets a node-to-node "
+        "mode grow in a few-node slit (fluid.max_odd_even)", check=one_of("two-step", "current"))
     stencil: str = quantity("trilinear", None,
                             "'trilinear' (the study's linear interpolation, 2 nodes per axis) or 'delta4' "
                             "(Peskin's 4-point delta, smoother: see docs/validation.md)",
@@ -71,7 +76,12 @@ class FrictionIBM:
                                  f"gives zeta dt / m = {self.zeta / m.mass:.3g} for the {m.name}; the explicit "
                                  "friction update is unstable at 2 and above and the guard asks for less than 0.6: "
                                  "raise vertex_mass or lower units.time_step")
-        self.u = self.solver.request_velocity_field()
+        self.u_field = self.solver.request_velocity_field()
+        self.two_step = cfg.fluid_velocity == "two-step"
+        self._u_previous = None
+        """u(t - dt) for the two-step mean (None until the first exchange)."""
+        self.u = np.empty_like(self.u_field) if self.two_step else self.u_field
+        """The fluid velocity the friction reads (see FrictionConfig.fluid_velocity)."""
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale
         self.stencil = cfg.stencil
@@ -81,6 +91,10 @@ class FrictionIBM:
         self.units = units
 
     def exchange(self, sim=None):
+        if self.two_step:
+            if self._u_previous is None:
+                self._u_previous = self.u_field.copy()
+            K.two_step_mean(self.u_field, self._u_previous, self.u)
         if self.stencil == "trilinear":
             for m in self.model.membranes:
                 K.friction_trilinear(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
@@ -106,6 +120,13 @@ class FrictionIBM:
 
     def operations(self):
         return [Operation("friction-coupling", "coupling", self.exchange)]
+
+    def snapshot(self) -> dict:
+        return {"u_previous": None if self._u_previous is None else self._u_previous.copy()}
+
+    def restore(self, snap: dict):
+        prev = snap.get("u_previous")
+        self._u_previous = None if prev is None else np.array(prev, dtype=self.u_field.dtype)
 
     # stability ---------------------------------------------------------------------------------
     def vertices_per_node(self) -> float:
@@ -180,7 +201,7 @@ class FrictionIBM:
                      f"{self.path}.{field} so that zeta < {zeta_max:.3g} kg/s, use fewer vertices"
                      + (", use stencil = 'delta4'" if self.stencil == "trilinear" else "") + f" or {other}")))
         gap = self.solver.geometry.narrowest_gap
-        if gap <= SLIT_NODES:
+        if gap <= SLIT_NODES and not self.two_step:
             zeta_slit = self.zeta_si * BETA_SLIT / beta if beta > 0 else math.inf
             out.append(upper_limit(
                 f"{self.path}.{field}", beta, BETA_SLIT, quantity="zeta dt N_w / (rho dx^3) in a slit",
@@ -208,7 +229,10 @@ SLIT_ONSET = """Where the period-2 mode grew in a 5-node slit (delta4, TRT), bet
 * study squeeze, tau 0.53: V1 (200 mm/s) grew at 10 x (0.155), not at 5 x (0.078); V2 (400 mm/s) passed at
   10 x (largest odd-even ratio 0.58).
 The onset depends on more than beta (how long the membrane lines the walls, how close its vertices come),
-so the slit limit is a warning below every onset and the run-time check decides."""
+so the slit limit is a warning below every onset and the run-time check decides. All of these read the
+fluid velocity as u(t) (fluid_velocity = "current"); with the two-step mean the mode did not grow in V1 at
+10 x (largest odd-even ratio 0.55, that of the flow without a cell), so the warning is given for "current"
+only."""
 
 DELTA_PEAK = {"trilinear": 1.0, "delta4": 0.5}
 """phi(0) of the 1D stencil: the largest weight a membrane's vertices add up to on a node, per vertex/dx^2."""

@@ -121,6 +121,17 @@ def spread_delta4(field, pos, force, scale):
                     field[2, kz, ky, kx] += w * force[v, 2]
 
 
+@numba.njit(cache=True, error_model="numpy", boundscheck=False, parallel=True)
+def two_step_mean(u, previous, out):
+    """out = (u + previous) / 2, then previous = u (flat-able fields of one shape): the fluid velocity
+    centred at t - dt/2, in which a mode that flips sign every step cancels."""
+    uf, pf, of = u.reshape(-1), previous.reshape(-1), out.reshape(-1)
+    for i in numba.prange(uf.shape[0]):
+        a = uf[i]
+        of[i] = 0.5 * (a + pf[i])
+        pf[i] = a
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def friction_exchange(u_vertex, v, zeta, force_vertex, force_fluid):
     """Eq. 18: F = zeta (u - v) added to the vertex; -F stored in force_fluid (to be spread)."""

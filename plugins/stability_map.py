@@ -164,11 +164,17 @@ def _capsule(tau: float, changes: dict) -> dict:
 
 
 def friction_family(quick: bool) -> Family:
+    """The fluid-side friction limit as it was measured: the friction reading u(t) (fluid_velocity =
+    "current"); the full map adds the default two-step mean at tau 0.53 beside it."""
     taus = (0.53,) if quick else (0.51, 0.53, 0.56, 0.65, 0.8)
     scales = (3.0, 100.0) if quick else (1.0, 3.0, 10.0, 30.0, 100.0, 300.0)
     pts = [Point(family="friction", label=f"scale {s:g}, tau {tau:g}", steps=1500 if quick else 3000,
-                 scene=_capsule(tau, {"fluid_coupling.scale": s}))
+                 scene=_capsule(tau, {"fluid_coupling.scale": s, "fluid_coupling.fluid_velocity": "current"}))
            for tau in taus for s in scales]
+    if not quick:
+        pts += [Point(family="friction", label=f"scale {s:g}, tau 0.53, two-step", steps=3000,
+                      scene=_capsule(0.53, {"fluid_coupling.scale": s}))
+                for s in (10.0, 30.0, 100.0, 300.0)]
     return Family(name="friction", title="friction coupling, fluid side: zeta dt N_w / (rho dx^3) against tau "
                                          "(capsule in shear, 500 v)",
                   x="zeta dt N_w / (rho dx^3)", y="tau - 1/2", y_from_guard=True, points=pts)
@@ -225,21 +231,28 @@ def wall_family(quick: bool) -> Family:
 
 
 def odd_even_family(quick: bool) -> Family:
-    """The period-2 mode in a few-node slit: friction scale against tau and the slit width, the study's
-    squeeze with a 500-vertex cell at V1's body force (the mode grew in V1 at 10 x Eq. 19). beta does not
-    depend on the vertex count (zeta ~ sqrt(S) / n, N_w ~ n / S)."""
+    """The period-2 mode in a few-node slit: the friction's beta against the fluid velocity it reads
+    (fluid_coupling.fluid_velocity), the slit width and tau, the study's squeeze with a 500-vertex cell at
+    V1's body force (the mode grew in V1 at 10 x Eq. 19 with u(t)). beta does not depend on the vertex
+    count (zeta ~ sqrt(S) / n, N_w ~ n / S)."""
     base = _with(_squeeze_500(), {"fluid.driving.body_force": [0.6e8, 0.0, 0.0]})
-    widths = {"W2 (5 nodes)": 0.4 * 12e-6, "W3 (6 nodes)": 0.5 * 12e-6}
-    pts = []
-    for tau in (0.53, 0.56):
-        for wname, w in widths.items():
-            for s in (3.0, 5.0, 10.0, 20.0):
-                pts.append(Point(family="odd-even", label=f"scale {s:g}, tau {tau:g}, {wname}",
-                                 scene=_with(base, {"fluid_coupling.scale": s, "units.time_step": _dt_for_tau(tau),
-                                                    "geometry.constriction_width": w})))
-    return Family(name="odd-even", title="period-2 mode in the slit: friction against tau and slit width "
-                                         "(study squeeze, 500 v, V1's force, one passage)",
-                  x="zeta dt N_w / (rho dx^3) in a slit", y="tau - 1/2", y_from_guard=True, points=pts)
+    widths = {"W2": 0.4 * 12e-6, "W3": 0.5 * 12e-6}
+    rows = [("current", "W2", 0.53, (3.0, 5.0, 10.0, 20.0)), ("current", "W3", 0.53, (3.0, 5.0, 10.0, 20.0)),
+            ("current", "W2", 0.56, (3.0, 5.0, 10.0, 20.0)), ("current", "W3", 0.56, (3.0, 5.0, 10.0, 20.0)),
+            ("two-step", "W2", 0.53, (10.0, 20.0)), ("two-step", "W2", 0.56, (10.0, 20.0))]
+    pts, ticks = [], []
+    for y, (reading, wname, tau, scales) in enumerate(rows):
+        tag = f"{'u(t)' if reading == 'current' else 'two-step'}, {wname}, tau {tau:g}"
+        ticks.append((y, tag))
+        for s in scales:
+            pts.append(Point(family="odd-even", label=f"scale {s:g}, {tag}", y=y,
+                             scene=_with(base, {"fluid_coupling.scale": s, "fluid_coupling.fluid_velocity": reading,
+                                                "units.time_step": _dt_for_tau(tau),
+                                                "geometry.constriction_width": widths[wname]})))
+    return Family(name="odd-even", title="period-2 mode in the slit (W2 5 nodes, W3 6): friction against the "
+                                         "velocity read, width and tau (study squeeze, 500 v, V1's force)",
+                  x="zeta dt N_w / (rho dx^3)", y="fluid velocity read, slit, tau", y_log=False,
+                  y_ticks=tuple(ticks), points=pts)
 
 
 FAMILIES = {"lb": lb_family, "integrator": integrator_family, "friction": friction_family,
@@ -325,7 +338,7 @@ def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
     limits = check_scene(sim)
     bad = failed(limits)
     # a warning on the family's own quantity (the slit limit of the period-2 mode) flags the point too
-    warned = any(lim.status == "WARN" and lim.quantity == x for lim in limits)
+    warned = any(lim.status == "WARN" and lim.quantity.startswith(x) for lim in limits)
     row["guard"] = "refuses" if bad else ("warns" if warned else "passes")
     row["guard_fails"] = ";".join(sorted({lim.path for lim in bad}))
     row["guard_warns"] = ";".join(sorted({lim.path for lim in limits if lim.status == "WARN"}))

@@ -10,8 +10,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 STUDY = str(ROOT / "scenes" / "study_squeeze.toml")
-# 100 x Eq. 19 friction, no warm-up: the vertices' friction on a lattice node far beyond the fluid's mass
-UNSTABLE = ["--set", "fluid_coupling.scale=100", "--set", "run.warmup.enabled=false"]
+# 100 x Eq. 19 friction, no warm-up: the vertices' friction on a lattice node far beyond the fluid's mass,
+# the friction reading u(t) as the study's platform does (with the default two-step mean it runs on)
+UNSTABLE = ["--set", "fluid_coupling.scale=100", "--set", "run.warmup.enabled=false",
+            "--set", "fluid_coupling.fluid_velocity=current"]
 
 
 def squeezelab(*args, cwd):
@@ -23,10 +25,7 @@ def test_check_passes_the_study_scene(tmp_path):
     r = squeezelab("check", STUDY, cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     lines = [ln for ln in r.stdout.splitlines() if ln[:4] in ("OK  ", "WARN", "FAIL")]
-    assert len(lines) >= 8 and all(ln.startswith("OK") or "in a slit" in ln for ln in lines)
-    # the one warning: the friction in the 5-node slit, above the measured onset of the period-2 mode
-    warned = [ln for ln in lines if ln.startswith("WARN")]
-    assert len(warned) == 1 and warned[0].startswith("WARN fluid_coupling.scale") and "= 0.1554" in warned[0]
+    assert len(lines) >= 8 and all(ln.startswith("OK") for ln in lines)
     assert "all pass" in r.stdout
     r = squeezelab("check", STUDY, "--json", cwd=tmp_path)
     out = json.loads(r.stdout)
@@ -63,8 +62,12 @@ def test_run_refuses_an_unstable_scene_and_force_runs_it_into_the_runtime_checks
     ([], True),                                                         # beta 0.155 in the 5-node slit
     (["fluid_coupling.scale=3"], False),                                # beta 0.047, below the slit limit 0.05
     (["units.grid_spacing=6e-7", "units.time_step=1.2e-8"], False),     # the slit is 8 nodes at 0.6 um
+    (["fluid_coupling.fluid_velocity=two-step"], False),                # the cure: no onset measured with it
 ])
 def test_the_slit_limit_warns_only_in_a_few_node_gap_above_its_onset(tmp_path, changes, warned):
+    """With the friction reading u(t) (the study's platform) the mode grew from beta 0.063 in 5-node slits."""
+    if "fluid_coupling.fluid_velocity=two-step" not in changes:
+        changes = changes + ["fluid_coupling.fluid_velocity=current"]
     args = [a for c in changes for a in ("--set", c)]
     r = squeezelab("check", STUDY, *args, "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -79,7 +82,7 @@ def test_a_forced_blow_up_ends_in_exit_3_with_the_last_good_state(tmp_path, scal
     """At 150 and 200 x Eq. 19 the vertices fly apart between two integrity checks; the Morse contact's cell
     list once tried to allocate bins for the blown-up extent (MemoryError at 150, ValueError at 200)."""
     r = squeezelab("run", STUDY, "-o", "out.h5", "--force", "--set", f"fluid_coupling.scale={scale}",
-                   "--set", "run.warmup.enabled=false", cwd=tmp_path)
+                   "--set", "run.warmup.enabled=false", "--set", "fluid_coupling.fluid_velocity=current", cwd=tmp_path)
     assert r.returncode == 3, r.stderr
     assert "Traceback" not in r.stderr and "blew up" in r.stderr
     with h5py.File(tmp_path / "out.h5") as h5:
