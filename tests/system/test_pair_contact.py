@@ -201,3 +201,43 @@ def test_surface_search_finds_the_closest_triangle_of_a_brute_force_search():
             assert hits == 1 and rmin == pytest.approx(brute, rel=1e-9, abs=1e-12)
         else:
             assert hits == 0
+
+
+# --------------------------------------------------------------------------------------------------
+# The Morse contact of a scene, in SI, on a grid where lattice and SI lengths differ
+
+def test_morse_contact_force_in_si_is_minus_dU_dr_of_eq17(make_sim):
+    """Eq. 17, U = eps (exp(-2 alpha (r - r_min)) - 2 exp(-alpha (r - r_min))) with Table II's eps = 1e-14 J,
+    alpha = 2e6 1/m, r_min = r_cut = 1 um, on a 0.5 um grid: one cell vertex and one nucleus vertex r < r_min
+    apart (all others far away) feel |F| = -dU/dr = 2 eps alpha (exp(-2 alpha (r - r_min)) - exp(-alpha (r - r_min)))
+    in SI, repulsive along the line between them, equal and opposite (Newton's third law)."""
+    eps, alpha, r_min = 1e-14, 2e6, 1e-6                     # J, 1/m, m (Table II)
+    dx = 5e-7
+    scene = {"units": {"grid_spacing": dx, "time_step": 1e-8},
+             "components": {"membrane_model": "oif-neohookean", "contact": "morse"},
+             "membrane_model": {"cell": {"vertices": 100, "radius": 3e-6},
+                                "nucleus": {"vertices": 50, "radius": 1.5e-6}},
+             "contact": {"epsilon": eps, "alpha": alpha, "r_min": r_min, "r_cut": r_min}}
+    sim = make_sim(scene)
+    morse = sim.components["contact"]
+    cell, nucleus = sim.components["membrane_model"].membranes
+    dt = scene["units"]["time_step"]
+    force_unit = 1e-15 * (dx / 1e-6) ** 3 * dx / dt**2       # N: lattice mass [M] (dx / [L])^3 (Eq. 2) x dx / dt^2
+    direction = np.array([1.0, 2.0, -2.0]) / 3.0
+    for r in (0.3e-6, 0.6e-6, 0.9e-6):                       # m
+        # every vertex 20 grid spacings (10 um) from the others, then one pair r apart (lattice positions)
+        cell.x[:] = np.arange(cell.n)[:, None] * np.array([20.0, 0.0, 0.0])
+        nucleus.x[:] = np.arange(nucleus.n)[:, None] * np.array([20.0, 0.0, 0.0]) + np.array([0.0, 20.0, 0.0])
+        nucleus.x[7] = cell.x[3] + direction * (r / dx)
+        cell.f[:] = 0.0
+        nucleus.f[:] = 0.0
+        morse.add_forces()
+        assert morse.pairs == 1
+        f_cell = cell.f[3] * force_unit                         # N
+        f_nuc = nucleus.f[7] * force_unit
+        y = np.exp(-alpha * (r - r_min))
+        magnitude = 2 * eps * alpha * (y * y - y)              # -dU/dr of Eq. 17, N
+        assert np.linalg.norm(f_cell) == pytest.approx(magnitude, rel=1e-6, abs=0)
+        np.testing.assert_allclose(f_cell, -magnitude * direction, rtol=1e-6)     # pushed away from the nucleus
+        np.testing.assert_allclose(f_nuc, -f_cell, rtol=1e-12)                     # action = reaction
+        assert np.count_nonzero(cell.f) == 3 and np.count_nonzero(nucleus.f) == 3

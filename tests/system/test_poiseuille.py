@@ -62,3 +62,24 @@ def test_float32_matches_analytic(make_sim):
     # float32 round-off limits how still the steady state gets: a looser steadiness criterion
     err, u, exact = profile_error(make_sim, 16, 0.8, precision="f32", tolerance=1e-6)
     assert err < 2e-4
+
+
+def test_body_force_density_at_a_non_water_density(make_sim):
+    """Plane Poiseuille u(y) = f y (H - y) / (2 mu), u_max = f H^2 / (8 mu), at rho = 1500 kg/m^3: the SI force
+    density f drives the acceleration f / rho (at water's density the lattice density is 1 and a wrong
+    density factor would not show)."""
+    n, tau = 8, 0.8
+    scene, _ = slab_scene(n, tau)                            # nu = 1e-6 m^2/s, dx = 1 um
+    rho = 1500.0
+    mu = rho * 1e-6                                          # Pa s: the same nu, so the same tau
+    H = n * 1e-6
+    u_max = 0.1                                              # m/s (lattice 0.01 at this dt)
+    f = 8 * mu * u_max / H**2                                # N/m^3
+    scene["fluid"].update(density=rho, viscosity=mu)
+    scene["fluid"]["driving"]["body_force"] = [f, 0.0, 0.0]
+    solver = run_to_steady(make_sim(scene))
+    u = solver.fields()["velocity"].value()[0, 1:-1, 0, 0]
+    y = (np.arange(n) + 0.5) * 1e-6
+    exact = f / (2 * mu) * y * (H - y)
+    np.testing.assert_allclose(u, exact, rtol=1e-8)         # TRT, Lambda = 3/16: exact parabola
+    assert u.max() == pytest.approx(u_max * (1 - 1 / n**2), rel=1e-8)   # nodes at y = H/2 +- dx/2
