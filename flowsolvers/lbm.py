@@ -56,9 +56,13 @@ class LBMConfig:
     stability_check_interval: int = quantity(100, None, "steps between two blow-up checks", check=positive)
     max_odd_even: float = quantity(
         1.0, None, "stop the run when the velocity's node-to-node zig-zag (a period-2 mode, which the couplings' "
-                   "stencils cannot see) exceeds this times the fluid's rms speed; a smooth flow stays below 0.2 "
-                   "(0.16 at the centre of a 5-node Poiseuille profile), the V1 passage's mode reached 12",
-        check=positive)
+                   "stencils cannot see) exceeds this times the fluid's rms speed and has grown over the last "
+                   "odd_even_growth_checks checks; the study's channel flow stays at 0.55 (the corners of the "
+                   "slit), the V1 passage's mode reached 12", check=positive)
+    odd_even_growth_checks: int = quantity(
+        3, None, "checks (stability_check_interval apart) over which the zig-zag must have grown at each one "
+                 "before max_odd_even stops the run: a decaying transient (a contact's impulsive start) is let "
+                 "through", check=positive)
     driving: DrivingConfig = attrs.field(factory=DrivingConfig, metadata={"doc": "driving of the flow"})
 
 
@@ -118,6 +122,8 @@ class LatticeBoltzmannSolver:
         self.max_mach_seen = 0.0
         self.max_odd_even_seen = 0.0
         """Largest odd-even ratio (node-to-node zig-zag / rms speed) met by check_stability."""
+        self.odd_even_recent: list[float] = []
+        """The zig-zags of the last odd_even_growth_checks + 1 checks (lattice units)."""
 
     # ------------------------------------------------------------------------------------------
     def _density_lattice_factor(self) -> float:
@@ -157,7 +163,8 @@ class LatticeBoltzmannSolver:
     def snapshot(self) -> dict:
         """A copy of the solver's state (for keeping the last good state of a run, and checkpoints)."""
         snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy(),
-                "max_mach_seen": self.max_mach_seen, "max_odd_even_seen": self.max_odd_even_seen}
+                "max_mach_seen": self.max_mach_seen, "max_odd_even_seen": self.max_odd_even_seen,
+                "odd_even_recent": list(self.odd_even_recent)}
         for name in _COUPLING_FIELDS:
             arr = getattr(self, name)
             if arr is not None:
@@ -171,6 +178,7 @@ class LatticeBoltzmannSolver:
         # the largest Mach number is over the whole run: a rewind does not lower it, a resumed run gets it back
         self.max_mach_seen = max(self.max_mach_seen, snap.get("max_mach_seen", 0.0))
         self.max_odd_even_seen = max(self.max_odd_even_seen, snap.get("max_odd_even_seen", 0.0))
+        self.odd_even_recent = list(snap.get("odd_even_recent", []))
         for name in _COUPLING_FIELDS:
             if name in snap:
                 getattr(self, name)[...] = snap[name]
@@ -263,14 +271,19 @@ class LatticeBoltzmannSolver:
                 "too fast for the lattice; lower the driving or units.time_step")
         oe = self.odd_even()
         self.max_odd_even_seen = max(self.max_odd_even_seen, oe["ratio"])
-        if oe["ratio"] > self.config.max_odd_even:
+        n = self.config.odd_even_growth_checks
+        recent = (self.odd_even_recent + [oe["zigzag"]])[-(n + 1):]
+        self.odd_even_recent = recent
+        growing = len(recent) == n + 1 and all(b > a for a, b in zip(recent, recent[1:]))
+        if oe["ratio"] > self.config.max_odd_even and growing:
             v = self.units.from_lattice
             x, y, z = (1e6 * w for w in oe["where"])
             raise SimulationError(
                 f"a node-to-node (period-2) velocity mode at step {self.steps}: u_{oe['component']} zig-zags by "
                 f"{v(oe['zigzag'], 'velocity'):.3g} m/s from node to node along {oe['axis']} at ({x:.1f}, {y:.1f}, "
                 f"{z:.1f}) um, {oe['ratio']:.3g} x the fluid's rms speed {v(oe['rms'], 'velocity'):.3g} m/s "
-                f"({self._toml_path('max_odd_even')} = {self.config.max_odd_even:g}). A 4-point delta cannot see "
+                f"({self._toml_path('max_odd_even')} = {self.config.max_odd_even:g}), growing over the last {n} "
+                f"checks. A 4-point delta cannot see "
                 "it, so the vertices stay calm while it grows; in a few-node gap it is fed by the friction "
                 "coupling: lower fluid_coupling.scale (`squeezelab check` gives its limit in a slit)")
 

@@ -39,22 +39,24 @@ def test_an_injected_period_2_mode_is_measured_where_it_is():
     assert zz / rms > 1.0
 
 
-@pytest.mark.parametrize("mode", [False, True])
-def test_the_flow_solver_stops_a_run_on_the_mode(make_sim, mode):
-    """The channel flow at rest plus a uniform stream: the check passes; with a period-2 mode as large as the
-    stream injected across the slit it stops the run, naming the setting."""
+@pytest.mark.parametrize("growth, stops", [(None, False), (1.1, True), (0.9, False)])
+def test_the_flow_solver_stops_a_run_on_a_growing_mode(make_sim, growth, stops):
+    """The channel with a uniform stream: the check passes. A period-2 mode as large as the stream across the
+    slit, growing by 10 % per check, stops the run at the 4th check (grown at each of the last 3), naming the
+    setting; the same mode decaying by 10 % per check (a transient) does not."""
     sim = make_sim({"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"}})
     solver = sim.components["flow_solver"]
     nx, ny, nz = solver.geometry.shape
-    u = np.zeros((nx, ny, nz, 3))
-    u[..., 0] = 0.05
-    if mode:
-        u[nx // 2, :, nz // 2, 1] = 0.05 * (-1.0) ** np.arange(ny)
-    solver.initialize(velocity=u)
-    if not mode:
+    for k in range(5):
+        u = np.zeros((nx, ny, nz, 3))
+        u[..., 0] = 0.05
+        if growth is not None:
+            u[nx // 2, :, nz // 2, 1] = 0.05 * growth ** k * (-1.0) ** np.arange(ny)
+        solver.initialize(velocity=u)
+        if stops and k == 3:
+            with pytest.raises(SimulationError, match=r"period-2.*growing.*fluid_coupling.scale"):
+                solver.check_stability()
+            return
         solver.check_stability()
-        assert solver.max_odd_even_seen < 0.2
-        return
-    with pytest.raises(SimulationError, match=r"period-2.*fluid_coupling.scale"):
-        solver.check_stability()
-    assert solver.max_odd_even_seen > 1.0
+    assert (solver.max_odd_even_seen > 1.0) == (growth is not None)
+    assert growth is None or not stops
