@@ -47,7 +47,8 @@ step, or lattice Mach above fluid.max_mach within the run):
 | friction, study | study_squeeze, fluid_coupling.scale 10-100 (beta 0.16 per 10 x) | 10, 20, 30 x: whole passage | 40 x: nucleus volume drift at step 8679; 50 x: blew at ~600; 100 x: at 79 (also with 10 x the vertex mass: fluid side) | 10 x and 20 x pass, 30 x and up refused |
 | wall contact | study passage; closest vertex-wall distance | 116 nm (scene), 15.9 nm (Eq. 26 values, 0.1 um cut-off) | - | expected closest 93 nm, 9.3 nm (pressing force 10 x driving pressure x area per vertex) |
 | Morse contact | study passage; closest cell-nucleus pair | 0.93 um (eps 1e-15 J), 0.98 um (1e-14 J) | - | expected closest 0.51 um, 0.86 um |
-| Morse hold (map) | study squeeze, 500-v cell, one passage | eps >= 1e-15 J (balance at 0.22 r_cut) | eps <= 3e-16 J: nucleus vertices out of the cell | balance distance >= 0.1 r_cut |
+| Morse hold (map) | study squeeze, 500-v cell, one passage | eps >= 1e-14 J (balance at 0.86 r_cut) | eps <= 1e-15 J (0.22 r_cut; held before the global-area force was halved): nucleus vertices out of the cell | balance distance >= 0.4 r_cut |
+| odd-even mode (map) | study squeeze, 500-v cell, V1's force; slits of 5 and 7 nodes; friction reading u(t) | W3 (7 nodes) 7 x and 10 x; every point with the two-step mean (10 x, 20 x) | W2 (5 nodes) from 7 x (beta 0.11), W3 at 14-20 x: a node-to-node velocity mode (fluid.max_odd_even) | a warning for u(t) at beta > 0.05 in a slit of <= 7 nodes |
 | wall hold (map) | as above, wall strength a | a >= 5e-24 (largest force / pressing 0.99) | a <= 1e-24 (0.20): a vertex in a wall | largest force / pressing force >= 0.5 |
 
 Over the 180 scenes and variants above (99 ran, 81 blew up or failed) no unstable one passes the guard;

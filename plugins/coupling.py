@@ -219,15 +219,18 @@ class FrictionIBM:
                 "friction_dt_over_mass": self.zeta / self.model.membranes[0].mass}
 
 
-SLIT_NODES = 6
-"""Gaps of this many fluid nodes or fewer get the slit limit (the mode was measured in 5-node slits)."""
+SLIT_NODES = 7
+"""Gaps of this many fluid nodes or fewer get the slit limit (the mode was measured in 5- and 7-node slits)."""
 BETA_SLIT = 0.05
 """The guard's warning on beta in a slit, below the smallest measured onset (SLIT_ONSET)."""
-SLIT_ONSET = """Where the period-2 mode grew in a 5-node slit (delta4, TRT), beta = zeta dt N_w / (rho dx^3):
+SLIT_ONSET = """Where the period-2 mode grew in a few-node slit (delta4, TRT), beta = zeta dt N_w / (rho dx^3):
 * PC-3 validation, tau 0.53: stable at 2 x Eq. 19 (beta 0.021), grew at 6 x (0.063); tau 0.62: stable at
   2 x (0.084), grew at 3 x (0.126);
 * study squeeze, tau 0.53: V1 (200 mm/s) grew at 10 x (0.155), not at 5 x (0.078); V2 (400 mm/s) passed at
-  10 x (largest odd-even ratio 0.58).
+  10 x (largest odd-even ratio 0.58);
+* the stability map's odd-even family (500-vertex cell, V1's force, one passage): in W2 (5 nodes) it grew
+  at every scale from 7 x (beta 0.11 at tau 0.53, 0.22 at 0.56); in W3 (7 nodes at 1 um) at 20 x (beta 0.31)
+  at tau 0.53 and from 14 x (0.44) at tau 0.56, not at 7 x and 10 x.
 The onset depends on more than beta (how long the membrane lines the walls, how close its vertices come),
 so the slit limit is a warning below every onset and the run-time check decides. All of these read the
 fluid velocity as u(t) (fluid_velocity = "current"); with the two-step mean the mode did not grow in V1 at

@@ -415,11 +415,13 @@ class PairRepulsion:
                      f"units.time_step below {dt_max:.3g} s"))]
 
 
-HOLD_FRACTION = 0.1
+HOLD_FRACTION = 0.4
 """The contact must balance the expected pressing force farther out than this fraction of its cut-off.
 Measured on the study's squeeze with a 500-vertex cell (``squeezelab stability-map``, family contact):
 Morse epsilon 1e-16 J and below (the largest Morse force, at r = 0, below the pressing force) let
-nucleus vertices out of the cell; 1e-15 J (balance at 0.22 r_cut) and above kept the nucleus in."""
+nucleus vertices out of the cell. 1e-15 J (balance at 0.22 r_cut) kept the nucleus in until December 2026;
+with the global-area force halved to OIF's convention it lets it out too, and 1e-14 J (0.86 r_cut) keeps
+it in: the limit went from 0.1 to 0.4."""
 
 
 def pair_stiffness(law, r, p0, p1, p2) -> float:

@@ -16,8 +16,9 @@ and records what happened next to what the guard predicted without running:
   the same capsule with no volume modulus: a mesh coarse against the grid lets the fluid through;
 * ``contact-morse``, ``contact-wall`` (not in ``--quick``): the Morse depth epsilon and the wall
   strength a on the study's squeeze with a 500-vertex cell, one whole passage at a fixed body force;
-* ``odd-even`` (not in ``--quick``): the friction scale against tau and the slit width (5 and 6 nodes) on
-  the same squeeze at V1's body force, where a node-to-node velocity mode grows (fluid.max_odd_even).
+* ``odd-even`` (not in ``--quick``): the friction scale against tau and the slit width (5 and 7 nodes) on
+  the same squeeze at V1's body force, where a node-to-node velocity mode grows (fluid.max_odd_even), for
+  the friction reading u(t) and the two-step mean.
 
 Outcomes: ``stable`` (every step ran, every check passed), ``blew up`` (NaN/Inf, a vertex faster than the
 membrane's max_vertex_speed, the lattice velocity beyond fluid.max_mach) or ``lost physics`` (a volume
@@ -236,9 +237,12 @@ def odd_even_family(quick: bool) -> Family:
     V1's body force (the mode grew in V1 at 10 x Eq. 19 with u(t)). beta does not depend on the vertex
     count (zeta ~ sqrt(S) / n, N_w ~ n / S)."""
     base = _with(_squeeze_500(), {"fluid.driving.body_force": [0.6e8, 0.0, 0.0]})
+    # below 7 x the 500-vertex cell loses its nucleus through the membrane at this force (3 and 5 x, every
+    # width and tau: a failure of its own, outside this family), so the scales start at 7 x
     widths = {"W2": 0.4 * 12e-6, "W3": 0.5 * 12e-6}
-    rows = [("current", "W2", 0.53, (3.0, 5.0, 10.0, 20.0)), ("current", "W3", 0.53, (3.0, 5.0, 10.0, 20.0)),
-            ("current", "W2", 0.56, (3.0, 5.0, 10.0, 20.0)), ("current", "W3", 0.56, (3.0, 5.0, 10.0, 20.0)),
+    swept = (7.0, 10.0, 14.0, 20.0)
+    rows = [("current", "W2", 0.53, swept), ("current", "W3", 0.53, swept),
+            ("current", "W2", 0.56, swept), ("current", "W3", 0.56, swept),
             ("two-step", "W2", 0.53, (10.0, 20.0)), ("two-step", "W2", 0.56, (10.0, 20.0))]
     pts, ticks = [], []
     for y, (reading, wname, tau, scales) in enumerate(rows):
@@ -249,7 +253,7 @@ def odd_even_family(quick: bool) -> Family:
                              scene=_with(base, {"fluid_coupling.scale": s, "fluid_coupling.fluid_velocity": reading,
                                                 "units.time_step": _dt_for_tau(tau),
                                                 "geometry.constriction_width": widths[wname]})))
-    return Family(name="odd-even", title="period-2 mode in the slit (W2 5 nodes, W3 6): friction against the "
+    return Family(name="odd-even", title="period-2 mode in the slit (W2 5 nodes, W3 7): friction against the "
                                          "velocity read, width and tau (study squeeze, 500 v, V1's force)",
                   x="zeta dt N_w / (rho dx^3)", y="fluid velocity read, slit, tau", y_log=False,
                   y_ticks=tuple(ticks), points=pts)
