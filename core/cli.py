@@ -2,7 +2,8 @@
 
 Exit codes: 0 success, 2 bad input (scene, override, option), 3 a run stopped by a failure (blow-up,
 broken invariant; the output file holds the last good state), 4 the scene fails its pre-run stability
-check (``squeezelab check``; ``run`` refuses it and runs nothing unless ``--force``), 130 interrupted.
+check (``squeezelab check``; ``run`` refuses it and runs nothing unless ``--force``), 130 interrupted (Ctrl-C),
+143 stopped by SIGTERM, 129 by SIGHUP (the state reached is written, as for Ctrl-C).
 """
 from __future__ import annotations
 
@@ -30,6 +31,30 @@ def jobs_option(jobs: int) -> int:
     return jobs
 
 
+def sidecars(out: Path) -> list[Path]:
+    """The XDMF files written beside an output file (core.output): OUT.xmf and OUT.meshes.xmf."""
+    return [out.with_suffix(".xmf"), out.with_name(out.stem + ".meshes.xmf")]
+
+
+def claim_output(out: Path, overwrite: bool, keep: tuple = ()) -> None:
+    """Refuse to write ``out`` over a file that exists (unless ``overwrite``) or over one of ``keep`` (the
+    scene file, ever). Nothing is removed here (``remove_sidecars`` runs once the run starts)."""
+    if any(out.resolve() == Path(k).resolve() for k in keep):
+        raise SceneError("-o", str(out), "is the scene file itself: give another output path")
+    if out.is_dir():
+        raise SceneError("-o", str(out), "is a folder: give a file path, e.g. OUT.h5")
+    if out.exists() and not overwrite:
+        raise SceneError("-o", str(out), "exists: give another output path, or --overwrite to replace it "
+                                         "(and its .xmf sidecars)")
+
+
+def remove_sidecars(out: Path) -> None:
+    """Remove the sidecars of an output file about to be replaced, so no stale one outlives it."""
+    for side in sidecars(out):
+        if side.is_file():
+            side.unlink()
+
+
 def cmd_run(args) -> int:
     from core.registry import default_registry
     from core.runner import Runner
@@ -40,12 +65,15 @@ def cmd_run(args) -> int:
         if not args.resume or args.scene or args.set:
             raise SceneError("run", args.scene or args.resume, "give a scene, or --resume OUT.h5 alone (the "
                              "file's scene is used: no scene file and no --set with --resume)")
+        if args.output and Path(args.output).resolve() != Path(args.resume).resolve():
+            claim_output(Path(args.output), args.overwrite)
         runner = Runner.resume(args.resume, registry, args.output)
         out_path = runner.out_path
     else:
         scene = load_scene(args.scene, registry, args.set)
         _report_fidelity(scene, registry, args.scene)
         out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
+        claim_output(out_path, args.overwrite, keep=(args.scene,))
         runner = Runner(scene, registry, out_path)
         if not args.force:                    # the pre-run stability guard: refuse, run nothing (exit 4)
             from core.stability import check_scene, failed
@@ -54,6 +82,8 @@ def cmd_run(args) -> int:
                 print("error: the scene fails its stability check (`squeezelab check` lists every limit; --force "
                       "runs it anyway):\n" + "\n".join(f"  {b.path}: {b.message}" for b in bad), file=sys.stderr)
                 return EXIT_UNSTABLE
+    if args.overwrite and not (args.resume and Path(out_path).resolve() == Path(args.resume).resolve()):
+        remove_sidecars(Path(out_path))
     code = runner.execute()
     if code == 0:
         sim = runner.sim
@@ -155,6 +185,8 @@ def build_parser():
                    "checkpoint in its output file, with the same NUMBA_NUM_THREADS for a bit-identical result")
     r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scene value by its TOML path, e.g. --set geometry.constriction_width=4.8e-6")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing output file (and its .xmf "
+                   "sidecars); without it an existing file is refused and nothing is written")
     r.add_argument("--force", action="store_true", help="run even when the scene fails its stability check "
                    "(see `squeezelab check`); the run-time checks still stop a blow-up (exit 3)")
     r.set_defaults(func=cmd_run)

@@ -76,6 +76,11 @@ class Progress:
 
 
 
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+"""Signals that stop a run at the end of the step under way, writing the state reached (exit 128 + the
+signal's number: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
+
+
 class Runner:
     """Builds the simulation and its recorders for one scene and runs it to the end."""
 
@@ -273,17 +278,22 @@ class Runner:
 
     def execute(self) -> int:
         """``run()`` with the exit codes of ``squeezelab run``: 0, 3 (failure; last good state written),
-        130 (interrupted; the state reached written). The first Ctrl-C stops the run at the end of the
+        130 (interrupted; the state reached written; 143 for SIGTERM, 129 for SIGHUP, handled the same). The first Ctrl-C stops the run at the end of the
         step under way (a second one at once); the file then holds a checkpoint to resume from."""
         sim = self.sim
-        previous = None
+        previous = {}
+        stopped_by = {"signal": signal.SIGINT}
         if threading.current_thread() is threading.main_thread():
-            def on_sigint(signum, frame):
+            def on_signal(signum, frame):
+                stopped_by["signal"] = signum
                 if self._stop_requested:
                     raise KeyboardInterrupt
                 self._stop_requested = True
-                print("stopping at the end of this step (Ctrl-C again to stop at once)", file=sys.stderr, flush=True)
-            previous = signal.signal(signal.SIGINT, on_sigint)
+                print(f"stopping at the end of this step ({signal.Signals(signum).name}; Ctrl-C again to stop at "
+                      "once)", file=sys.stderr, flush=True)
+            # SIGTERM (schedulers, `timeout`) and SIGHUP (a closed terminal) stop the run as Ctrl-C does
+            for sig in STOP_SIGNALS:
+                previous[sig] = signal.signal(sig, on_signal)
         try:
             self.run()
         except KeyboardInterrupt:
@@ -296,8 +306,10 @@ class Runner:
                 note = (" and a checkpoint of it" if consistent else
                         f" and a checkpoint of the last good state (step {checkpoint['step']})") + \
                     f": continue with `squeezelab run --resume {self.out_path}`"
-            print(f"interrupted at step {sim.step}; {self.out_path} holds the state reached{note}", file=sys.stderr)
-            return 130
+            name = signal.Signals(stopped_by["signal"]).name
+            print(f"interrupted ({name}) at step {sim.step}; {self.out_path} holds the state reached{note}",
+                  file=sys.stderr)
+            return 128 + int(stopped_by["signal"])
         except SimulationError as e:
             failed_at = sim.step
             checkpoint = self.good_checkpoint()
@@ -309,8 +321,8 @@ class Runner:
                   file=sys.stderr)
             return 3
         finally:
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
         return 0
 
     # checkpoints -----------------------------------------------------------------------------------

@@ -283,9 +283,10 @@ class LatticeBoltzmannSolver:
                 f"{v(oe['zigzag'], 'velocity'):.3g} m/s from node to node along {oe['axis']} at ({x:.1f}, {y:.1f}, "
                 f"{z:.1f}) um, {oe['ratio']:.3g} x the fluid's rms speed {v(oe['rms'], 'velocity'):.3g} m/s "
                 f"({self._toml_path('max_odd_even')} = {self.config.max_odd_even:g}), growing over the last {n} "
-                f"checks. A 4-point delta cannot see "
-                "it, so the vertices stay calm while it grows; in a few-node gap it is fed by the friction "
-                "coupling: lower fluid_coupling.scale (`squeezelab check` gives its limit in a slit)")
+                f"checks. A 4-point delta cannot see it, so the vertices stay calm while it grows. In a few-node "
+                "slit a friction coupling that reads u(t) feeds it: read the two-step mean "
+                "(fluid_coupling.fluid_velocity = 'two-step') or lower fluid_coupling.scale (`squeezelab check` "
+                "gives its limit in a slit)")
 
     # ------------------------------------------------------------------------------------------
     def scale_flow(self, factor: float):

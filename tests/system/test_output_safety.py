@@ -1,0 +1,77 @@
+"""`squeezelab run -o`: an existing output (or the scene file) is never replaced without being asked."""
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+
+ROOT = Path(__file__).resolve().parents[2]
+SHORT = ["--set", "run.warmup.enabled=false", "--set", "run.steps=5", "--set", "output.fields=true"]
+
+
+def squeezelab(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "core.cli", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300)
+
+
+def test_an_existing_output_is_refused_and_kept(tmp_path):
+    scene = str(ROOT / "scenes" / "channel.toml")
+    out = tmp_path / "out.h5"
+    out.write_bytes(b"an earlier result")
+    r = squeezelab("run", scene, "-o", str(out), *SHORT, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert "exists" in r.stderr and "--overwrite" in r.stderr and "Traceback" not in r.stderr
+    assert out.read_bytes() == b"an earlier result"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5"]
+
+
+def test_the_scene_file_is_never_the_output(tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text((ROOT / "scenes" / "channel.toml").read_text())
+    before = scene.read_text()
+    for extra in ([], ["--overwrite"]):
+        r = squeezelab("run", str(scene), "-o", str(scene), *SHORT, *extra, cwd=tmp_path)
+        assert r.returncode == 2 and "scene file itself" in r.stderr, r.stderr
+        assert scene.read_text() == before
+
+
+def test_overwrite_replaces_the_file_and_removes_stale_sidecars(tmp_path):
+    scene = str(ROOT / "scenes" / "channel.toml")
+    out = tmp_path / "out.h5"
+    out.write_bytes(b"old")
+    stale = tmp_path / "out.meshes.xmf"
+    stale.write_text("<Xdmf/>")                      # a mesh sidecar of the old run; this run writes no meshes
+    r = squeezelab("run", scene, "-o", str(out), "--overwrite", *SHORT, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out) as h5:
+        assert h5.attrs["status"] == "finished"
+    assert not stale.exists() and (tmp_path / "out.xmf").exists()
+
+
+def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
+    """SIGTERM (what schedulers and `timeout` send): the state reached is written with status interrupted
+    and a checkpoint, exit 143, and `--resume` finishes the run."""
+    import os
+    import signal
+    import time
+    scene = str(ROOT / "scenes" / "channel.toml")
+    out = tmp_path / "out.h5"
+    p = subprocess.Popen([sys.executable, "-m", "core.cli", "run", scene, "-o", str(out),
+                          "--set", "run.warmup.enabled=false", "--set", "run.steps=20000",
+                          "--set", "output.fields=false"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not out.exists() and time.time() - t0 < 200:
+        time.sleep(0.2)
+    time.sleep(3.0)
+    os.kill(p.pid, signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 143, err
+    assert "SIGTERM" in err and "Traceback" not in err
+    with h5py.File(out) as h5:
+        assert h5.attrs["status"] == "interrupted"
+        step = int(h5["checkpoint"].attrs["step"])
+        assert 0 < step < 20000
+    r = squeezelab("run", "--resume", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    with h5py.File(out) as h5:
+        assert h5.attrs["status"] == "finished" and int(h5.attrs["steps"]) == 20000
