@@ -101,9 +101,33 @@ def case_scene(name: str, quick: bool = False, base: Path = SCENE) -> dict:
     return scene
 
 
+def code_digest() -> str:
+    """SHA-256 of squeezelab's own source (every .py file of its five packages and the shipped data) and
+    the installed third-party providers of components: what besides the scene decides a result, the
+    defaults included (they live in the code). Computed once per process."""
+    global _CODE_DIGEST
+    if _CODE_DIGEST is None:
+        root = Path(__file__).resolve().parents[1]
+        h = hashlib.sha256()
+        for pkg in ("core", "flowsolvers", "membranes", "plugins", "damage_models"):
+            for f in sorted((root / pkg).rglob("*")):
+                if f.is_file() and f.suffix in (".py", ".csv"):
+                    h.update(str(f.relative_to(root)).encode())
+                    h.update(f.read_bytes())
+        from core.registry import default_registry
+        providers = sorted({s.provider for s in default_registry().all()})
+        h.update(json.dumps(providers).encode())
+        _CODE_DIGEST = h.hexdigest()
+    return _CODE_DIGEST
+
+
+_CODE_DIGEST = None
+
+
 def scene_hash(scene: dict, overrides=()) -> str:
-    """SHA-256 (first 12 hex digits) of the scene and the overrides applied to it."""
-    text = json.dumps({"scene": scene, "set": list(overrides)}, sort_keys=True)
+    """SHA-256 (first 12 hex digits) of the scene, the overrides applied to it and the code that runs it
+    (``code_digest``): a finished case is reused only by the same code."""
+    text = json.dumps({"scene": scene, "set": list(overrides), "code": code_digest()}, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 

@@ -66,3 +66,12 @@ def test_bad_sweep_input_is_reported_before_anything_runs(tmp_path, capsys):
     assert main(["reproduce", "--cases", "V1", "-o", str(tmp_path), "--set", "geometry.width=-1"]) == 2
     assert "geometry.width" in capsys.readouterr().err
     assert not (tmp_path / "cases").exists() or not list((tmp_path / "cases").iterdir())
+
+
+def test_the_case_cache_key_changes_with_the_code(monkeypatch):
+    """A finished case is reused only by the same code: the key covers the source of the five packages."""
+    base = R.case_scene("V2-L2-W2")
+    now = R.scene_hash(base)
+    assert len(R.code_digest()) == 64 and R.scene_hash(base) == now          # stable within a process
+    monkeypatch.setattr(R, "_CODE_DIGEST", "0" * 64)                         # as after an upgrade
+    assert R.scene_hash(base) != now
