@@ -173,9 +173,23 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("squeezelab")
+    except PackageNotFoundError:        # run from a source tree that is not installed
+        return "(not installed)"
+
+
 def build_parser():
     from core.registry import default_registry
-    p = argparse.ArgumentParser(prog="squeezelab", description="Simulate drug delivery by cell squeezing.")
+    p = argparse.ArgumentParser(
+        prog="squeezelab", description="Simulate drug delivery by cell squeezing.",
+        epilog="exit codes: 0 done; 1 stability-map found an unstable run the guard passed; 2 bad input (the "
+               "message names the field); 3 a run stopped by a failure (the file holds the last good state); "
+               "4 the scene fails its stability check; 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (the state reached "
+               "is written)")
+    p.add_argument("--version", action="version", version=f"squeezelab {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scene (TOML, SI units)")

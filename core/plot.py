@@ -202,8 +202,10 @@ def plot_profiles(run: dict, out: Path) -> Path:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("cell centroid x (µm)")
     v, target = attrs.get("average_cell_velocity"), attrs.get("target_velocity") or 0.0
-    title = (f"average cell velocity {v * MM_S:.0f} mm/s" if v is not None
-             else "average cell velocity: not reached")
+    t_e = attrs.get("time_at_x_e")                   # -1: the centroid never reached x_e
+    reached = v is not None and v > 0 and (t_e is None or t_e >= 0.0)
+    title = (f"average cell velocity {v * MM_S:.0f} mm/s" if reached
+             else "average cell velocity: not reached (the centroid did not pass x_s to x_e)")
     if target > 0:
         title += f" (target {target * MM_S:.0f} mm/s)"
     status = attrs.get("status")
@@ -290,6 +292,12 @@ def plot_run(path, prefix=None, notes=None) -> list[Path]:
     _figure()                                    # fail early, and clearly, without matplotlib
     p = Path(path)
     prefix = str(prefix) if prefix is not None else str(p.with_suffix("") if p.suffix == ".h5" else p)
+    status = run["attrs"].get("status")
+    if notes is not None and status and status != "finished":
+        why = run["attrs"].get("failure")
+        at = run["attrs"].get("failed_at_step")
+        notes.append(f"{p} holds a run that is {status}" + (f" (at step {at}: {why})" if why else "")
+                     + "; the figures show what it recorded up to the state it holds")
     written = [plot_profiles(run, Path(prefix + "_profiles.png"))]
     if run["snapshots"]:
         written.append(plot_outlines(run, Path(prefix + "_outlines.png")))

@@ -146,3 +146,16 @@ def test_mean_velocity_driving_hits_the_target(make_sim):
     z = (np.arange(6) + 0.5) * 1e-6 - 3e-6
     per_unit_force = white_duct(y[:, None], z[None, :], 4e-6, 3e-6, 1.0, 1e-3).mean()
     assert sim.derived()["body_force"] == pytest.approx(target / per_unit_force, rel=0.02)
+
+
+def test_version_and_exit_codes_in_help(capsys):
+    from importlib.metadata import version
+
+    from core.cli import main
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"squeezelab {version('squeezelab')}"
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "exit codes:" in out and "143 SIGTERM" in out and "2 bad input" in out

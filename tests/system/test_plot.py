@@ -159,3 +159,19 @@ def test_file_without_the_cell_series_names_them(tmp_path, capsys):
     assert main(["plot", str(h5)]) == 2
     err = capsys.readouterr().err
     assert str(h5) in err and "cell_velocity" in err and "cell_height" in err
+
+
+def test_plot_of_a_failed_run_says_what_the_file_holds(tmp_path, capsys, monkeypatch):
+    """A failed run: a note with its status, step and failure, and no '0 mm/s' average velocity."""
+    from matplotlib.figure import Figure
+    h5 = write_run(tmp_path / "run.h5")
+    with h5py.File(h5, "r+") as f:
+        f.attrs.update({"status": "failed", "failed_at_step": 1234, "failure": "the membranes blew up",
+                        "average_cell_velocity": 0.0, "time_at_x_e": -1.0})
+    titles = []
+    orig = Figure.suptitle
+    monkeypatch.setattr(Figure, "suptitle", lambda self, t, *a, **k: (titles.append(t), orig(self, t, *a, **k))[1])
+    assert main(["plot", str(h5)]) == 0
+    err = capsys.readouterr().err
+    assert "failed" in err and "1234" in err and "blew up" in err
+    assert "velocity: not reached" in titles[0] and "velocity 0 mm/s" not in titles[0]
