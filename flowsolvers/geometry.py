@@ -56,6 +56,54 @@ class LatticeGeometry:
         return int(min(c[c > 0].min() for c in counts))
 
 
+BYTES_PER_NODE = 480
+"""What one lattice node costs in float64 (two population arrays 2 x 19 x 8 B, the coupling and moment
+fields, the solid mask and the wall velocity): the estimate checked before anything is allocated."""
+
+
+def available_memory() -> float:
+    """Bytes a run may use: $SQUEEZELAB_MEMORY_LIMIT (bytes, or with a K/M/G suffix) when set, else the
+    memory the system reports available (MemAvailable), else no limit."""
+    import os
+    text = os.environ.get("SQUEEZELAB_MEMORY_LIMIT", "").strip()
+    if text:
+        scale = {"K": 2 ** 10, "M": 2 ** 20, "G": 2 ** 30}.get(text[-1].upper(), 1)
+        try:
+            return float(text[:-1] if scale > 1 else text) * scale
+        except ValueError:
+            raise SceneError("SQUEEZELAB_MEMORY_LIMIT", text, "must be a number of bytes, e.g. 8G or 8e9") from None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return math.inf
+
+
+def lattice_nodes(dx: float, *axes) -> tuple[int, ...]:
+    """Node counts of the axes (length, TOML path, minimum) at grid spacing dx, refused (SceneError naming
+    the axis with the most nodes) when the lattice's estimated memory exceeds ``available_memory()``."""
+    counts = []
+    for length, path, minimum in axes:
+        n = length / dx
+        if not math.isfinite(n) or n > 1e12:
+            raise SceneError(path, length, f"is {n:.3g} grid spacings of {dx:g} m: check the units (SI, metres)")
+        counts.append(n)
+    need = math.prod(max(n, 1.0) for n in counts) * BYTES_PER_NODE
+    limit = available_memory()
+    if need > limit:
+        i = max(range(len(axes)), key=lambda k: counts[k])
+        dims = " x ".join(f"{n:.4g}" for n in counts)
+        raise SceneError(axes[i][1], axes[i][0],
+                         f"with units.grid_spacing = {dx:g} m makes a lattice of {dims} nodes, about "
+                         f"{need / 2 ** 30:.3g} GiB, more than the {limit / 2 ** 30:.3g} GiB available "
+                         f"(SQUEEZELAB_MEMORY_LIMIT overrides): check the units (SI, metres) or raise "
+                         f"units.grid_spacing")
+    return tuple(_nodes(length, dx, path, minimum) for length, path, minimum in axes)
+
+
 def _nodes(length: float, dx: float, path: str, minimum: int = 1) -> int:
     """Grid nodes along a length (rounded: the effective length n dx is reported in the output)."""
     n = int(round(length / dx))
@@ -153,9 +201,8 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     if config.constriction_length / dx < 1:
         raise SceneError(path("constriction_length"), config.constriction_length,
                          f"is shorter than one grid spacing ({dx:g} m)")
-    nx = _nodes(config.length, dx, path("length"), 4)
-    ny = _nodes(config.width, dx, path("width"), 3)
-    nz = _nodes(config.depth, dx, path("depth"), 3)
+    nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 4), (config.width, path("width"), 3),
+                               (config.depth, path("depth"), 3))
     # The grid fixes the periodic length and the channel cross-section; the constriction is centred in it.
     config = attrs.evolve(config, length=nx * dx, width=ny * dx, depth=nz * dx)
     shape = (nx, ny + 2, nz + 2)
@@ -222,9 +269,8 @@ class SlabConfig:
 def make_slab(config: SlabConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
-    nx = _nodes(config.length, dx, path("length"))
-    ny = _nodes(config.height, dx, path("height"), 2)
-    nz = _nodes(config.depth, dx, path("depth"))
+    nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 1), (config.height, path("height"), 2),
+                               (config.depth, path("depth"), 1))
     shape = (nx, ny + 2, nz)
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True
@@ -254,9 +300,8 @@ class DuctConfig:
 def make_duct(config: DuctConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
-    nx = _nodes(config.length, dx, path("length"))
-    ny = _nodes(config.width, dx, path("width"), 2)
-    nz = _nodes(config.depth, dx, path("depth"), 2)
+    nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 1), (config.width, path("width"), 2),
+                               (config.depth, path("depth"), 2))
     shape = (nx, ny + 2, nz + 2)
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True
@@ -279,7 +324,8 @@ class BoxConfig:
 
 def make_box(config: BoxConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
-    shape = tuple(_nodes(getattr(config, f), dx, context.path("geometry", f)) for f in ("length", "width", "depth"))
+    shape = lattice_nodes(dx, *((getattr(config, f), context.path("geometry", f), 1)
+                                for f in ("length", "width", "depth")))
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx,) * 3, solid=np.zeros(shape, bool),
                            wall_velocity=np.zeros((3,) + shape),
                            signed_distance=lambda p: np.full(np.atleast_2d(p).shape[0], math.inf),

@@ -25,13 +25,26 @@ def _opt_positive(instance, attribute, value):
         raise FieldError(attribute.name, value, "must be a finite number > 0 (or left out)")
 
 
+MAX_SPHERE_VERTICES = 200_000
+"""The largest sphere mesh built from a vertex count: building takes about 22 s at 1e5 vertices on this
+project's machine and grows faster than linearly (20 convex hulls); larger meshes come from mesh_file."""
+
+
+def _vertex_count(instance, attribute, value):
+    non_negative(instance, attribute, value)
+    if value > MAX_SPHERE_VERTICES:
+        raise FieldError(attribute.name, value, f"must be at most {MAX_SPHERE_VERTICES} (a sphere of 1e5 vertices "
+                                                "takes about 22 s to build, and the study's cell has 2000): give "
+                                                "a mesh of your own in mesh_file for more")
+
+
 @attrs.frozen(kw_only=True)
 class MembraneConfig:
     """One membrane: its mesh, placement and Table II moduli (SI)."""
 
     vertices: int = quantity(2000, None, "vertices of the sphere mesh (ignored with mesh_file); for the nucleus, "
                                          "0 picks the count that gives it the cell's sqrt(S)/n (equal friction, "
-                                         "Eq. 19)", check=non_negative)
+                                         "Eq. 19)", check=_vertex_count)
     radius: float = quantity(6e-6, "length", "radius (m); the study's cell: D/2 = 6 um", check=positive)
     center: tuple[float, float, float] = quantity((0.0, 0.0, 0.0), "length", "centre (m)", check=finite)
     mesh_file: str = quantity("", None, ".off mesh of the relaxed shape (m); scaled to the radius, moved to center")
