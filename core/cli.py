@@ -75,6 +75,9 @@ def cmd_run(args) -> int:
         out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
         claim_output(out_path, args.overwrite, keep=(args.scene,))
         runner = Runner(scene, registry, out_path)
+        if not runner.has_work():
+            raise SceneError("run", None, "has no stop condition and nothing that runs by itself: give run.steps, "
+                                          "run.duration or run.until_steady = true, or keep run.warmup enabled")
         if not args.force:                    # the pre-run stability guard: refuse, run nothing (exit 4)
             from core.stability import check_scene, failed
             bad = failed(check_scene(runner.sim))

@@ -276,6 +276,14 @@ class Runner:
         self.out.flush("finished")
         return "finished"
 
+    def has_work(self) -> bool:
+        """The scene asks for something to run: a warm-up, a stop condition of the main run (steps, duration,
+        until_steady) or a component that drives its own protocol (e.g. the squeeze passage)."""
+        run = self.scene.run
+        warmup = run.warmup.enabled and hasattr(self.solver, "steady_state")
+        drivers = any(hasattr(c, "drive") for c in self.sim.all_components())
+        return bool(warmup or run.steps or run.duration or run.until_steady or drivers)
+
     def execute(self) -> int:
         """``run()`` with the exit codes of ``squeezelab run``: 0, 3 (failure; last good state written),
         130 (interrupted; the state reached written; 143 for SIGTERM, 129 for SIGHUP, handled the same). The first Ctrl-C stops the run at the end of the

@@ -348,6 +348,10 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     chosen = raw.get("components", {})
     if not isinstance(chosen, dict):
         raise SceneError("components", chosen, "must be a table of kind = name")
+    if not chosen:
+        raise SceneError("components", chosen, "names no component, so the scene would build and run nothing: "
+                                               "name at least a flow_solver, e.g. [components] flow_solver = "
+                                               "\"lbm-d3q19\" (scenes/channel.toml)")
     components: dict = {}
     for kind, name in chosen.items():
         if kind not in known_kinds:

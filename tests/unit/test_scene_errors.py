@@ -116,3 +116,23 @@ def test_a_kind_listing_several_components_gets_one_sub_table_each(registry):
 def test_constriction_too_wide_to_block_any_node(registry):
     err = error_of(registry, channel(constriction_width=14.5e-6))
     assert err.path == "geometry.constriction_width" and "blocks no grid node" in str(err)
+
+
+def test_a_scene_that_builds_nothing_is_refused(registry):
+    """An empty or comment-only scene used to give '0 limits: all pass' and a finished 0-step file."""
+    from core.errors import SceneError
+    from core.scene import load_scene
+    for raw in ({}, {"components": {}}, {"run": {"steps": 10}}):
+        with pytest.raises(SceneError, match="names no component"):
+            load_scene(raw, registry)
+
+
+def test_a_run_with_no_stop_condition_is_refused(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+    scene = Path(__file__).resolve().parents[2] / "scenes" / "channel.toml"
+    r = subprocess.run([sys.executable, "-m", "core.cli", "run", str(scene), "--set", "run.warmup.enabled=false"],
+                       capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert r.returncode == 2 and "no stop condition" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not list(tmp_path.iterdir())
