@@ -46,6 +46,17 @@ def claim_output(out: Path, overwrite: bool, keep: tuple = ()) -> None:
     if out.exists() and not overwrite:
         raise SceneError("-o", str(out), "exists: give another output path, or --overwrite to replace it "
                                          "(and its .xmf sidecars)")
+    parent = out.parent if str(out.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise SceneError("-o", str(out), f"lies under {parent}, which is a file, not a folder")
+    probe = out.with_name(out.name + ".probe")
+    try:                                   # can the run write there? (leaves nothing behind)
+        parent.mkdir(parents=True, exist_ok=True)
+        with open(probe, "wb"):
+            pass
+        probe.unlink()
+    except OSError as e:
+        raise SceneError("-o", str(out), f"cannot be written: {e.strerror or e}") from None
 
 
 def remove_sidecars(out: Path) -> None:

@@ -322,10 +322,17 @@ def read_toml(path: str | Path) -> dict:
     p = Path(path)
     if not p.exists():
         raise SceneError("scene", str(path), "file not found")
+    if p.is_dir():
+        raise SceneError("scene", str(path), "is a folder: give a TOML file, e.g. scenes/channel.toml")
     try:
-        return tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as e:
         raise SceneError("scene", str(path), f"is not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise SceneError("scene", str(path), f"is not UTF-8 text (TOML files are UTF-8; byte {e.start} is "
+                                             f"0x{e.object[e.start]:02x})") from None
+    except OSError as e:
+        raise SceneError("scene", str(path), f"cannot be read: {e.strerror}") from None
 
 
 def load_scene(source: str | Path | dict, registry, overrides: list[str] | None = None) -> Scene:

@@ -136,3 +136,26 @@ def test_a_run_with_no_stop_condition_is_refused(tmp_path):
                        capture_output=True, text=True, cwd=tmp_path, timeout=120)
     assert r.returncode == 2 and "no stop condition" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_a_folder_or_binary_file_as_the_scene_is_a_clear_error(tmp_path, registry):
+    from core.errors import SceneError
+    from core.scene import load_scene
+    (tmp_path / "folder.toml").mkdir()
+    with pytest.raises(SceneError, match="is a folder"):
+        load_scene(tmp_path / "folder.toml", registry)
+    (tmp_path / "bin.toml").write_bytes(b"\xff\xfe\x00bad")
+    with pytest.raises(SceneError, match="not UTF-8.*0xff"):
+        load_scene(tmp_path / "bin.toml", registry)
+
+
+def test_an_unwritable_output_is_refused_before_the_run(tmp_path):
+    from core.cli import claim_output
+    from core.errors import SceneError
+    (tmp_path / "a_file").write_text("x")
+    with pytest.raises(SceneError, match="which is a file"):
+        claim_output(tmp_path / "a_file" / "out.h5", overwrite=False)
+    with pytest.raises(SceneError, match="cannot be written"):
+        claim_output(Path("/proc/out.h5"), overwrite=False)
+    claim_output(tmp_path / "new" / "out.h5", overwrite=False)       # a new folder is made, nothing left in it
+    assert list((tmp_path / "new").iterdir()) == []
