@@ -132,6 +132,8 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> pluggy.P
     pm.add_hookspecs(hookspecs)
     providers: dict[int, str] = {}
     pm.squeezelab_providers = providers
+    pm.squeezelab_broken = []
+    """Third-party plugins that failed to import (left out, with a warning)."""
     if load_entry_points:
         only_ours = os.environ.get("SQUEEZELAB_DISABLE_PLUGIN_AUTOLOAD", "") not in ("", "0")
         for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
@@ -140,7 +142,16 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> pluggy.P
                 continue
             if pm.get_plugin(ep.name) is not None or pm.is_blocked(ep.name):
                 continue
-            plugin = ep.load()
+            try:
+                plugin = ep.load()
+            except Exception as e:         # a broken third-party plugin must not break every command
+                if (dist or "").lower() == DISTRIBUTION:
+                    raise
+                broken = f"{dist or '?'} (entry point {ep.name} = {ep.value})"
+                print(f"warning: the squeezelab plugin {broken} failed to import and is left out: "
+                      f"{type(e).__name__}: {e}", file=sys.stderr)
+                pm.squeezelab_broken.append(broken)
+                continue
             pm.register(plugin, name=ep.name)
             providers[id(plugin)] = dist or ep.value
     for plugin in extra_plugins:

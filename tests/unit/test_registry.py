@@ -100,3 +100,21 @@ def test_cli_plugins_json():
     names = {(c["kind"], c["name"]) for c in data["components"]}
     assert ("collision", "trt") in names and ("flow_solver", "lbm-d3q19") in names
     assert all(c["provider"] and c["summary"] for c in data["components"])
+
+
+def test_a_plugin_that_fails_to_import_is_left_out_with_a_warning(tmp_path, monkeypatch, capsys):
+    """A broken third-party package (its entry point's module raises on import) is named on stderr and
+    left out; squeezelab's own components are all there."""
+    dist = tmp_path / "broken_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[squeezelab]\nbroken = broken_plugin_module\n")
+    (tmp_path / "broken_plugin_module.py").write_text("raise RuntimeError('missing dependency foo')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    pm = plugin_manager()
+    reg = Registry(pm)
+    err = capsys.readouterr().err
+    assert "broken-plugin" in err and "missing dependency foo" in err and "left out" in err
+    assert pm.squeezelab_broken and "broken-plugin" in pm.squeezelab_broken[0]
+    assert "lbm-d3q19" in reg.names("flow_solver")
