@@ -144,6 +144,14 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     from core.stability import check_scene, failed
     reg = default_registry()
     t0 = time.perf_counter()
+    if _resumable(out):     # an interrupted (or killed) case goes on from its checkpoint
+        runner = Runner.resume(out, reg, quiet=True)
+        t0 = time.perf_counter()
+        code = runner.execute()
+        wall = time.perf_counter() - t0               # the resumed part's wall time
+        if code == 0:
+            _set_attr(out, "run_wall_time", wall)
+        return summarize(name, out) | {"wall_time_s": wall, "exit_code": code, "resumed": True}
     runner = Runner(load_scene(scene, reg, list(overrides)), reg, out, quiet=True)
     refused = failed(check_scene(runner.sim))
     if refused:         # the pre-run guard of `squeezelab run`: an unstable setting is not run
@@ -215,6 +223,25 @@ def summarize(name: str, path) -> dict:
                 "failure": str(a["failure"]) if "failure" in a else ""}
 
 
+INTERRUPTED = (130, 143, 129)
+"""Exit codes of a case stopped by Ctrl-C, SIGTERM or SIGHUP (core.runner.STOP_SIGNALS): the sweep stops."""
+
+
+def _resumable(path) -> bool:
+    """A case file that was interrupted or killed mid-run and holds a checkpoint."""
+    path = Path(path)
+    if not path.is_file():
+        return False
+    import h5py
+    try:
+        with h5py.File(path, "r") as h5:
+            s = h5.attrs.get("status")
+            s = s.decode() if isinstance(s, bytes) else s
+            return s in ("interrupted", "running") and "checkpoint" in h5
+    except OSError:
+        return False
+
+
 def _finished(path: Path) -> bool:
     if not path.is_file():
         return False
@@ -269,12 +296,18 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
                 r = fut.result()
                 rows[r["case"]] = r
                 log(_row_line(r))
+                if r["exit_code"] in INTERRUPTED:
+                    for f in futs:
+                        f.cancel()
+                    raise KeyboardInterrupt
     else:
         for n, s, p in todo:
-            log(f"[{n}] running ...")
+            log(f"[{n}] {'resuming' if _resumable(p) else 'running'} ...")
             r = run_case(n, s, p, overrides)
             rows[n] = r
             log(_row_line(r))
+            if r["exit_code"] in INTERRUPTED:       # Ctrl-C stops the sweep, not just this case
+                raise KeyboardInterrupt
     for r in rows.values():
         r.setdefault("cached", False)
     return [rows[n] for n in scenes]
@@ -429,7 +462,12 @@ def run(args) -> int:
     reg = default_registry()
     for n in cases:          # bad input is reported before anything runs
         load_scene(case_scene(n, args.quick), reg, list(args.set))
-    rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log)
+    try:
+        rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log)
+    except KeyboardInterrupt:
+        log(f"interrupted: the finished cases in {out_dir / 'cases'} are kept, and an interrupted case goes on "
+            "from its checkpoint when the same command is run again")
+        return 130
     paths = {n: case_path(out_dir, n, args.quick, args.set) for n in cases}
     csv_path, md_path = write_tables(rows, out_dir)
     trends = trend_report(rows)

@@ -75,3 +75,29 @@ def test_the_case_cache_key_changes_with_the_code(monkeypatch):
     assert len(R.code_digest()) == 64 and R.scene_hash(base) == now          # stable within a process
     monkeypatch.setattr(R, "_CODE_DIGEST", "0" * 64)                         # as after an upgrade
     assert R.scene_hash(base) != now
+
+
+def test_an_interrupted_sweep_stops_and_its_case_resumes(tmp_path, monkeypatch):
+    """Ctrl-C in a case stops the whole sweep (the next case is not started); the same call again resumes the
+    interrupted case from its checkpoint and runs the rest."""
+    from core.runner import Runner
+    scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"},
+             "run": {"steps": 3000, "warmup": {"enabled": False}}, "output": {"fields": False}}
+    scenes = {"first": scene, "second": dict(scene, run={"steps": 2000, "warmup": {"enabled": False}})}
+
+    def stop_at_1000(self, sim):
+        if sim.step == 1000:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(Runner, "on_step", stop_at_1000)
+    with pytest.raises(KeyboardInterrupt):
+        R.run_cases(tmp_path, scenes, log=lambda m: None)
+    files = sorted(p.name.split("-")[0] for p in (tmp_path / "cases").glob("*.h5"))
+    assert files == ["first"]                                             # the second was not started
+    monkeypatch.undo()
+    rows = R.run_cases(tmp_path, scenes, log=lambda m: None)
+    assert [r["status"] for r in rows] == ["finished", "finished"]
+    assert rows[0].get("resumed") is True and not rows[1].get("resumed")
+    import h5py
+    with h5py.File(next((tmp_path / "cases").glob("first-*.h5"))) as h5:
+        assert int(h5.attrs["steps"]) == 3000
