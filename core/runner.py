@@ -17,6 +17,7 @@ coupling kernels sum per-thread buffers, whose order depends on the thread count
 """
 from __future__ import annotations
 
+
 import signal
 import sys
 import threading
@@ -74,6 +75,19 @@ class Progress:
         print(f"[{self.label}] {taken} steps in {dt:.1f} s ({taken / max(dt, 1e-9):.0f} steps/s), "
               f"t = {sim.time:.4e} s", file=self.stream, flush=True)
 
+
+
+def _changed_paths(a: dict, b: dict, prefix: str = "") -> list[str]:
+    """The TOML paths whose values differ between two scene dicts."""
+    out = []
+    for k in sorted(set(a) | set(b)):
+        path = f"{prefix}{k}"
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += _changed_paths(va, vb, path + ".")
+        elif va != vb:
+            out.append(path)
+    return out
 
 
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -352,6 +366,7 @@ class Runner:
     def _checkpoint(self, state: dict, position: dict) -> dict:
         import numba
         return {"format": CHECKPOINT_FORMAT, "numba_threads": int(numba.get_num_threads()),
+                "scene_source": self.sim.scene.source,
                 "step": state["step"], "phase": position["phase"],
                 "stage": position["stage"]["label"] if position["stage"] else "",
                 "components": [f"{type(c).__module__}.{type(c).__qualname__}" for c in self.sim.all_components()],
@@ -423,7 +438,14 @@ class Runner:
             if ck.get("format") != CHECKPOINT_FORMAT:
                 raise SceneError("--resume", str(path), f"has a checkpoint of format {ck.get('format')!r}; this "
                                  f"version reads format {CHECKPOINT_FORMAT}")
-            scene = load_scene(tomllib.loads(h5["scene"][()].decode()), registry)
+            text = h5["scene"][()].decode()
+            taken = ck.get("scene_source")
+            if taken is not None and taken != text:
+                changed = _changed_paths(tomllib.loads(taken), tomllib.loads(text))
+                raise SceneError("--resume", str(path), "has a /scene that differs from the one its checkpoint was "
+                                 f"taken with ({', '.join(changed) or 'formatting only'}): resuming would mix two "
+                                 "sets of parameters; run the edited scene from the start instead")
+            scene = load_scene(tomllib.loads(text), registry)
             runner = cls(scene, registry, out_path if out_path is not None else path, quiet=quiet)
             names = [f"{type(c).__module__}.{type(c).__qualname__}" for c in runner.sim.all_components()]
             if list(ck["components"]) != names:

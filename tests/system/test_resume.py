@@ -265,3 +265,22 @@ def test_another_thread_count_is_warned_about(interrupted, registry, capsys):
     Runner.resume(interrupted, registry, quiet=True)
     err = capsys.readouterr().err
     assert "warning" in err and f"NUMBA_NUM_THREADS={numba.get_num_threads() + 3}" in err
+
+
+def test_resume_refuses_a_scene_edited_after_the_checkpoint(registry, tmp_path):
+    """The checkpoint keeps the scene it was taken with; a /scene edited since (here fluid.viscosity) is refused,
+    naming the field, instead of continuing with two sets of parameters."""
+    from core.errors import SceneError
+    out = tmp_path / "i.h5"
+    r = Interrupting(load_scene(CHANNEL, registry), registry, out, quiet=True)
+    r.stop = ("warm-up", 500)
+    assert r.execute() == 130
+    with h5py.File(out, "r+") as h5:
+        text = h5["scene"][()].decode()
+        scene = tomllib.loads(text)
+        scene.setdefault("fluid", {})["viscosity"] = 2e-3
+        from core.scene import dump_toml
+        del h5["scene"]
+        h5.create_dataset("scene", data=dump_toml(scene), dtype=h5py.string_dtype())
+    with pytest.raises(SceneError, match="fluid.viscosity"):
+        Runner.resume(out, registry, quiet=True)
