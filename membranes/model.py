@@ -38,6 +38,15 @@ def _vertex_count(instance, attribute, value):
                                                 "a mesh of your own in mesh_file for more")
 
 
+def _largest_wall_distance(geometry) -> float:
+    """The largest distance from a wall of any fluid node (m): the radius of the largest sphere that fits."""
+    grids = np.meshgrid(*(geometry.node_positions(a) for a in range(3)), indexing="ij")
+    pts = np.stack([g[~geometry.solid] for g in grids], axis=1)
+    d = geometry.signed_distance(pts)
+    d = d[np.isfinite(d)]
+    return float(d.max()) + 0.5 * geometry.spacing if d.size else np.inf
+
+
 @attrs.frozen(kw_only=True)
 class MembraneConfig:
     """One membrane: its mesh, placement and Table II moduli (SI)."""
@@ -201,6 +210,14 @@ class SpringNetworkMembranes:
             if geometry is not None:
                 d = geometry.signed_distance(mesh.vertices)
                 if np.any(d <= 0):
+                    room = _largest_wall_distance(geometry)
+                    extent = float(np.ptp(mesh.vertices, axis=0).max()) / 2.0
+                    if extent >= room:       # it fits nowhere: the size is at fault, not the place
+                        raise SceneError(f"{path}.mesh_file" if cfg.mesh_file else f"{path}.radius",
+                                         cfg.mesh_file or cfg.radius,
+                                         f"makes the {mname} {2 * extent:.3g} m across, but no point of the fluid is "
+                                         f"farther than {room:.3g} m from a wall: it fits nowhere; make it smaller "
+                                         "or the channel larger")
                     raise SceneError(f"{path}.center", cfg.center,
                                      f"puts {int(np.sum(d <= 0))} vertices of the {mname} inside a wall "
                                      f"(closest {d.min():.3g} m); move it into the fluid")

@@ -26,3 +26,16 @@ def test_readme_toml_blocks_load(registry, block):
         data = tomllib.loads((README_DIR / "scenes" / "study_squeeze.toml").read_text()) | data
     scene = load_scene(data, registry)
     assert scene.components["flow_solver"] == "lbm-d3q19"
+
+
+def test_the_readme_plugin_example_is_the_tested_plugin():
+    """README "Writing a plugin" shows tests/thirdparty_plugin verbatim (the once-shown pyproject snippet
+    could not be installed: pip needs a version)."""
+    import re
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2]
+    text = (root / "README.md").read_text()
+    for rel in ("tests/thirdparty_plugin/pyproject.toml", "tests/thirdparty_plugin/squeezelab_extra_collision/plugin.py"):
+        m = re.search(r"```\w+\n# " + re.escape(rel) + r"\n(.*?)\n```", text, re.S)
+        assert m, rel
+        assert m.group(1) == (root / rel).read_text().rstrip("\n"), rel

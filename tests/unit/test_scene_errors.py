@@ -159,3 +159,16 @@ def test_an_unwritable_output_is_refused_before_the_run(tmp_path):
         claim_output(Path("/proc/out.h5"), overwrite=False)
     claim_output(tmp_path / "new" / "out.h5", overwrite=False)       # a new folder is made, nothing left in it
     assert list((tmp_path / "new").iterdir()) == []
+
+
+def test_an_oversized_membrane_is_blamed_on_its_radius_not_its_center(registry):
+    """A 40 um cell fits nowhere in the 15 um channel: the radius is named; a 12 um cell placed into the
+    wall still has its center named."""
+    from core.errors import SceneError
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    study = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+    with pytest.raises(SceneError, match=r"membrane_model.cell.radius.*fits nowhere"):
+        Simulation(load_scene(study, registry, ["membrane_model.cell.radius=2e-5"]), registry)
+    with pytest.raises(SceneError, match=r"membrane_model.cell.center.*inside a wall"):
+        Simulation(load_scene(study, registry, ["membrane_model.cell.center=[15e-6,3e-6,7.5e-6]"]), registry)
