@@ -290,32 +290,11 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
     return raw
 
 
-def _dump_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_dump_value(x) for x in v) + "]"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
-def dump_toml(data: dict, prefix: str = "") -> str:
-    """Minimal TOML writer for scene dicts (tables of scalars, lists and sub-tables)."""
-    lines = []
-    scalars = {k: v for k, v in data.items() if not isinstance(v, dict)}
-    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
-    if prefix and scalars:
-        lines.append(f"[{prefix}]")
-    for k, v in scalars.items():
-        lines.append(f"{k} = {_dump_value(v)}")
-    if scalars:
-        lines.append("")
-    for k, v in tables.items():
-        lines.append(dump_toml(v, f"{prefix}.{k}" if prefix else k))
-    return "\n".join(lines)
+def dump_toml(data: dict) -> str:
+    """The scene dict as TOML text (tomli-w: strings with newlines or quotes, odd keys and inf are written so
+    that tomllib reads back the same dict)."""
+    import tomli_w
+    return tomli_w.dumps(data)
 
 
 def read_toml(path: str | Path) -> dict:

@@ -83,10 +83,14 @@ class LatticeBoltzmannSolver:
                              f"gives the lattice relaxation time tau = {self.tau:.6f}, which must exceed 1/2: "
                              "raise units.time_step or lower units.grid_spacing")
         self.omega_plus, self.omega_minus = collision.relaxation_rates(self.tau)
-        for w, name in ((self.omega_plus, "omega+"), (self.omega_minus, "omega-")):
-            if not (0.0 < w < 2.0):
-                raise SceneError(path("viscosity"), config.viscosity,
-                                 f"gives {name} = {w:.4f} outside the stable range (0, 2)")
+        if not (0.0 < self.omega_plus < 2.0):
+            raise SceneError(path("viscosity"), config.viscosity,
+                             f"gives omega+ = {self.omega_plus:.4f} outside the stable range (0, 2)")
+        if not (0.0 < self.omega_minus < 2.0):      # set by the collision model's own parameters
+            name = collision.describe().get("collision", type(collision).__name__)
+            raise SceneError("collision", name, f"gives omega- = {self.omega_minus:.4f} (tau- = "
+                             f"{1.0 / self.omega_minus if self.omega_minus else float('inf'):.4g}) at tau = "
+                             f"{self.tau:.4g}, outside the stable range (0, 2): check the [collision] table")
         # Internal layout [z, y, x].
         solid = np.ascontiguousarray(np.transpose(geometry.solid, (2, 1, 0)))
         self.solid = solid

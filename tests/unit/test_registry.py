@@ -118,3 +118,14 @@ def test_a_plugin_that_fails_to_import_is_left_out_with_a_warning(tmp_path, monk
     assert "broken-plugin" in err and "missing dependency foo" in err and "left out" in err
     assert pm.squeezelab_broken and "broken-plugin" in pm.squeezelab_broken[0]
     assert "lbm-d3q19" in reg.names("flow_solver")
+
+
+def test_a_plugin_collision_with_a_bad_rate_is_blamed_on_the_collision(installed_thirdparty):
+    """tau_minus = 0.4 gives omega- = 2.5: the [collision] table is named, not fluid.viscosity."""
+    from core.simulation import Simulation
+    reg = Registry(plugin_manager())
+    scene = {"components": {"flow_solver": "lbm-d3q19", "collision": "trt-fixed-minus", "geometry": "slab"},
+             "collision": {"tau_minus": 0.4}}
+    with pytest.raises(SceneError, match=r"collision.*omega- = 2\.5.*\[collision\]") as e:
+        Simulation(load_scene(scene, reg), reg)
+    assert "viscosity" not in str(e.value)

@@ -172,3 +172,15 @@ def test_an_oversized_membrane_is_blamed_on_its_radius_not_its_center(registry):
         Simulation(load_scene(study, registry, ["membrane_model.cell.radius=2e-5"]), registry)
     with pytest.raises(SceneError, match=r"membrane_model.cell.center.*inside a wall"):
         Simulation(load_scene(study, registry, ["membrane_model.cell.center=[15e-6,3e-6,7.5e-6]"]), registry)
+
+
+def test_the_stored_scene_reads_back_the_same(registry):
+    """The scene text written to /scene (core.scene.dump_toml) reads back to the same dict, with a string
+    holding a newline and quotes (the hand-written writer produced invalid TOML for it)."""
+    import tomllib
+    from core.scene import dump_toml, load_scene
+    study = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+    scene = load_scene(study, registry, ['membrane_model.cell.mesh_file="a\\nb \\"c\\".off"'])
+    assert tomllib.loads(scene.source) == scene.raw
+    raw = {"x": {"s": 'line 1\nline "2"', "t": [1.0, 2e-6], "odd key": 1}}
+    assert tomllib.loads(dump_toml(raw)) == raw
