@@ -115,6 +115,7 @@ class LatticeBoltzmannSolver:
         self.density_field = None
         self.steps = 0
         self._moments_step = -1
+        self._odd_even = None
         self._rho = np.ones(solid.shape)
         self._u = np.zeros((3,) + solid.shape)
         d = config.driving
@@ -163,6 +164,7 @@ class LatticeBoltzmannSolver:
             feq = WEIGHTS[q] * ((rho - 1.0) + rho * (3.0 * cu + 4.5 * cu * cu - 1.5 * usq))
             self.f[q] = np.where(self.solid, 0.0, feq)
         self._moments_step = -1
+        self._odd_even = None
 
     def snapshot(self) -> dict:
         """A copy of the solver's state (for keeping the last good state of a run, and checkpoints)."""
@@ -187,6 +189,7 @@ class LatticeBoltzmannSolver:
             if name in snap:
                 getattr(self, name)[...] = snap[name]
         self._moments_step = -1
+        self._odd_even = None
 
     def request_velocity_field(self) -> np.ndarray:
         """Fluid velocity [3, z, y, x] (lattice units, with the half-force correction), refreshed by every
@@ -252,12 +255,18 @@ class LatticeBoltzmannSolver:
 
     def odd_even(self) -> dict:
         """The node-to-node (period-2) velocity mode now (flowsolvers.diagnostics.odd_even_amplitude): its
-        zig-zag and the fluid's rms speed (lattice units), their ratio, and where it is largest."""
+        zig-zag and the fluid's rms speed (lattice units), their ratio, and where it is largest. Computed once
+        per step (the check and a series sample of the same step share it)."""
+        cached = getattr(self, "_odd_even", None)
+        if cached is not None and cached[0] == self.steps:
+            return cached[1]
         zz, rms, c, a, k, j, i = odd_even_amplitude(self.moments()[1], self.solid)
         ratio = zz / rms if rms > 0 else 0.0
         g = self.geometry
         where = tuple(g.origin[d] + g.spacing * n for d, n in enumerate((i, j, k)))
-        return {"zigzag": zz, "rms": rms, "ratio": ratio, "component": "xyz"[c], "axis": "xyz"[a], "where": where}
+        out = {"zigzag": zz, "rms": rms, "ratio": ratio, "component": "xyz"[c], "axis": "xyz"[a], "where": where}
+        self._odd_even = (self.steps, out)
+        return out
 
     def check_stability(self, sim=None):
         """Stop with a clear message on NaN/Inf, a lattice Mach number above ``max_mach``, or a node-to-node
@@ -299,6 +308,8 @@ class LatticeBoltzmannSolver:
         the result is the steady flow of the scaled force, so a re-warm-up after a force change is short."""
         self.body_force_lattice = self.body_force_lattice * factor
         self.f *= self.f.dtype.type(factor)
+        self._moments_step = -1          # the moments (and what is measured on them) of this step changed
+        self._odd_even = None
 
     def steady_state(self, tolerance: float):
         """A predicate for Simulation.run: true when the mean velocity has stopped changing.
