@@ -31,11 +31,6 @@ def jobs_option(jobs: int) -> int:
     return jobs
 
 
-def sidecars(out: Path) -> list[Path]:
-    """The XDMF files written beside an output file (core.output): OUT.xmf and OUT.meshes.xmf."""
-    return [out.with_suffix(".xmf"), out.with_name(out.stem + ".meshes.xmf")]
-
-
 def claim_output(out: Path, overwrite: bool, keep: tuple = ()) -> None:
     """Refuse to write ``out`` over a file that exists (unless ``overwrite``) or over one of ``keep`` (the
     scene file, ever). Nothing is removed here (``remove_sidecars`` runs once the run starts)."""
@@ -61,6 +56,7 @@ def claim_output(out: Path, overwrite: bool, keep: tuple = ()) -> None:
 
 def remove_sidecars(out: Path) -> None:
     """Remove the sidecars of an output file about to be replaced, so no stale one outlives it."""
+    from core.output import sidecars
     for side in sidecars(out):
         if side.is_file():
             side.unlink()

@@ -167,6 +167,18 @@ class MeshRecorder:
             d.attrs["unit"] = "m/s"
 
 
+
+def sidecars(h5_path) -> list[Path]:
+    """The XDMF files written beside an output file: OUT.xmf (the fields) and OUT.meshes.xmf (the meshes)."""
+    h5_path = Path(h5_path)
+    return [h5_path.with_suffix(".xmf"), h5_path.with_name(h5_path.stem + ".meshes.xmf")]
+
+
+def _write_sidecar(xmf: Path, text: str):
+    tmp = xmf.with_name(xmf.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, xmf)
+
 def write_mesh_xdmf(h5_path: Path, recorder: MeshRecorder):
     """XDMF sidecar ``OUT.meshes.xmf``: one temporal collection, each step a spatial collection of the
     membranes (positions from a hyperslab of /meshes/<m>/positions, per-triangle data as cell attributes)."""
@@ -212,10 +224,7 @@ def write_mesh_xdmf(h5_path: Path, recorder: MeshRecorder):
  </Domain>
 </Xdmf>
 """
-    xmf = h5_path.with_name(h5_path.stem + ".meshes.xmf")
-    tmp = xmf.with_name(xmf.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, xmf)
+    _write_sidecar(sidecars(h5_path)[1], text)
 
 
 def _attr_value(v):
@@ -260,10 +269,7 @@ def write_xdmf(h5_path: Path, shape, spacing: float, origin, time_value: float):
  </Domain>
 </Xdmf>
 """
-    xmf = h5_path.with_suffix(".xmf")
-    tmp = xmf.with_name(xmf.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, xmf)
+    _write_sidecar(sidecars(h5_path)[0], text)
 
 
 class OutputFile:
