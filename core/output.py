@@ -167,7 +167,6 @@ class MeshRecorder:
             d.attrs["unit"] = "m/s"
 
 
-
 def sidecars(h5_path) -> list[Path]:
     """The XDMF files written beside an output file: OUT.xmf (the fields) and OUT.meshes.xmf (the meshes)."""
     h5_path = Path(h5_path)
@@ -178,6 +177,7 @@ def _write_sidecar(xmf: Path, text: str):
     tmp = xmf.with_name(xmf.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, xmf)
+
 
 def write_mesh_xdmf(h5_path: Path, recorder: MeshRecorder):
     """XDMF sidecar ``OUT.meshes.xmf``: one temporal collection, each step a spatial collection of the
