@@ -33,7 +33,7 @@ CHECKPOINT_FORMAT = 1
 class Progress:
     """A progress bar on a terminal, plain log lines every few seconds otherwise."""
 
-    def __init__(self, label: str, total: int | None, log_interval: float = 5.0, stream=None):
+    def __init__(self, label: str, total: int | None, log_interval: float = 5.0, stream=None, plain: bool = False):
         self.stream = stream or sys.stderr
         self.label = label
         self.total = total
@@ -43,7 +43,7 @@ class Progress:
         self.bar = None
         self.taken0 = 0
         self.eta = True
-        if self.stream.isatty():
+        if self.stream.isatty() and not plain:
             try:
                 from tqdm import tqdm
                 self.bar = tqdm(total=total, desc=label, unit="step", file=self.stream, dynamic_ncols=True,
@@ -102,6 +102,10 @@ class Runner:
         from core.output import MeshRecorder, OutputFile, SeriesRecorder
         self.scene = scene
         self.quiet = quiet
+        self.case = ""
+        """A name the log lines and plain progress lines start with (a sweep's case; '' for a single run)."""
+        self.progress_interval = scene.run.progress_interval
+        """Wall-clock seconds between two plain progress lines (run.progress_interval unless a caller sets it)."""
         self.out_path = Path(out_path)
         self.sim = sim = Simulation(scene, registry)
         self.series = SeriesRecorder(sim, sim.steps_for(scene.output.series_interval))
@@ -177,7 +181,8 @@ class Runner:
         if remaining is not None and remaining <= 0:
             return done
         stream = open("/dev/null", "w") if self.quiet else None
-        prog = Progress(label, remaining, self.scene.run.progress_interval, stream=stream)
+        prog = Progress(f"{self.case} {label}".strip(), remaining, self.progress_interval, stream=stream,
+                        plain=bool(self.case))
         prog.eta = eta
         taken = {"n": 0}
 
@@ -252,7 +257,7 @@ class Runner:
 
     def log(self, msg: str):
         if not self.quiet:
-            print(msg, file=sys.stderr, flush=True)
+            print(f"[{self.case}] {msg}" if self.case else msg, file=sys.stderr, flush=True)
 
     # the whole run ---------------------------------------------------------------------------------
     def run(self) -> str:

@@ -145,7 +145,7 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     reg = default_registry()
     t0 = time.perf_counter()
     if _resumable(out):     # an interrupted (or killed) case goes on from its checkpoint
-        runner = Runner.resume(out, reg, quiet=True)
+        runner = _with_progress(Runner.resume(out, reg, quiet=True), name)
         t0 = time.perf_counter()
         code = runner.execute()
         wall = time.perf_counter() - t0               # the resumed part's wall time
@@ -154,6 +154,7 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
         return summarize(name, out) | {"wall_time_s": wall, "exit_code": code, "resumed": True}
     runner = Runner(load_scene(scene, reg, list(overrides)), reg, out, quiet=True)
     refused = failed(check_scene(runner.sim))
+    _with_progress(runner, name)
     if refused:         # the pre-run guard of `squeezelab run`: an unstable setting is not run
         return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "refused",
                 "failure": "refused by the stability guard: " + "; ".join(lim.message for lim in refused),
@@ -221,6 +222,14 @@ def summarize(name: str, path) -> dict:
                 "pore_area_beyond_data": val("pore_area_beyond_data"),
                 "membrane_thickness_nm": val("membrane_thickness") * 1e9,
                 "failure": str(a["failure"]) if "failure" in a else ""}
+
+
+def _with_progress(runner, name: str, interval: float = 30.0):
+    """The case's runner reports its stages and, every ``interval`` s of wall time, plain progress lines that
+    start with the case's name (several cases may share the terminal)."""
+    runner.quiet, runner.case = False, name
+    runner.progress_interval = max(runner.progress_interval, interval)
+    return runner
 
 
 INTERRUPTED = (130, 143, 129)

@@ -101,3 +101,13 @@ def test_an_interrupted_sweep_stops_and_its_case_resumes(tmp_path, monkeypatch):
     import h5py
     with h5py.File(next((tmp_path / "cases").glob("first-*.h5"))) as h5:
         assert int(h5.attrs["steps"]) == 3000
+
+
+def test_each_case_reports_its_progress(tmp_path, capsys):
+    """A sweep's case is no longer silent: its stages are logged with the case's name in front."""
+    scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"},
+             "run": {"steps": 300, "warmup": {"enabled": False}}, "output": {"fields": False}}
+    rows = R.run_cases(tmp_path, {"one": scene}, log=lambda m: None)
+    assert rows[0]["status"] == "finished"
+    err = capsys.readouterr().err
+    assert "[one run] 300 steps in" in err
