@@ -17,7 +17,6 @@ coupling kernels sum per-thread buffers, whose order depends on the thread count
 """
 from __future__ import annotations
 
-
 import signal
 import sys
 import threading
@@ -74,7 +73,6 @@ class Progress:
         dt = time.perf_counter() - self.t0
         print(f"[{self.label}] {taken} steps in {dt:.1f} s ({taken / max(dt, 1e-9):.0f} steps/s), "
               f"t = {sim.time:.4e} s", file=self.stream, flush=True)
-
 
 
 def _changed_paths(a: dict, b: dict, prefix: str = "") -> list[str]:
@@ -272,7 +270,7 @@ class Runner:
             self.phase = "warm-up"
             n = self.warm_up()
             self.out.attrs.update(warmup_steps=n, warmup_time=n * self.scene.units.time_step, warmup_converged=True)
-        drivers = [c for c in sim.all_components() if hasattr(c, "drive")]
+        drivers = self._drivers()
         if run_cfg.steps or run_cfg.duration or run_cfg.until_steady:
             self.phase = "main"
             until = self.solver.steady_state(run_cfg.warmup.tolerance) if run_cfg.until_steady else None
@@ -300,13 +298,16 @@ class Runner:
         until_steady) or a component that drives its own protocol (e.g. the squeeze passage)."""
         run = self.scene.run
         warmup = run.warmup.enabled and hasattr(self.solver, "steady_state")
-        drivers = any(hasattr(c, "drive") for c in self.sim.all_components())
-        return bool(warmup or run.steps or run.duration or run.until_steady or drivers)
+        return bool(warmup or run.steps or run.duration or run.until_steady or self._drivers())
+
+    def _drivers(self) -> list:
+        """The components that drive their own protocol (``drive(runner)``, e.g. the squeeze passage)."""
+        return [c for c in self.sim.all_components() if hasattr(c, "drive")]
 
     def execute(self) -> int:
         """``run()`` with the exit codes of ``squeezelab run``: 0, 3 (failure; last good state written),
-        130 (interrupted; the state reached written; 143 for SIGTERM, 129 for SIGHUP, handled the same). The first Ctrl-C stops the run at the end of the
-        step under way (a second one at once); the file then holds a checkpoint to resume from."""
+        130 (interrupted; the state reached written; 143 for SIGTERM, 129 for SIGHUP, handled the same). The
+        first Ctrl-C stops the run at the end of the step under way (a second one at once); the file then holds a checkpoint to resume from."""
         sim = self.sim
         previous = {}
         stopped_by = {"signal": signal.SIGINT}

@@ -338,9 +338,9 @@ class PoreModel:
         beyond = mx.pore_area[mx.strain > STRAIN_DATA_MAX].sum() / mx.pore_area_total
         return {"share": float(beyond), "max_strain": float(mx.strain[open_].max()), "porosity": mx.porosity}
 
-    def range_note(self) -> str:
-        """A sentence when the pore model ran outside its data ('' inside)."""
-        o = self.outside_data()
+    def range_note(self, o: dict | None = None) -> str:
+        """A sentence when the pore model ran outside its data ('' inside); ``o``: ``outside_data()``."""
+        o = self.outside_data() if o is None else o
         notes = []
         if o["share"] > 0.0:
             notes.append(f"{o['share']:.0%} of the pore area at the maximum porosity lies in triangles strained "
@@ -356,7 +356,7 @@ class PoreModel:
         return {"pore_model": self.name,
                 "pore_area_beyond_data": o["share"],
                 "max_open_pore_strain": o["max_strain"],
-                "pore_model_range": self.range_note(),
+                "pore_model_range": self.range_note(o),
                 "pore_membrane": self.cfg.membrane,
                 "pore_update_interval": self.interval * self.units.time_step,
                 "max_porosity": mx.porosity if mx else 0.0,

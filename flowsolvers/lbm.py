@@ -116,6 +116,7 @@ class LatticeBoltzmannSolver:
         self.steps = 0
         self._moments_step = -1
         self._odd_even = None
+        """(step, odd_even()) measured on the moments of that step; dropped when they are recomputed."""
         self._rho = np.ones(solid.shape)
         self._u = np.zeros((3,) + solid.shape)
         d = config.driving
@@ -164,7 +165,6 @@ class LatticeBoltzmannSolver:
             feq = WEIGHTS[q] * ((rho - 1.0) + rho * (3.0 * cu + 4.5 * cu * cu - 1.5 * usq))
             self.f[q] = np.where(self.solid, 0.0, feq)
         self._moments_step = -1
-        self._odd_even = None
 
     def snapshot(self) -> dict:
         """A copy of the solver's state (for keeping the last good state of a run, and checkpoints)."""
@@ -189,7 +189,6 @@ class LatticeBoltzmannSolver:
             if name in snap:
                 getattr(self, name)[...] = snap[name]
         self._moments_step = -1
-        self._odd_even = None
 
     def request_velocity_field(self) -> np.ndarray:
         """Fluid velocity [3, z, y, x] (lattice units, with the half-force correction), refreshed by every
@@ -238,6 +237,7 @@ class LatticeBoltzmannSolver:
             kernels.fluid_moments(self.f, ~self.solid, fb[0], fb[1], fb[2], self.force_applied, self._rho,
                                   self._u)
             self._moments_step = self.steps
+            self._odd_even = None
         return self._rho, self._u
 
     def mean_velocity_lattice(self) -> float:
@@ -257,10 +257,10 @@ class LatticeBoltzmannSolver:
         """The node-to-node (period-2) velocity mode now (flowsolvers.diagnostics.odd_even_amplitude): its
         zig-zag and the fluid's rms speed (lattice units), their ratio, and where it is largest. Computed once
         per step (the check and a series sample of the same step share it)."""
-        cached = getattr(self, "_odd_even", None)
-        if cached is not None and cached[0] == self.steps:
-            return cached[1]
-        zz, rms, c, a, k, j, i = odd_even_amplitude(self.moments()[1], self.solid)
+        u = self.moments()[1]                  # recomputing the moments drops the cached measure
+        if self._odd_even is not None and self._odd_even[0] == self.steps:
+            return self._odd_even[1]
+        zz, rms, c, a, k, j, i = odd_even_amplitude(u, self.solid)
         ratio = zz / rms if rms > 0 else 0.0
         g = self.geometry
         where = tuple(g.origin[d] + g.spacing * n for d, n in enumerate((i, j, k)))
@@ -309,7 +309,6 @@ class LatticeBoltzmannSolver:
         self.body_force_lattice = self.body_force_lattice * factor
         self.f *= self.f.dtype.type(factor)
         self._moments_step = -1          # the moments (and what is measured on them) of this step changed
-        self._odd_even = None
 
     def steady_state(self, tolerance: float):
         """A predicate for Simulation.run: true when the mean velocity has stopped changing.

@@ -236,31 +236,28 @@ INTERRUPTED = (130, 143, 129)
 """Exit codes of a case stopped by Ctrl-C, SIGTERM or SIGHUP (core.runner.STOP_SIGNALS): the sweep stops."""
 
 
-def _resumable(path) -> bool:
-    """A case file that was interrupted or killed mid-run and holds a checkpoint."""
+def _status(path) -> tuple[str | None, bool]:
+    """(status, holds a checkpoint) of a case file; (None, False) when there is none or it is unreadable."""
     path = Path(path)
     if not path.is_file():
-        return False
+        return None, False
     import h5py
     try:
         with h5py.File(path, "r") as h5:
             s = h5.attrs.get("status")
-            s = s.decode() if isinstance(s, bytes) else s
-            return s in ("interrupted", "running") and "checkpoint" in h5
+            return (s.decode() if isinstance(s, bytes) else s), "checkpoint" in h5
     except OSError:
-        return False
+        return None, False
 
 
-def _finished(path: Path) -> bool:
-    if not path.is_file():
-        return False
-    import h5py
-    try:
-        with h5py.File(path, "r") as h5:
-            s = h5.attrs.get("status")
-            return (s.decode() if isinstance(s, bytes) else s) == "finished"
-    except OSError:
-        return False
+def _resumable(path) -> bool:
+    """A case file that was interrupted or killed mid-run and holds a checkpoint."""
+    status, checkpoint = _status(path)
+    return status in ("interrupted", "running") and checkpoint
+
+
+def _finished(path) -> bool:
+    return _status(path)[0] == "finished"
 
 
 def run_sweep(out_dir, cases=tuple(CASES), quick=False, jobs=1, scheduler=None, overrides=(),
