@@ -65,7 +65,7 @@ def remove_sidecars(out: Path) -> None:
 def cmd_run(args) -> int:
     from core.registry import default_registry
     from core.runner import Runner
-    from core.scene import load_scene
+    from core.scene import load_scene, scene_file
 
     registry = default_registry()
     if args.resume or not args.scene:                     # `run --resume OUT.h5 [-o NEW.h5]`
@@ -77,10 +77,11 @@ def cmd_run(args) -> int:
         runner = Runner.resume(args.resume, registry, args.output)
         out_path = runner.out_path
     else:
-        scene = load_scene(args.scene, registry, args.set)
-        _report_fidelity(scene, registry, args.scene)
-        out_path = Path(args.output) if args.output else Path(Path(args.scene).stem + ".h5")
-        claim_output(out_path, args.overwrite, keep=(args.scene,))
+        scene_path = scene_file(args.scene, registry)
+        scene = load_scene(scene_path, registry, args.set)
+        _report_fidelity(scene, registry, scene_path)
+        out_path = Path(args.output) if args.output else Path(scene_path.stem + ".h5")
+        claim_output(out_path, args.overwrite, keep=(scene_path,))
         runner = Runner(scene, registry, out_path)
         if not runner.has_work():
             raise SceneError("run", None, "has no stop condition and nothing that runs by itself: give run.steps, "
@@ -131,13 +132,14 @@ def cmd_check(args) -> int:
     """``squeezelab check SCENE.toml``: build the scene (nothing is run) and print every stability limit of
     its components (core.stability) as OK, WARN or FAIL; exit 4 when one fails, else 0."""
     from core.registry import default_registry
-    from core.scene import load_scene
+    from core.scene import load_scene, scene_file
     from core.simulation import Simulation
     from core.stability import check_scene, failed, format_limits
 
     registry = default_registry()
-    scene = load_scene(args.scene, registry, args.set)
-    _report_fidelity(scene, registry, args.scene)
+    scene_path = scene_file(args.scene, registry)
+    scene = load_scene(scene_path, registry, args.set)
+    _report_fidelity(scene, registry, scene_path)
     limits = check_scene(Simulation(scene, registry))
     bad = failed(limits)
     if args.json:
@@ -157,8 +159,9 @@ def cmd_plugins(args) -> int:
     rows = [{"kind": s.kind, "name": s.name, "provider": s.provider, "summary": s.summary,
              "citation": s.citation} for s in reg.all()]
     bench = [{"name": b.name, "provider": b.provider, "summary": b.summary} for b in reg.benchmarks.values()]
+    scenes = [{"name": n, "path": p} for n, p in sorted(reg.scenes.items())]
     if args.json:
-        print(json.dumps({"components": rows, "benchmarks": bench}, indent=1))
+        print(json.dumps({"components": rows, "benchmarks": bench, "scenes": scenes}, indent=1))
         return 0
     kind = None
     for r in rows:
@@ -170,6 +173,10 @@ def cmd_plugins(args) -> int:
         print("bench targets:")
         for b in bench:
             print(f"  {b['name']:<16} [{b['provider']}]  {b['summary']}")
+    if scenes:
+        print("shipped scenes (`squeezelab run NAME` from any folder):")
+        for sc in scenes:
+            print(f"  {sc['name']:<16} {sc['path']}")
     return 0
 
 

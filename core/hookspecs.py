@@ -58,3 +58,10 @@ def squeezelab_commands():
 def squeezelab_fidelity_charts():
     """Return a dict ``{name: path}`` of speed-accuracy charts (``chart.csv`` files of ``squeezelab chart``)
     that a scene's ``[fidelity] mode = "auto"`` may choose its setting from (``chart = NAME``)."""
+
+
+@hookspec
+def squeezelab_scenes():
+    """Return a dict ``{name: path}`` of scene files this plugin ships. ``squeezelab run NAME`` (and every
+    command that takes a scene) accepts such a name where no file of that name exists, so scenes work
+    from an installed wheel as well as from the source tree."""

@@ -75,6 +75,9 @@ class Registry:
         self.commands: dict[str, CommandSpec] = {}
         self.charts: dict[str, str] = {}
         """name -> path of a speed-accuracy chart (``[fidelity] chart = NAME``)."""
+        self.scenes: dict[str, str] = {}
+        """name -> path of a scene file a plugin ships (``squeezelab run NAME``)."""
+        self._named_by: dict[tuple[str, str], str] = {}
         self._collect()
 
     def _provider_of(self, plugin) -> str:
@@ -82,9 +85,8 @@ class Registry:
         return providers.get(id(plugin)) or self.pm.get_name(plugin) or "?"
 
     def _collect(self):
-        for impl in self.pm.hook.squeezelab_components.get_hookimpls():
-            provider = self._provider_of(impl.plugin)
-            for spec in impl.function() or ():
+        for provider, result in self._call_each("squeezelab_components"):
+            for spec in result or ():
                 spec = attrs.evolve(spec, provider=provider)
                 key = (spec.kind, spec.name)
                 if key in self._components:
@@ -93,17 +95,36 @@ class Registry:
                                      f"registered twice: by {other.provider!r} and by {provider!r}; "
                                      "uninstall one of them")
                 self._components[key] = spec
-        for impl in self.pm.hook.squeezelab_benchmarks.get_hookimpls():
-            for b in impl.function() or ():
-                self.benchmarks[b.name] = attrs.evolve(b, provider=self._provider_of(impl.plugin))
-        for impl in self.pm.hook.squeezelab_commands.get_hookimpls():
-            for c in impl.function() or ():
-                self.commands[c.name] = attrs.evolve(c, provider=self._provider_of(impl.plugin))
-        for impl in self.pm.hook.squeezelab_fidelity_charts.get_hookimpls():
-            for name, path in (impl.function() or {}).items():
-                if name in self.charts:
-                    raise SceneError("fidelity.chart", name, f"registered twice (again by {self._provider_of(impl.plugin)!r})")
-                self.charts[name] = str(path)
+        for provider, result in self._call_each("squeezelab_benchmarks"):
+            for b in result or ():
+                self._add_named(self.benchmarks, "benchmark", b.name, attrs.evolve(b, provider=provider), provider)
+        for provider, result in self._call_each("squeezelab_commands"):
+            for c in result or ():
+                self._add_named(self.commands, "command", c.name, attrs.evolve(c, provider=provider), provider)
+        for provider, result in self._call_each("squeezelab_fidelity_charts"):
+            for name, path in (result or {}).items():
+                self._add_named(self.charts, "fidelity.chart", name, str(path), provider)
+        for provider, result in self._call_each("squeezelab_scenes"):
+            for name, path in (result or {}).items():
+                self._add_named(self.scenes, "scene", name, str(path), provider)
+
+    def _call_each(self, hook_name: str):
+        """``(provider, result)`` of each plugin's implementation of a hook, each called through pluggy (so that
+        ``SQUEEZELAB_TRACE_PLUGINS`` traces it) and attributed to the distribution that registered it."""
+        impls = getattr(self.pm.hook, hook_name).get_hookimpls()
+        plugins = [i.plugin for i in impls]
+        for impl in impls:
+            caller = self.pm.subset_hook_caller(hook_name, [p for p in plugins if p is not impl.plugin])
+            for result in caller():
+                yield self._provider_of(impl.plugin), result
+
+    def _add_named(self, table: dict, what: str, name: str, value, provider: str):
+        """Enter a named benchmark, command, chart or scene; a name given twice is an error naming both."""
+        if name in table:
+            raise SceneError(what, name, f"registered twice: by {self._named_by[what, name]!r} and by {provider!r}; "
+                                         "uninstall one of them")
+        table[name] = value
+        self._named_by[what, name] = provider
 
     def fidelity_charts(self) -> dict[str, str]:
         return dict(self.charts)

@@ -297,6 +297,20 @@ def dump_toml(data: dict) -> str:
     return tomli_w.dumps(data)
 
 
+def scene_file(source: str | Path, registry=None) -> Path:
+    """The scene file a user named: a path, or (where no such file exists) the name of a scene a plugin ships
+    (hook ``squeezelab_scenes``: ``study_squeeze`` or ``study_squeeze.toml``), from any folder or a wheel."""
+    p = Path(source)
+    shipped = getattr(registry, "scenes", {})
+    if p.exists() or not shipped:
+        return p
+    name = p.stem if p.suffix == ".toml" else p.name
+    if len(p.parts) == 1 and name in shipped:
+        return Path(shipped[name])
+    hint = (f"; the shipped scene of that name is `{name}`" if name in shipped else "")
+    raise SceneError("scene", str(source), f"file not found{hint} (shipped scenes: {', '.join(sorted(shipped))})")
+
+
 def read_toml(path: str | Path) -> dict:
     p = Path(path)
     if not p.exists():
@@ -320,6 +334,8 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     Component tables are validated against the config class of the component the scene picks
     (defaults filled in from what each component requires).
     """
+    if not isinstance(source, dict):
+        source = scene_file(source, registry)
     raw = read_toml(source) if not isinstance(source, dict) else copy.deepcopy(source)
     raw = apply_overrides(raw, overrides or [])
     if "fidelity" in raw:                 # [fidelity] mode = "auto": the chart's setting (core/fidelity.py)

@@ -8,7 +8,9 @@ import tempfile
 import time
 from pathlib import Path
 
-SCENE = Path(__file__).resolve().parents[1] / "scenes" / "study_squeeze.toml"
+from plugins import SCENE_DIR
+
+SCENE = SCENE_DIR / "study_squeeze.toml"
 
 GROUPS = {"fluid": ("fluid", "fluid-stability"),
           "membranes": ("membrane-forces", "integrate", "membrane-check", "nucleus-containment"),

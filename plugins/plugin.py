@@ -71,3 +71,10 @@ def squeezelab_fidelity_charts():
     from pathlib import Path
     # `squeezelab chart` on the study's V2/L2/W2 case (README, "Speed against accuracy")
     return {"study": Path(__file__).resolve().parent / "data" / "study_chart.csv"}
+
+
+@hookimpl
+def squeezelab_scenes():
+    from plugins import SCENE_DIR
+    # the study's scenes by file stem: `squeezelab run study_squeeze` works from any folder and from a wheel
+    return {p.stem: p for p in sorted(SCENE_DIR.glob("*.toml"))}

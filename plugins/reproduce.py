@@ -25,11 +25,13 @@ import time
 import tomllib
 from pathlib import Path
 
+from plugins import SCENE_DIR
+
 import numpy as np
 
 from core.scene import set_path
 
-SCENE = Path(__file__).resolve().parents[1] / "scenes" / "study_squeeze.toml"
+SCENE = SCENE_DIR / "study_squeeze.toml"
 D = 12e-6
 L = 64.8e-6
 # (name, sweep groups, scene changes); None in a value removes the key

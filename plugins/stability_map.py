@@ -50,8 +50,7 @@ import numpy as np
 
 from core.scene import set_path
 
-ROOT = Path(__file__).resolve().parents[1]
-SCENES = ROOT / "scenes"
+from plugins import SCENE_DIR as SCENES
 OUTCOMES = ("stable", "lost physics", "blew up")
 COLOURS = {"stable": "tab:green", "lost physics": "tab:orange", "blew up": "tab:red", "invalid": "0.5"}
 
