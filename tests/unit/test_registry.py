@@ -79,6 +79,48 @@ def test_two_providers_of_one_name_is_an_error():
         Registry(plugin_manager(load_entry_points=False, extra_plugins=[A(), B()]))
 
 
+def test_two_commands_or_scenes_of_one_name_are_an_error():
+    from core.registry import CommandSpec
+
+    class A:
+        @hookspecs.hookimpl
+        def squeezelab_commands(self):
+            return [CommandSpec(name="sweep", summary="", add_arguments=print, run=print)]
+
+    class B(A):
+        pass
+
+    with pytest.raises(SceneError, match="'sweep'.*registered twice"):
+        Registry(plugin_manager(load_entry_points=False, extra_plugins=[A(), B()]))
+
+    class S:
+        @hookspecs.hookimpl
+        def squeezelab_scenes(self):
+            return {"study_squeeze": "/elsewhere/study_squeeze.toml"}
+
+    with pytest.raises(SceneError, match="'study_squeeze'.*registered twice.*squeezelab"):
+        Registry(plugin_manager(extra_plugins=[S()]))
+
+
+def test_trace_switch_traces_every_hook_call(monkeypatch, capsys):
+    monkeypatch.setenv("SQUEEZELAB_TRACE_PLUGINS", "1")
+    Registry(plugin_manager())
+    err = capsys.readouterr().err
+    for hook in ("squeezelab_components", "squeezelab_commands", "squeezelab_scenes"):
+        assert f"finish {hook} -->" in err
+
+
+def test_a_shipped_scene_is_found_by_name_from_any_folder(registry, tmp_path, monkeypatch):
+    from core.scene import scene_file
+    monkeypatch.chdir(tmp_path)
+    assert scene_file("study_squeeze", registry) == Path(registry.scenes["study_squeeze"])
+    assert scene_file("study_squeeze.toml", registry).is_file()
+    with pytest.raises(SceneError, match="shipped scene of that name is `duct`"):
+        scene_file("scenes/duct.toml", registry)
+    (tmp_path / "duct.toml").write_text("# my own duct\n")
+    assert scene_file("duct.toml", registry) == Path("duct.toml")        # a file of that name wins
+
+
 def test_unknown_name_lists_the_available_ones(registry):
     with pytest.raises(SceneError) as e:
         registry.get("geometry", "torus")
@@ -88,7 +130,7 @@ def test_unknown_name_lists_the_available_ones(registry):
 def test_every_hook_is_documented():
     hooks = [n for n in dir(hookspecs) if n.startswith("squeezelab_")]
     assert hooks == ["squeezelab_benchmarks", "squeezelab_commands", "squeezelab_components",
-                     "squeezelab_fidelity_charts"]
+                     "squeezelab_fidelity_charts", "squeezelab_scenes"]
     for h in hooks:
         assert getattr(hookspecs, h).__doc__
 
