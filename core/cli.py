@@ -69,12 +69,12 @@ def cmd_run(args) -> int:
 
     registry = default_registry()
     if args.resume or not args.scene:                     # `run --resume OUT.h5 [-o NEW.h5]`
-        if not args.resume or args.scene or args.set:
-            raise SceneError("run", args.scene or args.resume, "give a scene, or --resume OUT.h5 alone (the "
-                             "file's scene is used: no scene file and no --set with --resume)")
+        if not args.resume or args.scene:
+            raise SceneError("run", args.scene or args.resume, "give a scene, or --resume OUT.h5 without one (the "
+                             "file's scene is used; --set may change its stop conditions and failure thresholds)")
         if args.output and Path(args.output).resolve() != Path(args.resume).resolve():
             claim_output(Path(args.output), args.overwrite)
-        runner = Runner.resume(args.resume, registry, args.output)
+        runner = Runner.resume(args.resume, registry, args.output, overrides=args.set)
         out_path = runner.out_path
     else:
         scene_path = scene_file(args.scene, registry)

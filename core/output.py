@@ -28,6 +28,7 @@ interrupted run always leaves the last complete file (its ``status`` attribute s
 """
 from __future__ import annotations
 
+import atexit
 import os
 import time
 from pathlib import Path
@@ -173,6 +174,53 @@ def sidecars(h5_path) -> list[Path]:
     return [h5_path.with_suffix(".xmf"), h5_path.with_name(h5_path.stem + ".meshes.xmf")]
 
 
+_LOCKS: dict[str, int] = {}
+"""Output files this process writes: resolved path -> file descriptor of its held ``OUT.h5.lock``."""
+
+
+def lock_output(h5_path) -> None:
+    """Hold an exclusive lock on an output file for as long as this process writes it (``OUT.h5.lock``, an
+    advisory ``flock`` that the kernel drops when the process ends, ``kill -9`` included), so that a second
+    run given the same ``-o`` is refused instead of both rewriting one file. Re-entrant within a process."""
+    try:
+        import fcntl
+    except ImportError:                   # no flock (Windows): no protection against a second process
+        return
+    from core.errors import SceneError
+    key = str(Path(h5_path).resolve())
+    if key in _LOCKS:
+        return
+    Path(key).parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(key + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "a process"
+        os.close(fd)
+        raise SceneError("-o", str(h5_path), f"is being written by another squeezelab run ({holder}): let it "
+                                             "finish (or stop it), or give another output path") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"pid {os.getpid()} on {os.uname().nodename}, since {time.strftime('%Y-%m-%d %H:%M:%S')}".encode(), 0)
+    _LOCKS[key] = fd
+
+
+def release_output(h5_path) -> None:
+    """Drop the lock of ``lock_output`` (and its lock file)."""
+    fd = _LOCKS.pop(str(Path(h5_path).resolve()), None)
+    if fd is not None:
+        try:
+            os.unlink(str(Path(h5_path).resolve()) + ".lock")
+        except OSError:
+            pass
+        os.close(fd)
+
+
+@atexit.register
+def _release_all():
+    for key in list(_LOCKS):
+        release_output(key)
+
+
 def _write_sidecar(xmf: Path, text: str):
     tmp = xmf.with_name(xmf.name + ".tmp")
     tmp.write_text(text)
@@ -282,17 +330,14 @@ class OutputFile:
         self.meshes = meshes
         self.attrs: dict = {}
         self._last_flush = time.monotonic()
-        if self.path.parent and not self.path.parent.exists():
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+        lock_output(self.path)            # one writer per file (a second run on the same -o is refused)
 
     def seconds_since_flush(self) -> float:
         return time.monotonic() - self._last_flush
 
-    def maybe_flush(self, interval_s: float, status: str = "running", checkpoint=None):
-        """Flush when ``interval_s`` wall-clock seconds have passed; ``checkpoint``: a callable giving the
-        checkpoint to write (only called then)."""
-        if time.monotonic() - self._last_flush >= interval_s:
-            self.flush(status=status, fields=False, checkpoint=checkpoint() if checkpoint else None)
+    def close(self):
+        """The run is over: let another process write this file."""
+        release_output(self.path)
 
     def flush(self, status: str, fields: bool = True, checkpoint: dict | None = None):
         """Rewrite the whole file; with ``checkpoint`` (a tree, core.runner) also /checkpoint."""

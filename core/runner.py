@@ -351,6 +351,7 @@ class Runner:
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
+            self.out.close()
         return 0
 
     # checkpoints -----------------------------------------------------------------------------------
@@ -411,17 +412,19 @@ class Runner:
         return {"start": st["start"], "checked": res["checked"], "until_state": st["until_state"]}
 
     @classmethod
-    def resume(cls, path, registry, out_path=None, quiet: bool = False) -> "Runner":
+    def resume(cls, path, registry, out_path=None, quiet: bool = False, overrides=()) -> "Runner":
         """A runner that continues the run of the output file ``path`` from its checkpoint (the scene is
         the file's /scene); ``run()``/``execute()`` then write to ``out_path`` (default: ``path``).
-        SceneError when the file cannot be resumed (not an output, finished, no checkpoint)."""
+        ``overrides`` (``PATH=VALUE``) change settings that may change mid-run (``mid_run`` fields: stop
+        conditions, failure thresholds); any other change is refused, naming it. SceneError when the file
+        cannot be resumed (not an output, finished, no checkpoint)."""
         import tomllib
 
         import h5py
         import numba
 
         from core.checkpoint import read_tree
-        from core.scene import load_scene
+        from core.scene import changed_settings, load_scene, mid_run_settings
         path = Path(path)
         if not path.is_file():
             raise SceneError("--resume", str(path), "file not found")
@@ -452,6 +455,16 @@ class Runner:
                                  f"taken with ({', '.join(changed) or 'formatting only'}): resuming would mix two "
                                  "sets of parameters; run the edited scene from the start instead")
             scene = load_scene(tomllib.loads(text), registry)
+            changes = []
+            if overrides:
+                changed = load_scene(tomllib.loads(text), registry, list(overrides))
+                changes = changed_settings(scene, changed)
+                refused = [c[0] for c in changes if not c[1]]
+                if refused:
+                    raise SceneError("--set", ", ".join(refused), "cannot change when a run is resumed (its state so "
+                                     "far was computed with the old value; run the scene again with it). Settings "
+                                     "that can: " + ", ".join(mid_run_settings(scene)))
+                scene = changed
             runner = cls(scene, registry, out_path if out_path is not None else path, quiet=quiet)
             names = [f"{type(c).__module__}.{type(c).__qualname__}" for c in runner.sim.all_components()]
             if list(ck["components"]) != names:
@@ -472,6 +485,11 @@ class Runner:
         sim.wall_time = ck["wall_time"]
         runner.good_position = ck["good_position"]
         runner.out.attrs = dict(pos["attrs"])
+        if changes:
+            said = "; ".join(f"{p} {old!r} -> {new!r} at step {sim.step}" for p, _, old, new in changes)
+            before = runner.out.attrs.get("resume_changes", "")
+            runner.out.attrs["resume_changes"] = f"{before}; {said}" if before else said
+            runner.log(f"changed on resume: {said}")
         runner.rewinds = pos["rewinds"]
         runner.phase = pos["phase"]
         runner._resume = pos

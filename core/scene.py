@@ -32,13 +32,16 @@ from core.units import SI_UNIT, UnitSystem
 # Field helpers: units and checks live in the field metadata, so messages and docs can show them.
 
 
-def quantity(default, unit: str | None = None, doc: str = "", check=None, **kw):
-    """An attrs field carrying its physical quantity (a key of core.units.DIMENSIONS) and a doc."""
+def quantity(default, unit: str | None = None, doc: str = "", check=None, mid_run: bool = False, **kw):
+    """An attrs field carrying its physical quantity (a key of core.units.DIMENSIONS) and a doc.
+
+    ``mid_run``: the setting may change when a run is resumed (``squeezelab run --resume OUT.h5 --set ...``):
+    a stop condition or a failure threshold, never a parameter of the physics or of the schedule."""
     validators = []
     if check is not None:
         validators.append(check)
     return attrs.field(default=default, validator=validators or None,
-                       metadata={"quantity": unit, "doc": doc}, **kw)
+                       metadata={"quantity": unit, "doc": doc, "mid_run": mid_run}, **kw)
 
 
 def positive(instance, attribute, value):
@@ -95,11 +98,12 @@ class WarmupConfig:
 class RunConfig:
     """Stop conditions of the main run (after the warm-up). The first one reached stops it."""
 
-    duration: float = quantity(0.0, "time", "simulated time of the main run (0: none)", check=non_negative)
-    steps: int = quantity(0, None, "time steps of the main run (0: none)", check=non_negative)
+    duration: float = quantity(0.0, "time", "simulated time of the main run (0: none)", check=non_negative,
+                               mid_run=True)
+    steps: int = quantity(0, None, "time steps of the main run (0: none)", check=non_negative, mid_run=True)
     until_steady: bool = quantity(False, doc="stop the main run when the flow is steady")
     progress_interval: float = quantity(5.0, None, "seconds of wall time between log lines off a terminal",
-                                        check=positive)
+                                        check=positive, mid_run=True)
     warmup: WarmupConfig = attrs.field(factory=WarmupConfig, metadata={"doc": "warm-up settings"})
 
 
@@ -245,6 +249,44 @@ class Scene:
     raw: dict = attrs.field(factory=dict, eq=False)
     fidelity: object = attrs.field(default=None, eq=False)
     """core.fidelity.FidelityConfig: 'as-given', or 'auto' with the chart setting it chose (``chosen``)."""
+
+
+def _settings(scene: Scene):
+    """``(toml path, attrs field or None, value)`` of every leaf setting of a scene (core tables and
+    component configs, nested tables followed; the chosen components as ``components.<kind>``)."""
+    def walk(obj, path):
+        for f in attrs.fields(type(obj)):
+            value = getattr(obj, f.name)
+            if attrs.has(type(value)):
+                yield from walk(value, f"{path}.{f.name}")
+            else:
+                yield f"{path}.{f.name}", f, value
+    for kind, name in scene.components.items():
+        yield f"components.{kind}", None, name
+    for table in CORE_TABLES:
+        yield from walk(getattr(scene, table), table)
+    for kind, config in scene.configs.items():
+        for sub, cfg in (config.items() if isinstance(config, dict) else [("", config)]):
+            path = table_of(kind) + (f".{sub}" if sub else "")
+            if cfg is None:
+                continue
+            yield from walk(cfg, path)
+
+
+def changed_settings(before: Scene, after: Scene) -> list[tuple[str, bool, object, object]]:
+    """``(path, may change mid-run, value before, value after)`` of each setting that differs between two
+    scenes (defaults included): what ``run --resume --set`` would change."""
+    old = {p: v for p, _, v in _settings(before)}
+    out = []
+    for path, field, value in _settings(after):
+        if path not in old or old[path] != value:
+            out.append((path, bool(field is not None and field.metadata.get("mid_run")), old.get(path), value))
+    return out
+
+
+def mid_run_settings(scene: Scene) -> list[str]:
+    """The TOML paths of a scene's settings that may change when its run is resumed."""
+    return [p for p, f, _ in _settings(scene) if f is not None and f.metadata.get("mid_run")]
 
 
 def parse_override(text: str) -> tuple[str, object]:

@@ -52,17 +52,17 @@ class LBMConfig:
     viscosity: float = quantity(1e-3, "dynamic_viscosity", "dynamic viscosity mu", check=positive)
     precision: str = quantity("f64", None, "'f64' or 'f32' populations", check=one_of("f64", "f32"))
     max_mach: float = quantity(0.35, None, "stop the run when |u|/c_s exceeds this (lattice Mach number)",
-                               check=in_range(0.0, 1.0, lo_open=True))
+                               check=in_range(0.0, 1.0, lo_open=True), mid_run=True)
     stability_check_interval: int = quantity(100, None, "steps between two blow-up checks", check=positive)
     max_odd_even: float = quantity(
         1.0, None, "stop the run when the velocity's node-to-node zig-zag (a period-2 mode, which the couplings' "
                    "stencils cannot see) exceeds this times the fluid's rms speed and has grown over the last "
                    "odd_even_growth_checks checks; the study's channel flow stays at 0.55 (the corners of the "
-                   "slit), the V1 passage's mode reached 12", check=positive)
+                   "slit), the V1 passage's mode reached 12", check=positive, mid_run=True)
     odd_even_growth_checks: int = quantity(
         3, None, "checks (stability_check_interval apart) over which the zig-zag must have grown at each one "
                  "before max_odd_even stops the run: a decaying transient (a contact's impulsive start) is let "
-                 "through", check=positive)
+                 "through", check=positive, mid_run=True)
     driving: DrivingConfig = attrs.field(factory=DrivingConfig, metadata={"doc": "driving of the flow"})
 
 

@@ -96,12 +96,12 @@ class MembraneModelConfig:
     check_interval: float = quantity(1e-6, "time", "time between two checks of the membranes' integrity",
                                      check=positive)
     max_edge_stretch: float = quantity(3.0, None, "stop when an edge is longer than this times its rest length",
-                                       check=positive)
+                                       check=positive, mid_run=True)
     max_volume_drift: float = quantity(0.1, None, "stop when a membrane's volume drifts by more than this "
-                                                  "(relative)", check=positive)
+                                                  "(relative)", check=positive, mid_run=True)
     max_vertex_speed: float = quantity(0.2, None, "stop when a vertex moves faster than this many grid spacings "
                                               "per time step (lattice units; 0.2 is a lattice Mach number of "
-                                              "0.35): a blow-up", check=positive)
+                                              "0.35): a blow-up", check=positive, mid_run=True)
     containment_check_interval: float = quantity(
         1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding-number test: "
                       "about 75 ms for 1000 nucleus and 2000 cell vertices)", check=positive)

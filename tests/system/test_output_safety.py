@@ -75,3 +75,31 @@ def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
     assert r.returncode == 0, r.stderr
     with h5py.File(out) as h5:
         assert h5.attrs["status"] == "finished" and int(h5.attrs["steps"]) == 20000
+
+
+def test_a_second_run_on_the_same_output_is_refused_while_the_first_writes(tmp_path):
+    """Two runs given one -o: the second (even with --overwrite) is refused, exit 2, naming the first run's pid,
+    and the first goes on with its file intact (stopped here by SIGTERM); no lock file is left behind."""
+    import os
+    import signal
+    import time
+    scene = str(ROOT / "scenes" / "channel.toml")
+    out = tmp_path / "out.h5"
+    first = subprocess.Popen([sys.executable, "-m", "core.cli", "run", scene, "-o", str(out),
+                              "--set", "run.warmup.enabled=false", "--set", "run.steps=1000000",
+                              "--set", "output.fields=false"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not out.exists() and time.time() - t0 < 200:
+        time.sleep(0.1)
+    assert first.poll() is None, "the first run ended before the second one started"
+    second = squeezelab("run", scene, "-o", str(out), "--overwrite", *SHORT, cwd=tmp_path)
+    assert first.poll() is None, "the first run ended while the second one was refused"
+    assert second.returncode == 2, second.stderr
+    assert "being written by another squeezelab run" in second.stderr and f"pid {first.pid}" in second.stderr
+    assert "Traceback" not in second.stderr
+    os.kill(first.pid, signal.SIGTERM)
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 143, err
+    with h5py.File(out) as h5:
+        assert h5.attrs["status"] == "interrupted" and 0 < int(h5.attrs["steps"]) < 1000000
+    assert not (tmp_path / "out.h5.lock").exists() and not (tmp_path / "out.h5.tmp").exists()

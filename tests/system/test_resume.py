@@ -198,7 +198,7 @@ def test_a_squeeze_run_interrupted_in_every_stage_resumes_bit_for_bit(squeeze_sc
     class Straight(Runner):
         def on_step(self, sim):
             if self.stage_label == "passage 1" and sim.step == 8000:      # the cell is past x_e
-                self.out.flush("running", fields=False, checkpoint=self.checkpoint())   # as maybe_flush does
+                self.out.flush("running", fields=False, checkpoint=self.checkpoint())   # as the periodic flush does
                 shutil.copy(self.out_path, tmp_path / "killed.h5")
 
     s = Straight(load_scene(squeeze_scene, registry), registry, tmp_path / "straight.h5", quiet=True)
@@ -251,8 +251,8 @@ def test_cli_refuses_what_cannot_be_resumed(channel, interrupted, tmp_path, caps
         del h5["checkpoint"]
     assert main(["run", "--resume", str(tmp_path / "bare.h5")]) == 2
     assert "holds no checkpoint" in capsys.readouterr().err
-    assert main(["run", "--resume", str(interrupted), "--set", "run.steps=10"]) == 2
-    assert "no --set with --resume" in capsys.readouterr().err
+    assert main(["run", "--resume", str(interrupted), "--set", "geometry.width=9e-6"]) == 2
+    assert "geometry.width" in capsys.readouterr().err
     assert main(["run", "scene.toml", "--resume", str(interrupted)]) == 2
     assert main(["run", "--resume", str(tmp_path / "missing.h5")]) == 2
     assert "file not found" in capsys.readouterr().err
@@ -284,3 +284,27 @@ def test_resume_refuses_a_scene_edited_after_the_checkpoint(registry, tmp_path):
         h5.create_dataset("scene", data=dump_toml(scene), dtype=h5py.string_dtype())
     with pytest.raises(SceneError, match="fluid.viscosity"):
         Runner.resume(out, registry, quiet=True)
+
+
+def test_a_failed_run_resumes_with_a_changed_threshold(registry, tmp_path, capsys):
+    """A run stopped by a failure threshold (here fluid.max_mach, set far too low) stops at the same step on
+    every plain resume; `run --resume OUT.h5 --set PATH=VALUE` changes such a mid-run setting, records it, and
+    refuses a change of the physics, naming the field and the settings that may change."""
+    scene = dict(CHANNEL, fluid={"driving": {"mode": "body_force", "body_force": [3e9, 0.0, 0.0]},
+                                 "stability_check_interval": 10, "max_mach": 0.002},
+                 run={"steps": 400, "warmup": {"enabled": False}})
+    out = tmp_path / "f.h5"
+    assert Runner(load_scene(scene, registry), registry, out, quiet=True).execute() == 3
+    with h5py.File(out) as h5:
+        failed_at = int(h5.attrs["failed_at_step"])
+    assert 0 < failed_at < 400
+    capsys.readouterr()
+    assert main(["run", "--resume", str(out), "--set", "fluid.viscosity=2e-3"]) == 2
+    err = capsys.readouterr().err
+    assert "fluid.viscosity" in err and "cannot change" in err and "fluid.max_mach" in err and "Traceback" not in err
+    assert main(["run", "--resume", str(out), "--set", "fluid.max_mach=0.3", "--set", "run.steps=450"]) == 0
+    with h5py.File(out) as h5:
+        assert h5.attrs["status"] == "finished" and h5.attrs["steps"] == 450
+        changes = h5.attrs["resume_changes"]
+        assert "fluid.max_mach 0.002 -> 0.3" in changes and "run.steps 400 -> 450" in changes
+        assert tomllib.loads(h5["scene"][()].decode())["fluid"]["max_mach"] == 0.3
