@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+from core import console
 from core.errors import SceneError
 
 
@@ -81,8 +82,15 @@ def cmd_run(args) -> int:
         scene = load_scene(scene_path, registry, args.set)
         _report_fidelity(scene, registry, scene_path)
         out_path = Path(args.output) if args.output else Path(scene_path.stem + ".h5")
-        claim_output(out_path, args.overwrite, keep=(scene_path,))
+        if not args.dry_run:
+            claim_output(out_path, args.overwrite, keep=(scene_path,))
+        if args.dry_run:                      # build everything, run and write nothing
+            import tempfile
+            with tempfile.TemporaryDirectory() as tmp:
+                print(Runner(scene, registry, Path(tmp) / "dry-run.h5").describe())
+            return 0
         runner = Runner(scene, registry, out_path)
+        console.detail(runner.describe())
         if not runner.has_work():
             raise SceneError("run", None, "has no stop condition and nothing that runs by itself: give run.steps, "
                                           "run.duration or run.until_steady = true, or keep run.warmup enabled")
@@ -99,10 +107,9 @@ def cmd_run(args) -> int:
     if code == 0:
         sim = runner.sim
         d = sim.derived()
-        print(f"wrote {out_path} ({sim.step} steps, {sim.wall_time:.1f} s wall): tau = "
-              f"{d.get('relaxation_time', 0):.4f}, mean velocity {d.get('mean_velocity', 0):.4g} m/s, "
-              f"Re = {d.get('reynolds_number', 0):.3g}, max lattice Mach {d.get('max_lattice_mach', 0):.3g}",
-              file=sys.stderr)
+        console.info(f"wrote {out_path} ({sim.step} steps, {sim.wall_time:.1f} s wall): tau = "
+                     f"{d.get('relaxation_time', 0):.4f}, mean velocity {d.get('mean_velocity', 0):.4g} m/s, "
+                     f"Re = {d.get('reynolds_number', 0):.3g}, max lattice Mach {d.get('max_lattice_mach', 0):.3g}")
         results = [(k, label, fmt) for k, label, fmt in (
             ("average_cell_velocity", "average cell velocity", "{:.4g} m/s"),
             ("max_porosity", "maximum porosity", "{:.3g}"),
@@ -110,7 +117,7 @@ def cmd_run(args) -> int:
             ("cell_volume_drift", "cell volume drift", "{:+.2%}"),
             ("nucleus_volume_drift", "nucleus volume drift", "{:+.2%}")) if k in d]
         if results:
-            print("  " + ", ".join(f"{label} {fmt.format(float(d[k]))}" for k, label, fmt in results), file=sys.stderr)
+            console.info("  " + ", ".join(f"{label} {fmt.format(float(d[k]))}" for k, label, fmt in results))
         for key, note in d.items():          # a model that ran outside the range it was derived for says so
             if key.endswith("_range") and isinstance(note, str) and note:
                 print(f"  note: {key[:-len('_range')].replace('_', ' ')} outside its data: {note}", file=sys.stderr)
@@ -198,6 +205,14 @@ def _version() -> str:
         return "(not installed)"
 
 
+def _verbosity_options(parser, default):
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("-v", "--verbose", dest="verbosity", action="store_const", const=1, default=default,
+                   help="also say what a run builds (components, the ordered operations of a time step)")
+    g.add_argument("-q", "--quiet", dest="verbosity", action="store_const", const=-1, default=default,
+                   help="only errors and warnings on stderr (no progress)")
+
+
 def build_parser():
     from core.registry import default_registry
     p = argparse.ArgumentParser(
@@ -207,9 +222,12 @@ def build_parser():
                "4 the scene fails its stability check; 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP (the state reached "
                "is written)")
     p.add_argument("--version", action="version", version=f"squeezelab {_version()}")
+    _verbosity_options(p, 0)
+    common = argparse.ArgumentParser(add_help=False)
+    _verbosity_options(common, argparse.SUPPRESS)      # `squeezelab run -q ...` as well as `squeezelab -q run ...`
     sub = p.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("run", help="run a scene (TOML, SI units)")
+    r = sub.add_parser("run", parents=[common], help="run a scene (TOML, SI units)")
     r.add_argument("scene", nargs="?", help="scene file, e.g. scenes/channel.toml")
     r.add_argument("-o", "--output", help="HDF5 output file (default: <scene name>.h5; with --resume: OUT.h5)")
     r.add_argument("--resume", metavar="OUT.h5", help="continue an interrupted (or failed) run from the "
@@ -220,34 +238,36 @@ def build_parser():
                    "sidecars); without it an existing file is refused and nothing is written")
     r.add_argument("--force", action="store_true", help="run even when the scene fails its stability check "
                    "(see `squeezelab check`); the run-time checks still stop a blow-up (exit 3)")
+    r.add_argument("--dry-run", action="store_true", help="build the scene and print its components and the "
+                   "ordered operations of a time step with their intervals; nothing is run or written")
     r.set_defaults(func=cmd_run)
 
-    c = sub.add_parser("check", help="build a scene (nothing run) and check its numerical stability limits")
+    c = sub.add_parser("check", parents=[common], help="build a scene (nothing run) and check its numerical stability limits")
     c.add_argument("scene", help="scene file, e.g. scenes/study_squeeze.toml")
     c.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scene value by its TOML path, as for run")
     c.add_argument("--json", action="store_true", help="the limits as JSON")
     c.set_defaults(func=cmd_check)
 
-    pl = sub.add_parser("plugins", help="list every registered component")
+    pl = sub.add_parser("plugins", parents=[common], help="list every registered component")
     pl.add_argument("--json", action="store_true")
     pl.set_defaults(func=cmd_plugins)
 
-    pt = sub.add_parser("plot", help="PNG figures of a squeeze run: profiles (Fig. 6(a)-(c)) and outlines (Fig. 5)")
+    pt = sub.add_parser("plot", parents=[common], help="PNG figures of a squeeze run: profiles (Fig. 6(a)-(c)) and outlines (Fig. 5)")
     pt.add_argument("file", metavar="OUT.h5", help="HDF5 output of `squeezelab run`")
     pt.add_argument("-o", "--prefix", help="figure path prefix: PREFIX_profiles.png, PREFIX_outlines.png "
                     "(default: OUT without .h5)")
     pt.set_defaults(func=cmd_plot)
 
     reg = default_registry()
-    b = sub.add_parser("bench", help="benchmarks (speed is measured here, never in tests)")
+    b = sub.add_parser("bench", parents=[common], help="benchmarks (speed is measured here, never in tests)")
     bsub = b.add_subparsers(dest="target", required=True)
     for spec in reg.benchmarks.values():
-        bp = bsub.add_parser(spec.name, help=spec.summary)
+        bp = bsub.add_parser(spec.name, parents=[common], help=spec.summary)
         spec.add_arguments(bp)
         bp.set_defaults(func=spec.run)
     for spec in reg.commands.values():
-        cp = sub.add_parser(spec.name, help=spec.summary)
+        cp = sub.add_parser(spec.name, parents=[common], help=spec.summary)
         spec.add_arguments(cp)
         cp.set_defaults(func=spec.run)
     return p
@@ -257,6 +277,7 @@ def main(argv=None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        console.set_verbosity(args.verbosity)
         return int(args.func(args) or 0)
     except SceneError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -17,16 +17,20 @@ coupling kernels sum per-thread buffers, whose order depends on the thread count
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
 import time
 from pathlib import Path
 
+from core import console
 from core.errors import SceneError, SimulationError
 from core.simulation import ROLES, Operation, Simulation
 
 CHECKPOINT_FORMAT = 1
+COMPILE_NOTICE_S = 3.0
+"""A stage's first step that takes longer than this (wall seconds) is said to be compiling the kernels."""
 
 
 class Progress:
@@ -50,7 +54,34 @@ class Progress:
             except ImportError:  # pragma: no cover - tqdm is a dependency
                 self.bar = None
 
+        self._first_done = threading.Event()
+        self._compile_said = False
+        threading.Thread(target=self._watch_first_step, daemon=True).start()
+
+    def _say(self, msg: str):
+        try:
+            if self.bar is not None:
+                self.bar.write(msg, file=self.stream)
+            else:
+                print(msg, file=self.stream, flush=True)
+        except ValueError:                # the stage ended and closed its stream meanwhile
+            pass
+
+    def _watch_first_step(self):
+        """A first step that takes long is numba compiling the kernels (37 s for the study's case on a first
+        run): say so, and again every 10 s, so that a first run is not silent."""
+        wait = COMPILE_NOTICE_S
+        while not self._first_done.wait(wait):
+            self._compile_said = True
+            self._say(f"[{self.label}] step 1 still running after {time.perf_counter() - self.t0:.0f} s: numba is "
+                      "compiling the kernels (on a first run only; they are cached for the next ones)")
+            wait = 10.0
+
     def __call__(self, sim, taken: int, target: int | None):
+        if taken == 1 and not self._first_done.is_set():
+            self._first_done.set()
+            if self._compile_said:
+                self._say(f"[{self.label}] kernels compiled: step 1 took {time.perf_counter() - self.t0:.0f} s")
         if self.bar is not None:
             self.bar.update(1)
             if taken % 200 == 0:
@@ -68,6 +99,7 @@ class Progress:
                   file=self.stream, flush=True)
 
     def close(self, sim, taken: int):
+        self._first_done.set()
         if self.bar is not None:
             self.bar.close()
         dt = time.perf_counter() - self.t0
@@ -178,7 +210,7 @@ class Runner:
         remaining = None if total is None else total - done
         if remaining is not None and remaining <= 0:
             return done
-        stream = open("/dev/null", "w") if self.quiet else None
+        stream = open(os.devnull, "w") if self.quiet or console.verbosity() < console.NORMAL else None
         prog = Progress(f"{self.case} {label}".strip(), remaining, self.progress_interval, stream=stream,
                         plain=bool(self.case))
         prog.eta = eta
@@ -255,7 +287,7 @@ class Runner:
 
     def log(self, msg: str):
         if not self.quiet:
-            print(f"[{self.case}] {msg}" if self.case else msg, file=sys.stderr, flush=True)
+            console.info(f"[{self.case}] {msg}" if self.case else msg)
 
     # the whole run ---------------------------------------------------------------------------------
     def run(self) -> str:
@@ -299,6 +331,21 @@ class Runner:
         run = self.scene.run
         warmup = run.warmup.enabled and hasattr(self.solver, "steady_state")
         return bool(warmup or run.steps or run.duration or run.until_steady or self._drivers())
+
+    def describe(self) -> str:
+        """``Simulation.describe`` and the run's protocol: the warm-up, then the main run or the drivers."""
+        run, plan = self.scene.run, []
+        if run.warmup.enabled and hasattr(self.solver, "steady_state"):
+            plan.append(f"warm-up of the flow alone until steady (tolerance {run.warmup.tolerance:g}, at most "
+                        f"{run.warmup.max_time:g} s)")
+        if run.steps or run.duration or run.until_steady:
+            stops = [f"{run.steps} steps"] * bool(run.steps) + [f"{run.duration:g} s"] * bool(run.duration) + \
+                ["until steady"] * run.until_steady
+            plan.append("main run: " + ", ".join(stops) + " (the first reached)")
+        else:
+            plan += [f"{type(d).__name__}.drive (a component's own protocol)" for d in self._drivers()]
+        plan += [f"{type(c).__name__}.finish (after the run)" for c in self.sim.all_components() if hasattr(c, "finish")]
+        return self.sim.describe() + "\nthe run:\n" + "\n".join(f"  {i}. {p}" for i, p in enumerate(plan, 1))
 
     def _drivers(self) -> list:
         """The components that drive their own protocol (``drive(runner)``, e.g. the squeeze passage)."""

@@ -154,6 +154,20 @@ class Simulation:
         self.operations.append(op)
         self.operations.sort(key=lambda o: ROLES.index(o.role))  # stable: insertion order within a role
 
+    def describe(self) -> str:
+        """The built components (kind, name, provider) and the ordered operations of one time step with their
+        intervals: what ``squeezelab run --dry-run`` and ``run -v`` print."""
+        lines = ["components:"]
+        for kind, chosen in self.scene.components.items():
+            for name in chosen if isinstance(chosen, tuple) else (chosen,):
+                lines.append(f"  {kind:<15} {name:<20} [{self.registry.get(kind, name).provider}]")
+        lines.append("one time step, in order (ROLES), dt = %.4g s:" % self.units.time_step)
+        for i, op in enumerate(self.operations, 1):
+            when = "every step" if op.interval == 1 else f"every {op.interval} steps" + (
+                f" (steps {op.phase}, {op.phase + op.interval}, ...)" if op.phase else "")
+            lines.append(f"  {i:>2}. {op.role:<12} {op.name:<28} {when}")
+        return "\n".join(lines)
+
     def subscribe(self, event: str, callback: Callable):
         """Call ``callback(sim, **info)`` whenever a component calls ``notify(event, **info)``."""
         self._listeners.setdefault(event, []).append(callback)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core import console
 from core.scene import set_path
 from plugins import reproduce as R
 
@@ -178,7 +179,7 @@ def run(args) -> int:
         names = names + (reference,)
     out_dir = Path(args.output)
     t0 = time.perf_counter()
-    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    log = console.info
     scenes = {n: setting_scene(n) for n in names}
     rows = R.run_cases(out_dir, scenes, args.jobs, None, (), log)
     paths = {n: out_dir / "cases" / f"{n}-{R.scene_hash(scenes[n])}.h5" for n in names}

@@ -25,11 +25,11 @@ import time
 import tomllib
 from pathlib import Path
 
-from plugins import SCENE_DIR
-
 import numpy as np
 
+from core import console
 from core.scene import set_path
+from plugins import SCENE_DIR
 
 SCENE = SCENE_DIR / "study_squeeze.toml"
 D = 12e-6
@@ -192,8 +192,10 @@ def _set_attr(path, key, value):
 
 
 def _worker(args):
-    name, scene, out, overrides, threads = args
+    name, scene, out, overrides, threads, verbosity = args
     os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
+    from core import console
+    console.set_verbosity(verbosity)          # -q/-v of the sweep reach its worker processes
     return run_case(name, scene, out, overrides)
 
 
@@ -299,7 +301,7 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
         import concurrent.futures as cf
         import multiprocessing as mp
         with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = [pool.submit(_worker, (n, s, p, list(overrides), threads)) for n, s, p in todo]
+            futs = [pool.submit(_worker, (n, s, p, list(overrides), threads, console.verbosity())) for n, s, p in todo]
             for fut in cf.as_completed(futs):
                 r = fut.result()
                 rows[r["case"]] = r
@@ -463,7 +465,7 @@ def run(args) -> int:
     cases = list(names_option("--cases", args.cases, CASES, CASES))
     jobs_option(args.jobs)
     out_dir = Path(args.output)
-    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    log = console.info
     t0 = time.perf_counter()
     from core.registry import default_registry
     from core.scene import load_scene
@@ -473,8 +475,8 @@ def run(args) -> int:
     try:
         rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log)
     except KeyboardInterrupt:
-        log(f"interrupted: the finished cases in {out_dir / 'cases'} are kept, and an interrupted case goes on "
-            "from its checkpoint when the same command is run again")
+        print(f"interrupted: the finished cases in {out_dir / 'cases'} are kept, and an interrupted case goes on "
+              "from its checkpoint when the same command is run again", file=sys.stderr)
         return 130
     paths = {n: case_path(out_dir, n, args.quick, args.set) for n in cases}
     csv_path, md_path = write_tables(rows, out_dir)

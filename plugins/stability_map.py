@@ -48,6 +48,7 @@ from pathlib import Path
 import attrs
 import numpy as np
 
+from core import console
 from core.scene import set_path
 
 from plugins import SCENE_DIR as SCENES
@@ -500,7 +501,7 @@ def run(args) -> int:
     out_dir = Path(args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+    log = console.info
     families = {n: FAMILIES[n](args.quick) for n in names}
     rows = run_map(families, args.jobs, log)
     csv_path = write_csv(rows, out_dir / "stability_map.csv")

@@ -159,3 +159,56 @@ def test_version_and_exit_codes_in_help(capsys):
         main(["--help"])
     out = " ".join(capsys.readouterr().out.split())
     assert "exit codes:" in out and "143 SIGTERM" in out and "2 bad input" in out
+
+
+def test_quiet_and_verbose(tmp_path):
+    """-q (before or after the command): nothing on stderr for a run that goes well; -v adds the components and
+    the ordered operations of a time step; the default says what was written."""
+    (tmp_path / "s.toml").write_text(SCENE)
+    normal = squeezelab("run", "s.toml", "-o", "a.h5", cwd=tmp_path)
+    assert normal.returncode == 0 and "wrote a.h5" in normal.stderr
+    for args in (["-q", "run", "s.toml", "-o", "b.h5"], ["run", "-q", "s.toml", "-o", "c.h5"]):
+        quiet = squeezelab(*args, cwd=tmp_path)
+        assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
+    verbose = squeezelab("run", "-v", "s.toml", "-o", "d.h5", cwd=tmp_path)
+    assert verbose.returncode == 0 and "wrote d.h5" in verbose.stderr
+    assert "one time step, in order" in verbose.stderr and "fluid-stability" in verbose.stderr
+    bad = squeezelab("-q", "run", "s.toml", "-o", "a.h5", cwd=tmp_path)       # errors are never silenced
+    assert bad.returncode == 2 and "exists" in bad.stderr
+
+
+def test_dry_run_prints_the_schedule_and_writes_nothing(tmp_path):
+    (tmp_path / "s.toml").write_text(SCENE)
+    r = squeezelab("run", "s.toml", "--dry-run", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    ops = [ln.split()[1:3] for ln in lines if ln.split()[0].rstrip(".").isdigit() and "every" in ln]
+    assert ops[0] == ["fluid", "fluid"] and ["reporter", "series"] in ops
+    assert "every 100 steps (steps 99, 199, ...)" in r.stdout          # the blow-up check's interval and phase
+    assert "main run: 300 steps" in r.stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_a_long_first_step_is_said_to_be_compiling(monkeypatch):
+    """The first step of a stage that takes long (numba compiling) is reported, and again when it is done."""
+    import io
+    import time
+    import types
+
+    from core import runner
+    monkeypatch.setattr(runner, "COMPILE_NOTICE_S", 0.05)
+    out = io.StringIO()
+    prog = runner.Progress("warm-up", 10, stream=out)
+    time.sleep(0.3)                                             # step 1 "compiling"
+    sim = types.SimpleNamespace(step=1, time=1e-8)
+    prog(sim, 1, 10)
+    prog.close(sim, 1)
+    text = out.getvalue()
+    assert "[warm-up] step 1 still running after 0 s: numba is compiling the kernels" in text
+    assert "[warm-up] kernels compiled" in text
+    quick = io.StringIO()
+    prog = runner.Progress("run", 10, stream=quick)
+    prog(sim, 1, 10)                                            # a fast first step: nothing said
+    time.sleep(0.15)
+    prog.close(sim, 1)
+    assert "compiling" not in quick.getvalue()
