@@ -166,6 +166,57 @@ def read_off(path: str | Path) -> Mesh:
     return Mesh(vertices=v, triangles=tri)
 
 
+MESHIO_SUFFIXES = (".stl", ".ply", ".obj", ".vtk", ".vtu", ".msh", ".gmsh", ".mesh", ".xdmf")
+"""Mesh formats read through meshio (the optional extra ``mesh``); ``.off`` is read without it."""
+
+
+def read_mesh(path: str | Path) -> Mesh:
+    """A closed triangulated surface from a file: .off directly; STL, PLY, OBJ, VTK and the other formats of
+    ``MESHIO_SUFFIXES`` through meshio (``pip install "squeezelab[mesh]"``), e.g. a measured cell shape.
+    Coincident vertices (an STL stores each facet's own) are merged, unused ones dropped, and the orientation
+    is made outward. ValueError (naming the file) for anything that is not one closed, oriented surface."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".off":
+        return read_off(path)
+    if suffix not in MESHIO_SUFFIXES:
+        raise ValueError(f"unknown mesh format {suffix or '(no suffix)'!r}: give .off or one of "
+                         + ", ".join(MESHIO_SUFFIXES))
+    try:
+        import meshio
+    except ImportError:
+        raise ValueError(f"reading {suffix} files needs meshio: pip install \"squeezelab[mesh]\" (or convert the "
+                         "mesh to .off)") from None
+    if not path.is_file():
+        raise OSError(f"{path}: file not found")
+    try:
+        with np.errstate(over="ignore"):       # meshio's binary-STL size test overflows on ASCII files
+            m = meshio.read(path)
+    except Exception as e:                 # meshio raises its own ReadError, KeyError, ValueError, ...
+        raise ValueError(f"{path}: meshio cannot read it ({type(e).__name__}: {e})") from None
+    tri = [c.data for c in m.cells if c.type == "triangle"]
+    others = sorted({c.type for c in m.cells} - {"triangle", "vertex", "line"})
+    if not tri or others:
+        raise ValueError(f"{path}: needs a surface of triangles only; it holds "
+                         + (", ".join(others) if others else "no triangles"))
+    tri = np.concatenate(tri).astype(np.int64)
+    pts = np.asarray(m.points, float)[:, :3]
+    scale = float(np.ptp(pts, axis=0).max()) or 1.0
+    key = np.round(pts / (scale * 1e-9)).astype(np.int64)         # merge vertices within 1e-9 of the size
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    tri = inverse.reshape(-1)[tri]
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+    used, tri = np.unique(tri, return_inverse=True)
+    v = pts[first][used]
+    tri = tri.reshape(-1, 3)
+    if enclosed_volume(v, tri) < 0:
+        tri = tri[:, [0, 2, 1]]
+    try:
+        return Mesh(vertices=v, triangles=tri)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
 def write_vtk(mesh: Mesh, path: str | Path, point_data: dict | None = None, cell_data: dict | None = None,
               positions=None):
     """Legacy VTK polydata (ParaView), with optional per-vertex and per-triangle scalars."""

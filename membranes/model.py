@@ -17,7 +17,7 @@ from core.scene import finite, non_negative, positive, quantity
 from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
 from membranes import forces as F
-from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_off, sphere
+from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_mesh, sphere
 
 
 def _opt_positive(instance, attribute, value):
@@ -56,7 +56,8 @@ class MembraneConfig:
                                          "Eq. 19)", check=_vertex_count)
     radius: float = quantity(6e-6, "length", "radius (m); the study's cell: D/2 = 6 um", check=positive)
     center: tuple[float, float, float] = quantity((0.0, 0.0, 0.0), "length", "centre (m)", check=finite)
-    mesh_file: str = quantity("", None, ".off mesh of the relaxed shape (m); scaled to the radius, moved to center")
+    mesh_file: str = quantity("", None, "mesh of the relaxed shape (.off; STL, PLY, OBJ, VTK, ... with the extra "
+                                        "'mesh', membranes.mesh.read_mesh); scaled to the radius, moved to center")
     stretching: float = quantity(7e-4, "surface_tension", "k_s (Eq. 7), Table II: 7e-4 N/m", check=non_negative)
     shear_modulus: float | None = quantity(None, "surface_tension", "G; if given, k_s = 4 G / sqrt(3) (Eq. 12)",
                                            check=_opt_positive)
@@ -166,7 +167,7 @@ class Membrane:
 def build_mesh(cfg: MembraneConfig, center, path: str) -> Mesh:
     if cfg.mesh_file:
         try:
-            mesh = read_off(cfg.mesh_file)
+            mesh = read_mesh(cfg.mesh_file)
         except (OSError, ValueError) as e:
             raise SceneError(f"{path}.mesh_file", cfg.mesh_file, f"cannot be read: {e}") from None
         return mesh.placed(center, cfg.radius)

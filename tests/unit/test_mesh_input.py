@@ -1,0 +1,79 @@
+"""Mesh input through meshio (membranes.mesh.read_mesh): a measured cell shape in STL, PLY, OBJ or VTK becomes
+the same closed, outward-oriented surface as the .off reader gives; anything else is a clear error."""
+import sys
+
+import numpy as np
+import pytest
+
+from membranes.mesh import enclosed_volume, read_mesh, sphere, triangle_areas, write_off
+
+meshio = pytest.importorskip("meshio")      # in the `test` extra, so CI runs these
+
+MESH = sphere(162, 6e-6)
+
+
+@pytest.mark.parametrize("suffix, kw", [(".stl", {"binary": True}), (".stl", {"binary": False}), (".ply", {}),
+                                        (".obj", {}), (".vtk", {}), (".vtu", {})])
+def test_each_format_gives_the_same_surface(tmp_path, suffix, kw):
+    path = tmp_path / f"cell{suffix}"
+    meshio.write_points_cells(path, MESH.vertices, [("triangle", MESH.triangles)], **kw)
+    got = read_mesh(path)
+    assert got.n_vertices == MESH.n_vertices and len(got.triangles) == len(MESH.triangles)
+    # the same surface: volume and area of the sphere mesh (Eq.-free geometry), to the file's precision
+    assert enclosed_volume(got.vertices, got.triangles) == pytest.approx(
+        enclosed_volume(MESH.vertices, MESH.triangles), rel=1e-6)
+    assert triangle_areas(got.vertices, got.triangles).sum() == pytest.approx(
+        triangle_areas(MESH.vertices, MESH.triangles).sum(), rel=1e-6)
+    assert len(got.edges) == 3 * len(got.triangles) // 2                   # closed: every edge in two triangles
+
+
+def test_stl_facets_are_merged_and_inward_orientation_is_flipped(tmp_path):
+    # an STL-like soup: each triangle with its own three vertices, all of them turned inward
+    tri = MESH.triangles[:, [0, 2, 1]]
+    soup = MESH.vertices[tri.reshape(-1)]
+    path = tmp_path / "soup.stl"
+    meshio.write_points_cells(path, soup, [("triangle", np.arange(len(soup)).reshape(-1, 3))])
+    got = read_mesh(path)
+    assert got.n_vertices == MESH.n_vertices
+    assert enclosed_volume(got.vertices, got.triangles) > 0
+
+
+def test_an_open_or_volume_mesh_is_refused(tmp_path):
+    open_surface = tmp_path / "open.ply"
+    meshio.write_points_cells(open_surface, MESH.vertices, [("triangle", MESH.triangles[1:])])
+    with pytest.raises(ValueError, match="open.ply.*only one triangle: the mesh is not closed"):
+        read_mesh(open_surface)
+    tets = tmp_path / "solid.vtu"
+    meshio.write_points_cells(tets, np.eye(4, 3), [("tetra", np.array([[0, 1, 2, 3]]))])
+    with pytest.raises(ValueError, match="triangles only; it holds tetra"):
+        read_mesh(tets)
+    with pytest.raises(ValueError, match="unknown mesh format '.xyz'"):
+        read_mesh(tmp_path / "cell.xyz")
+
+
+def test_without_meshio_the_message_names_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "meshio", None)
+    with pytest.raises(ValueError, match=r'needs meshio: pip install "squeezelab\[mesh\]"'):
+        read_mesh(tmp_path / "cell.stl")
+    write_off(MESH, tmp_path / "cell.off")                                  # .off needs no meshio
+    assert read_mesh(tmp_path / "cell.off").n_vertices == MESH.n_vertices
+
+
+def test_a_scene_takes_an_stl_cell(tmp_path, registry):
+    from core.errors import SceneError
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    path = tmp_path / "cell.stl"
+    meshio.write_points_cells(path, MESH.vertices * 1e6, [("triangle", MESH.triangles)])   # in µm: rescaled
+    scene = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box",
+                            "membrane_model": "oif-neohookean", "fluid_coupling": "peskin-ibm"},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"mesh_file": str(path), "radius": 4e-6, "center": [8e-6, 8e-6, 8e-6]}}}
+    sim = Simulation(load_scene(scene, registry), registry)
+    m = sim.components["membrane_model"].membranes[0]
+    r = np.linalg.norm(m.mesh_si.vertices - [8e-6, 8e-6, 8e-6], axis=1)
+    assert m.x.shape == (162, 3) and r.mean() == pytest.approx(4e-6, rel=1e-9)
+    scene["membrane_model"]["cell"]["mesh_file"] = str(tmp_path / "missing.stl")
+    with pytest.raises(SceneError, match="membrane_model.cell.mesh_file.*cannot be read.*not found"):
+        Simulation(load_scene(scene, registry), registry)
