@@ -282,6 +282,9 @@ def main(argv=None) -> int:
     except SceneError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:             # before a run started (building the scene, a mesh, the kernels)
+        print("interrupted before the run started: nothing was written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

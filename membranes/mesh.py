@@ -63,21 +63,36 @@ class ReferenceGeometry:
 
 
 def _topology(triangles):
-    T = np.asarray(triangles, np.int64)
-    directed = {}
-    for t, (i, j, k) in enumerate(T):
-        for a, b, c in ((i, j, k), (j, k, i), (k, i, j)):
-            if (a, b) in directed:
-                raise ValueError(f"edge {a}-{b} appears twice with the same orientation: mesh not consistently oriented")
-            directed[(a, b)] = c
-    edges, wings = [], []
-    for (a, b), c in directed.items():
-        if a < b:
-            if (b, a) not in directed:
-                raise ValueError(f"edge {a}-{b} has only one triangle: the mesh is not closed")
-            edges.append((a, b))
-            wings.append((a, b, c, directed[(b, a)]))
-    return np.array(edges, np.int64), np.array(wings, np.int64)
+    """Edges (a < b) and their wings (a, b, c, d): c and d the third vertices of the two triangles sharing
+    edge a-b, c on the triangle where a -> b runs counter-clockwise. Vectorised (a million triangles in about
+    a second); ValueError for a surface that is not closed or not consistently oriented."""
+    T = np.asarray(triangles, np.int64).reshape(-1, 3)
+    n = int(T.max()) + 1 if T.size else 0
+    a = T.reshape(-1)                                    # directed edges a -> b of each triangle, third vertex c
+    b = T[:, [1, 2, 0]].reshape(-1)
+    c = T[:, [2, 0, 1]].reshape(-1)
+    key = a * n + b
+    order = np.argsort(key, kind="stable")
+    sk = key[order]
+    dup = np.flatnonzero(sk[1:] == sk[:-1])
+    if dup.size:
+        i = order[dup[0]]
+        raise ValueError(f"edge {a[i]}-{b[i]} appears twice with the same orientation: mesh not consistently oriented")
+    fwd = np.flatnonzero(a < b)
+    back = b[fwd] * n + a[fwd]
+    pos = np.minimum(np.searchsorted(sk, back), len(sk) - 1)
+    missing = sk[pos] != back
+    if missing.any():
+        i = fwd[np.flatnonzero(missing)[0]]
+        raise ValueError(f"edge {a[i]}-{b[i]} has only one triangle: the mesh is not closed")
+    lone = np.flatnonzero(a > b)          # each b -> a (a > b) has its partner once counts agree (no duplicates)
+    if len(lone) != len(fwd):
+        partner = b[lone] * n + a[lone]
+        i = lone[np.flatnonzero(sk[np.minimum(np.searchsorted(sk, partner), len(sk) - 1)] != partner)[0]]
+        raise ValueError(f"edge {b[i]}-{a[i]} has only one triangle: the mesh is not closed")
+    edges = np.stack([a[fwd], b[fwd]], axis=1)
+    wings = np.stack([a[fwd], b[fwd], c[fwd], c[order[pos]]], axis=1)
+    return edges, wings
 
 
 def edge_lengths(x, edges):
