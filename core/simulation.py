@@ -14,6 +14,7 @@ from typing import Callable
 import attrs
 
 from core.errors import SceneError, SimulationError
+from core.protocols import check_component
 from core.scene import Scene, table_of
 
 ROLES = ("forces", "coupling", "fluid", "integration", "damage", "reporter")
@@ -90,15 +91,21 @@ class BuildContext:
                 built = []
                 for name in chosen:
                     self._current[kind] = name
-                    built.append(self.registry.get(kind, name).factory(self.scene.configs[kind][name], self))
+                    built.append(self._build(kind, name, self.scene.configs[kind][name]))
                 self._current.pop(kind, None)
                 self.built[kind] = built
             else:
-                spec = self.registry.get(kind, chosen)
-                self.built[kind] = spec.factory(self.scene.configs[kind], self)
+                self.built[kind] = self._build(kind, chosen, self.scene.configs[kind])
         finally:
             self._building.pop()
         return self.built[kind]
+
+    def _build(self, kind: str, name: str, config):
+        """The component of (kind, name) from its factory, checked against its kind's protocol."""
+        spec = self.registry.get(kind, name)
+        component = spec.factory(config, self)
+        check_component(kind, component, name, spec.provider)
+        return component
 
     def path(self, kind: str, field: str | None = None) -> str:
         """TOML path of a kind's table (or one of its fields), for error messages; where the kind lists

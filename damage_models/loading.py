@@ -186,16 +186,13 @@ class LoadingModel:
             raise ValueError(f"unknown loading model {name!r}")
         self.cfg = cfg
         self.name = name
-        self.pores = context.component("pore_model")
-        model = self.pores.model
+        self.pores = context.component("pore_model")          # used through core.protocols.PoreModel
+        membranes = {m.name: m for m in context.component("membrane_model").membranes}
         u = context.units
-        m = self.pores.membrane
-        vol = u.from_lattice(m.reference.volume, "volume")
+        vol = u.from_lattice(membranes[self.pores.membrane_name].reference.volume, "volume")
         self.nucleus_volume = 0.0
-        if cfg.exclude_nucleus and m.name == "cell":
-            for other in model.membranes:
-                if other.name == "nucleus":
-                    self.nucleus_volume = u.from_lattice(other.reference.volume, "volume")
+        if cfg.exclude_nucleus and self.pores.membrane_name == "cell" and "nucleus" in membranes:
+            self.nucleus_volume = u.from_lattice(membranes["nucleus"].reference.volume, "volume")
         self.volume = vol - self.nucleus_volume
         """The cytoplasm volume V of Eq. 23 (m^3)."""
         self.beta = decay_rate(cfg.pore_lifetime, cfg.remaining_fraction)

@@ -31,10 +31,10 @@ def squeezelab_components():
                       summary="C/C_b(t) in the cytoplasm, closed form (Eq. 25) from the maximum porosity, pores "
                               "decaying to 1e-6 in 30 s",
                       citation=f"Eq. 22-25 of the study (Sec. III D); {_SHAREI}",
-                      requires={"pore_model": "md-cgmd"}),
+                      requires={"pore_model": "md-cgmd", **_MEMBRANE}),
         ComponentSpec(kind="loading_model", name="pore-history", factory=loading.make_factory("pore-history"),
                       config_cls=loading.PoreHistoryConfig,
                       summary="C/C_b(t) from the ODE of Eq. 23-24 (solve_ivp) with the recorded pore area, "
                               "then exponential decay",
-                      citation=f"Eq. 22-24 of the study; {_SHAREI}", requires={"pore_model": "md-cgmd"}),
+                      citation=f"Eq. 22-24 of the study; {_SHAREI}", requires={"pore_model": "md-cgmd", **_MEMBRANE}),
     ]

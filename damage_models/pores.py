@@ -267,6 +267,8 @@ class PoreModel:
             raise SceneError(context.path("pore_model", "membrane"), cfg.membrane,
                              "names no membrane of this scene; available: " + ", ".join(names))
         self.membrane = next(m for m in self.model.membranes if m.name == cfg.membrane)
+        self.membrane_name = cfg.membrane
+        """The membrane the pores open in (core.protocols.PoreModel)."""
         dx = self.units.grid_spacing
         self.area_scale = dx * dx
         self.reference_area = float(self.membrane.reference.area) * self.area_scale

@@ -190,6 +190,16 @@ class LatticeBoltzmannSolver:
                 getattr(self, name)[...] = snap[name]
         self._moments_step = -1
 
+    @property
+    def density(self) -> float:
+        """Fluid density (SI, kg/m^3)."""
+        return self.config.density
+
+    @property
+    def viscosity(self) -> float:
+        """Dynamic viscosity (SI, Pa s)."""
+        return self.config.viscosity
+
     def request_velocity_field(self) -> np.ndarray:
         """Fluid velocity [3, z, y, x] (lattice units, with the half-force correction), refreshed by every
         step from then on (the kernel writes it while colliding); couplings interpolate from it."""

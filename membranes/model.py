@@ -132,6 +132,21 @@ class Membrane:
         self._buffers = None
 
     @property
+    def vertex_mass(self) -> float:
+        """Vertex mass (SI, kg)."""
+        return self.config.vertex_mass
+
+    @property
+    def radius(self) -> float:
+        """Radius of the relaxed shape (SI, m)."""
+        return self.config.radius
+
+    @property
+    def shear_modulus(self) -> float:
+        """In-plane shear modulus G_s = sqrt(3) k_s / 4 of the neo-Hookean network (SI, N/m; Eq. 12)."""
+        return macroscopic_moduli(self.config.k_s, 0.0, 0.0)["shear_modulus"]
+
+    @property
     def n(self) -> int:
         return len(self.x)
 

@@ -63,7 +63,7 @@ class FrictionIBM:
         units = context.units
         cell = self.model.membranes[0]
         area_si = units.from_lattice(cell.reference.area, "area")
-        mu = self.solver.config.viscosity
+        mu = self.solver.viscosity
         zeta_si = cfg.scale * (cfg.friction_coefficient or friction_coefficient(cfg, cell.n, area_si, mu))
         self.zeta_si = zeta_si
         self.zeta = units.to_lattice(zeta_si, "friction")
@@ -180,13 +180,13 @@ class FrictionIBM:
                 f"{self.path}.{field}", a, lim, quantity=f"zeta dt / m ({m.name})",
                 safe=f"zeta dt / m < min({self.A_MAX}, 2 - (omega dt)^2 / 2) = {lim:.3g}",
                 message=(f"friction {self.zeta_si:.3g} kg/s at time step {dt:.3g} s and the {m.name}'s vertex mass "
-                         f"{m.config.vertex_mass:.3g} kg gives zeta dt / m = {a:.3g}, "
+                         f"{m.vertex_mass:.3g} kg gives zeta dt / m = {a:.3g}, "
                          f"{'below' if a < lim else 'above'} {lim:.3g} (the explicit "
                          f"friction with the {m.name}'s stiffest mode at omega dt = {w:.3g}): lower "
                          f"{self.path}.{field}, units.time_step or raise the vertex_mass")))
         tau = self.solver.tau
         nw = self.vertices_per_node()
-        rho = self.solver.units.to_lattice(self.solver.config.density, "density")
+        rho = self.solver.units.to_lattice(self.solver.density, "density")
         beta = self.zeta * nw / rho
         beta_c = friction_beta_limit(self.stencil, tau)
         zeta_max = self.zeta_si * beta_c / beta if beta > 0 else math.inf

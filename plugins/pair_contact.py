@@ -409,8 +409,8 @@ class PairRepulsion:
             message=(f"the {self.name} contact between the {self.a.name} and the {self.b.name} reaches the stiffness "
                      f"{u.from_lattice(k, 'surface_tension'):.3g} N/m at the closest expected distance "
                      f"{r * u.grid_spacing:.3g} m (where it balances {u.from_lattice(F, 'force'):.3g} N), omega dt "
-                     f"= {w:.3g} at time step {u.time_step:.3g} s and vertex masses {self.a.config.vertex_mass:.3g}"
-                     f" / {self.b.config.vertex_mass:.3g} kg, {'below' if w < 2 else 'above'} 2: "
+                     f"= {w:.3g} at time step {u.time_step:.3g} s and vertex masses {self.a.vertex_mass:.3g}"
+                     f" / {self.b.vertex_mass:.3g} kg, {'below' if w < 2 else 'above'} 2: "
                      f"lower {self.path}.{field} or "
                      f"units.time_step below {dt_max:.3g} s"))]
 

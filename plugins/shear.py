@@ -69,8 +69,7 @@ class ShearDeformation:
                              "needs a geometry with a shear rate (the 'slab' with moving walls)")
         self.shear_rate = geo.description["shear_rate"]
         cell = self.model.membranes[0]
-        G = cell.config.k_s * math.sqrt(3) / 4
-        self.capillary_number = solver.config.viscosity * abs(self.shear_rate) * cell.config.radius / G
+        self.capillary_number = solver.viscosity * abs(self.shear_rate) * cell.radius / cell.shear_modulus
         self.interval = max(1, int(round(cfg.sample_interval / context.units.time_step)))
         self.history: list[tuple[float, float, float]] = []
 

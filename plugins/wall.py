@@ -152,7 +152,7 @@ class SoftSphereWall:
             message=(f"the wall repulsion a = {cfg.strength:.3g} N m^{n + 1:g} reaches the stiffness "
                      f"{u.from_lattice(k, 'surface_tension'):.3g} N/m at the closest expected distance "
                      f"{d * u.grid_spacing:.3g} m (where it balances {F * f_unit:.3g} N pressing a {m.name} vertex "
-                     f"of {m.config.vertex_mass:.3g} kg), omega dt = {w:.3g} at time step {u.time_step:.3g} s, "
+                     f"of {m.vertex_mass:.3g} kg), omega dt = {w:.3g} at time step {u.time_step:.3g} s, "
                      f"{'below' if w < 2 else 'above'} 2: lower {path}.strength, raise {path}.min_distance or "
                      f"lower units.time_step below {dt_max:.3g} s")))
         return out
@@ -177,7 +177,7 @@ def pressing_force(model, solver, m) -> float:
     S / n of m. Zero without a flow solver or driving."""
     if solver is None:
         return 0.0
-    rho = solver.units.to_lattice(solver.config.density, "density")
+    rho = solver.units.to_lattice(solver.density, "density")
     f = float(np.abs(solver.body_force_lattice).max()) * rho
     length = solver.geometry.shape[0]
     return PRESSURE_CONCENTRATION * f * length * m.reference.area / m.n

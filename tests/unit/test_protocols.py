@@ -1,0 +1,106 @@
+"""core.protocols: every component is checked against its kind's protocol when a scene is built, and a
+third-party component that follows the protocol (without subclassing anything of squeezelab) works with ours."""
+import math
+import types
+
+import attrs
+import numpy as np
+import pytest
+
+from core import hookimpl
+from core.errors import SceneError
+from core.protocols import PROTOCOLS, PoreModel, check_component, required_members
+from core.registry import KINDS, ComponentSpec, Registry, plugin_manager
+from core.scene import load_scene
+from core.simulation import Operation, Simulation
+
+AREA = 2e-12          # m^2 of pores
+
+
+@attrs.frozen(kw_only=True)
+class UniformPoresConfig:
+    area: float = AREA
+
+
+class UniformPores:
+    """A third party's pore model: a fixed pore area on the cell once the run has started."""
+
+    def __init__(self, cfg, context):
+        self.area = cfg.area
+        self.membrane_name = "cell"
+        self.maximum = None
+
+    def operations(self):
+        return [Operation("uniform-pores", "damage", self.update, interval=5)]
+
+    def update(self, sim):
+        self.maximum = types.SimpleNamespace(porosity=0.01, time=sim.time, pore_area_total=self.area,
+                                             pore_strain=0.0, membrane_strain=0.0)
+
+    def history(self):
+        return {k: np.zeros(0) for k in ("time", "porosity", "pore_area", "pore_strain", "membrane_strain")}
+
+
+class NoHistoryPores:
+    """A pore model without the history the loading models read."""
+
+    def __init__(self, cfg, context):
+        self.membrane_name = "cell"
+        self.maximum = None
+
+
+class Plugin:
+    @hookimpl
+    def squeezelab_components(self):
+        return [ComponentSpec(kind="pore_model", name="uniform", factory=UniformPores, config_cls=UniformPoresConfig,
+                              requires={"membrane_model": "oif-neohookean"}),
+                ComponentSpec(kind="pore_model", name="no-history", factory=NoHistoryPores,
+                              config_cls=UniformPoresConfig, requires={"membrane_model": "oif-neohookean"})]
+
+
+def _scene(pores: str) -> dict:
+    return {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+            "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "membrane_model": "oif-neohookean",
+                           "pore_model": pores, "loading_model": "max-porosity"},
+            "geometry": {"length": 12e-6, "width": 12e-6, "depth": 12e-6},
+            "membrane_model": {"cell": {"vertices": 162, "radius": 3e-6, "center": [6e-6, 6e-6, 6e-6]}},
+            "loading_model": {"thickness_strain": "none", "exclude_nucleus": False},
+            "run": {"steps": 10, "warmup": {"enabled": False}}}
+
+
+def test_every_kind_has_a_protocol():
+    assert set(PROTOCOLS) == set(KINDS)
+    assert required_members(PoreModel) == ["membrane_name", "maximum", "history"]
+
+
+def test_a_third_party_pore_model_feeds_our_loading_model():
+    """Eq. 25 with the third party's pore area: C/C_b = 1 - exp[D A / (beta V L) (exp(-beta t) - 1)],
+    beta = ln(1e6) / 30 s, D = 3e-15 m^2/s, L = 4 nm (the loading model's defaults, docs/damage_models.md)."""
+    reg = Registry(plugin_manager(extra_plugins=[Plugin()]))
+    sim = Simulation(load_scene(_scene("uniform"), reg), reg)
+    sim.run(steps=10)
+    loading = sim.components["loading_model"]
+    loading.finish(sim)
+    cell = sim.components["membrane_model"].membranes[0]
+    V = cell.reference.volume * 1e-18                               # lattice units of 1 um^3
+    beta, D, L, t = math.log(1e6) / 30.0, 3e-15, 4e-9, loading.time[-1]
+    expected = 1 - math.exp(D * AREA / (beta * V * L) * (math.exp(-beta * t) - 1))
+    assert 0.01 < expected < 0.99
+    assert loading.ratio[-1] == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_component_that_lacks_a_member_is_refused_by_name():
+    reg = Registry(plugin_manager(extra_plugins=[Plugin()]))
+    with pytest.raises(SceneError) as e:
+        Simulation(load_scene(_scene("no-history"), reg), reg)
+    msg = str(e.value)
+    assert "components.pore_model = 'no-history'" in msg and "NoHistoryPores, lacks history" in msg
+    assert "core.protocols.PoreModel" in msg
+
+
+def test_nested_members_are_checked():
+    membrane = types.SimpleNamespace(name="cell", x=0, v=0, f=0, mass=1, triangles=0, edges=0, reference=0,
+                                     vertex_mass=1e-15, radius=6e-6)             # no shear_modulus
+    model = types.SimpleNamespace(membranes=[membrane], origin=0, positions_si=print, omega_dt=print)
+    with pytest.raises(SceneError, match=r"lacks membranes\[0\].shear_modulus"):
+        check_component("membrane_model", model, "mine")
