@@ -3,8 +3,12 @@
 The core holds no physics. Flow solvers, membranes, couplings and damage models are components
 found through the registry (entry-point group ``squeezelab``).
 """
-from core.errors import SceneError, SimulationError
-from core.hookspecs import hookimpl
-from core.units import UnitSystem
+from core.kernel_cache import use_keyed_cache
+
+use_keyed_cache()           # before any kernel module is imported (core.kernel_cache says why)
+
+from core.errors import SceneError, SimulationError  # noqa: E402
+from core.hookspecs import hookimpl  # noqa: E402
+from core.units import UnitSystem  # noqa: E402
 
 __all__ = ["SceneError", "SimulationError", "UnitSystem", "hookimpl"]

@@ -17,15 +17,19 @@ from core.errors import SceneError, SimulationError
 from core.protocols import check_component
 from core.scene import Scene, table_of
 
-ROLES = ("forces", "coupling", "fluid", "integration", "damage", "reporter")
-"""Order of the operations inside one time step (ESPResSo's order):
+ROLES = ("clear", "forces", "coupling", "fluid", "integration", "check", "damage", "reporter")
+"""Order of the operations inside one time step (ESPResSo's order); within a role, the order the components
+were built in (``squeezelab run --dry-run SCENE`` prints the whole list):
 
-1. ``forces``      zero vertex forces; membrane internal forces; contact forces (Morse, wall)
-2. ``coupling``    interpolate fluid velocity at vertices, friction force on vertices, -F spread to fluid
-3. ``fluid``       collide + stream with the force field (Guo forcing, bounce-back)
-4. ``integration`` move the vertices (Newton, Eq. 6 of the study)
-5. ``damage``      areal strain -> porosity, every N steps
-6. ``reporter``    record what was asked for (never changes state)
+1. ``clear``       zero the vertex forces (each membrane model's ``zero-forces``)
+2. ``forces``      membrane internal forces; contact forces (Morse, wall), added up
+3. ``coupling``    interpolate fluid velocity at vertices, friction force on vertices, -F spread to fluid
+4. ``fluid``       collide + stream with the force field (Guo forcing, bounce-back); the solver's blow-up check
+5. ``integration`` move the vertices (Newton, Eq. 6 of the study)
+6. ``check``       integrity checks of the new state (edges, volumes, vertex speed, the nucleus inside the cell):
+                   a failure stops the run before anything is recorded from that state
+7. ``damage``      areal strain -> porosity, every N steps
+8. ``reporter``    record what was asked for (never changes state); the good state is kept here
 """
 
 

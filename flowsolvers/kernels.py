@@ -228,9 +228,8 @@ def generate_source(precision: str, nb: int) -> str:
 
 def cache_dir() -> Path:
     """Folder of generated kernels: $SQUEEZELAB_CACHE_DIR, else ~/.cache/squeezelab/kernels."""
-    root = os.environ.get("SQUEEZELAB_CACHE_DIR")
-    base = Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "squeezelab"
-    return base / "kernels"
+    from core.kernel_cache import cache_root
+    return cache_root() / "kernels"
 
 
 _LOADED: dict[tuple[str, int], object] = {}

@@ -45,7 +45,10 @@ def measure(vertices=2000, nucleus=1000, coupling="friction-ibm", repeats=200):
     coup = sim.components["fluid_coupling"]
     solver = sim.components["flow_solver"]
     sim.run(steps=3)
-    t_forces = _median_us(model.add_forces, repeats)
+    def forces():
+        model.zero_forces()
+        model.add_forces()
+    t_forces = _median_us(forces, repeats)
     t_coupling = _median_us(coup.exchange if hasattr(coup, "exchange") else coup.spread, repeats)
     t_fluid = _median_us(solver.step, max(20, repeats // 4))
     t_step = _median_us(lambda: sim.run(steps=1), max(20, repeats // 4))

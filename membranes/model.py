@@ -245,10 +245,14 @@ class SpringNetworkMembranes:
                              "or move its center inside the cell")
 
     # scheduler ---------------------------------------------------------------------------------
-    def add_forces(self, sim=None):
-        """Zero the vertex forces and add every membrane's internal forces (first operation of a step)."""
+    def zero_forces(self, sim=None):
+        """Zero the vertex forces (role 'clear': the first operation of a step; every force term adds)."""
         for m in self.membranes:
             m.f[...] = 0.0
+
+    def add_forces(self, sim=None):
+        """Add every membrane's internal forces (Eq. 7-11) to its vertex forces."""
+        for m in self.membranes:
             m.add_internal_forces(self.neo_hookean)
 
     def snapshot(self) -> dict:
@@ -318,11 +322,12 @@ class SpringNetworkMembranes:
 
     def operations(self):
         n = max(1, int(round(self.config.check_interval / self.units.time_step)))
-        ops = [Operation("membrane-forces", "forces", self.add_forces),
-               Operation("membrane-check", "damage", self.check, interval=n, phase=n - 1)]
+        ops = [Operation("zero-forces", "clear", self.zero_forces),
+               Operation("membrane-forces", "forces", self.add_forces),
+               Operation("membrane-check", "check", self.check, interval=n, phase=n - 1)]
         if len(self.membranes) > 1:
             k = max(1, int(round(self.config.containment_check_interval / self.units.time_step)))
-            ops.append(Operation("nucleus-containment", "damage", lambda sim: self.check(sim, containment=True),
+            ops.append(Operation("nucleus-containment", "check", lambda sim: self.check(sim, containment=True),
                                  interval=k, phase=k - 1))
         return ops
 

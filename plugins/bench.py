@@ -13,7 +13,7 @@ from plugins import SCENE_DIR
 SCENE = SCENE_DIR / "study_squeeze.toml"
 
 GROUPS = {"fluid": ("fluid", "fluid-stability"),
-          "membranes": ("membrane-forces", "integrate", "membrane-check", "nucleus-containment"),
+          "membranes": ("zero-forces", "membrane-forces", "integrate", "membrane-check", "nucleus-containment"),
           "contact": ("wall-repulsion", "contact-morse", "contact-soft-sphere-pair"),
           "coupling": ("friction-coupling", "peskin-spread", "peskin-advect"),
           "damage": ("pores-md-cgmd", "pores-cgmd", "pores-threshold"),

@@ -1,0 +1,58 @@
+"""Where numba caches the compiled kernels: a folder keyed on the source of every kernel module.
+
+numba's own cache (``cache=True``) is invalidated only when the file that defines a kernel changes. A kernel
+that calls a jitted function of another module, or reads a constant imported from one, keeps its compiled
+code when only that other module changes. Measured here: kernels cached before the previous session's edits
+gave a study run that differed from a fresh compilation of the same source in the last digits (max porosity
+0.8522025536254726, fresh 0.8522025536254723; the series from the cell's release on), and a changed callee
+can change far more than the last digit. So the cache folder is
+``<cache root>/numba/<digest>``, the digest taken over every module of the five packages that contains a
+numba kernel and the modules of the physics packages those import (e.g. flowsolvers/lattice.py's constants):
+an edit to any of them compiles everything afresh, once. Kernels never read constants from ``core``.
+
+``NUMBA_CACHE_DIR``, when set, is used as it is. The cache root is ``$SQUEEZELAB_CACHE_DIR``, else
+``$XDG_CACHE_HOME/squeezelab`` or ``~/.cache/squeezelab`` (the generated LB kernel sits in its ``kernels``).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import sys
+from pathlib import Path
+
+PACKAGES = ("core", "flowsolvers", "membranes", "plugins", "damage_models")
+_IMPORT = re.compile(r"^from (flowsolvers|membranes|plugins|damage_models)\.(\w+) import", re.M)
+
+
+def cache_root() -> Path:
+    root = os.environ.get("SQUEEZELAB_CACHE_DIR")
+    return Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "squeezelab"
+
+
+def kernel_digest(base: Path | None = None) -> str:
+    """SHA-256 (16 hex digits) of the kernel modules and the physics modules they import, by relative path."""
+    base = base or Path(__file__).resolve().parents[1]
+    texts = {}
+    for pkg in PACKAGES:
+        for f in sorted((base / pkg).glob("*.py")):
+            texts[f"{pkg}/{f.name}"] = f.read_text(encoding="utf-8", errors="replace")
+    keep = {p for p, t in texts.items() if "numba" in t}
+    for p in list(keep):
+        keep |= {f"{pkg}/{mod}.py" for pkg, mod in _IMPORT.findall(texts[p]) if f"{pkg}/{mod}.py" in texts}
+    h = hashlib.sha256()
+    for p in sorted(keep):
+        h.update(p.encode())
+        h.update(texts[p].encode())
+    return h.hexdigest()[:16]
+
+
+def use_keyed_cache() -> None:
+    """Point numba's cache at ``<cache root>/numba/<kernel_digest>`` unless NUMBA_CACHE_DIR is set (also for a
+    numba imported before us: its config is read when each cached kernel is created)."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    folder = str(cache_root() / "numba" / kernel_digest())
+    os.environ["NUMBA_CACHE_DIR"] = folder             # for this process and the sweep's worker processes
+    if "numba" in sys.modules:
+        sys.modules["numba"].core.config.CACHE_DIR = folder
