@@ -163,8 +163,11 @@ def cmd_check(args) -> int:
 def cmd_plugins(args) -> int:
     from core.registry import default_registry
     reg = default_registry()
+    from core.scene import describe
     rows = [{"kind": s.kind, "name": s.name, "provider": s.provider, "summary": s.summary,
-             "citation": s.citation} for s in reg.all()]
+             "citation": s.citation,
+             "options": [dict(zip(("name", "default", "unit", "doc"), r)) for r in describe(s.config_cls)]
+             if s.config_cls is not None else []} for s in reg.all()]
     bench = [{"name": b.name, "provider": b.provider, "summary": b.summary} for b in reg.benchmarks.values()]
     scenes = [{"name": n, "path": p} for n, p in sorted(reg.scenes.items())]
     if args.json:

@@ -20,8 +20,23 @@ class SceneError(ValueError):
         super().__init__(msg)
 
 
+BLEW_UP = "blew up"
+"""Outcome of a run stopped by a blow-up: NaN/Inf, a lattice Mach number or a vertex speed out of range, a
+growing period-2 mode."""
+LOST_PHYSICS = "lost physics"
+"""Outcome of a run stopped with finite numbers that no longer describe the physics (an edge over-stretched,
+the volume drifted, a vertex in a wall, the nucleus out of the cell, a target not reached)."""
+
+
 class SimulationError(RuntimeError):
-    """A run that cannot go on (blow-up, broken invariant); the message says what and where."""
+    """A run that cannot go on (blow-up, broken invariant); the message says what and where, ``outcome``
+    which of the two kinds it is (BLEW_UP or LOST_PHYSICS: the stability map counts them apart)."""
+
+    def __init__(self, message: str, outcome: str = LOST_PHYSICS):
+        if outcome not in (BLEW_UP, LOST_PHYSICS):
+            raise ValueError(f"outcome must be {BLEW_UP!r} or {LOST_PHYSICS!r}, not {outcome!r}")
+        super().__init__(message)
+        self.outcome = outcome
 
 
 class FieldError(ValueError):

@@ -81,7 +81,7 @@ class Registry:
         self._collect()
 
     def _provider_of(self, plugin) -> str:
-        providers = getattr(self.pm, "squeezelab_providers", {})
+        providers = getattr(self.pm, "providers", {})
         return providers.get(id(plugin)) or self.pm.get_name(plugin) or "?"
 
     def _collect(self):
@@ -148,13 +148,21 @@ class Registry:
         return sorted(self._components.values(), key=lambda s: (KINDS.index(s.kind), s.name))
 
 
-def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> pluggy.PluginManager:
-    pm = pluggy.PluginManager("squeezelab")
-    pm.add_hookspecs(hookspecs)
-    providers: dict[int, str] = {}
-    pm.squeezelab_providers = providers
-    pm.squeezelab_broken = []
-    """Third-party plugins that failed to import (left out, with a warning)."""
+class PluginManager(pluggy.PluginManager):
+    """pluggy's plugin manager of the ``squeezelab`` hooks, with what loading the entry points recorded."""
+
+    def __init__(self):
+        super().__init__("squeezelab")
+        self.add_hookspecs(hookspecs)
+        self.providers: dict[int, str] = {}
+        """id(plugin) -> the distribution that registered it."""
+        self.broken: list[str] = []
+        """Third-party plugins that failed to import (left out, with a warning)."""
+
+
+def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginManager:
+    pm = PluginManager()
+    providers = pm.providers
     if load_entry_points:
         only_ours = os.environ.get("SQUEEZELAB_DISABLE_PLUGIN_AUTOLOAD", "") not in ("", "0")
         for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
@@ -171,7 +179,7 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> pluggy.P
                 broken = f"{dist or '?'} (entry point {ep.name} = {ep.value})"
                 print(f"warning: the squeezelab plugin {broken} failed to import and is left out: "
                       f"{type(e).__name__}: {e}", file=sys.stderr)
-                pm.squeezelab_broken.append(broken)
+                pm.broken.append(broken)
                 continue
             pm.register(plugin, name=ep.name)
             providers[id(plugin)] = dist or ep.value

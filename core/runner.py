@@ -391,6 +391,7 @@ class Runner:
             sim.restore(sim.last_good)
             self.out.attrs["failed_at_step"] = failed_at
             self.out.attrs["failure"] = str(e)
+            self.out.attrs["failure_outcome"] = e.outcome          # 'blew up' or 'lost physics' (core.errors)
             self.out.flush("failed", checkpoint=checkpoint)
             print(f"error: {e}\n{self.out_path} holds the last good state, at step {sim.step} (status 'failed')",
                   file=sys.stderr)

@@ -49,6 +49,12 @@ def positive(instance, attribute, value):
         raise FieldError(attribute.name, value, "must be a finite number > 0")
 
 
+def optional_positive(instance, attribute, value):
+    """A positive number, or None (left out: the component derives it)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise FieldError(attribute.name, value, "must be a finite number > 0 (or left out)")
+
+
 def non_negative(instance, attribute, value):
     if not (math.isfinite(value) and value >= 0):
         raise FieldError(attribute.name, value, "must be a finite number >= 0")
@@ -211,11 +217,6 @@ def structure(cls, data: dict, path: str):
         raise SceneError(full, e.value, e.allowed) from None
     except ValueError as e:  # validators of foreign classes (UnitSystem)
         raise SceneError(path, data, str(e)) from None
-
-
-def unstructure(obj) -> dict:
-    """A config object as a plain dict (for storage and --set round trips)."""
-    return attrs.asdict(obj, retain_collection_types=False)
 
 
 def describe(cls) -> list[tuple[str, str, str, str]]:

@@ -7,7 +7,6 @@ so a scene builds only what it names and what those require). Each built compone
 """
 from __future__ import annotations
 
-import math
 import time as _time
 from typing import Callable
 
@@ -298,10 +297,6 @@ def _timed(op: Operation, clock, timing: dict) -> Operation:
         op.action(sim)
         timing[op.name] = timing.get(op.name, 0.0) + clock() - t
     return attrs.evolve(op, action=action)
-
-
-def steps_per_second(steps: int, seconds: float) -> float:
-    return steps / seconds if seconds > 0 else math.inf
 
 
 __all__ = ["ROLES", "Operation", "Observable", "Field", "BuildContext", "Simulation", "SimulationError"]

@@ -12,7 +12,7 @@ import math
 import attrs
 import numpy as np
 
-from core.errors import FieldError, SceneError, SimulationError
+from core.errors import BLEW_UP, FieldError, SceneError, SimulationError
 from core.scene import finite, in_range, one_of, positive, quantity
 from core.simulation import Field, Observable, Operation
 from core.stability import Limit
@@ -285,13 +285,13 @@ class LatticeBoltzmannSolver:
         mach = speed / math.sqrt(CS2)
         if not math.isfinite(mach):
             raise SimulationError(f"the flow blew up (NaN/Inf in the velocity) by step {self.steps}: "
-                                  f"tau = {self.tau:.4f}; lower the driving or raise the viscosity")
+                                  f"tau = {self.tau:.4f}; lower the driving or raise the viscosity", BLEW_UP)
         self.max_mach_seen = max(self.max_mach_seen, mach)
         if mach > self.config.max_mach:
             raise SimulationError(
                 f"lattice Mach number {mach:.3f} > fluid.max_mach = {self.config.max_mach} at step "
                 f"{self.steps} (|u| = {self.units.from_lattice(speed, 'velocity'):.4g} m/s): the flow is "
-                "too fast for the lattice; lower the driving or units.time_step")
+                "too fast for the lattice; lower the driving or units.time_step", BLEW_UP)
         oe = self.odd_even()
         self.max_odd_even_seen = max(self.max_odd_even_seen, oe["ratio"])
         n = self.config.odd_even_growth_checks
@@ -309,7 +309,7 @@ class LatticeBoltzmannSolver:
                 f"checks. A 4-point delta cannot see it, so the vertices stay calm while it grows. In a few-node "
                 "slit a friction coupling that reads u(t) feeds it: read the two-step mean "
                 "(fluid_coupling.fluid_velocity = 'two-step') or lower fluid_coupling.scale (`squeezelab check` "
-                "gives its limit in a slit)")
+                "gives its limit in a slit)", BLEW_UP)
 
     # ------------------------------------------------------------------------------------------
     def scale_flow(self, factor: float):

@@ -12,17 +12,12 @@ import attrs
 import numba
 import numpy as np
 
-from core.errors import FieldError, SceneError, SimulationError
-from core.scene import finite, non_negative, positive, quantity
+from core.errors import BLEW_UP, LOST_PHYSICS, FieldError, SceneError, SimulationError
+from core.scene import finite, non_negative, optional_positive, positive, quantity
 from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
 from membranes import forces as F
 from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_mesh, sphere
-
-
-def _opt_positive(instance, attribute, value):
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise FieldError(attribute.name, value, "must be a finite number > 0 (or left out)")
 
 
 MAX_SPHERE_VERTICES = 200_000
@@ -60,12 +55,12 @@ class MembraneConfig:
                                         "'mesh', membranes.mesh.read_mesh); scaled to the radius, moved to center")
     stretching: float = quantity(7e-4, "surface_tension", "k_s (Eq. 7), Table II: 7e-4 N/m", check=non_negative)
     shear_modulus: float | None = quantity(None, "surface_tension", "G; if given, k_s = 4 G / sqrt(3) (Eq. 12)",
-                                           check=_opt_positive)
+                                           check=optional_positive)
     local_area: float = quantity(2e-5, "surface_tension", "k_al (Eq. 8), Table II: 2e-5 N/m", check=non_negative)
     global_area: float = quantity(3e-4, "surface_tension", "k_ag (Eq. 9), Table II: 3e-4 N/m", check=non_negative)
     bending: float = quantity(5e-18, "energy", "k_b (Eq. 10), Table II: 5e-18 N m", check=non_negative)
     bending_modulus: float | None = quantity(None, "energy", "k_c; if given, k_b = sqrt(3) k_c (Eq. 16)",
-                                             check=_opt_positive)
+                                             check=optional_positive)
     volume: float = quantity(900.0, "pressure", "k_v (Eq. 11), Table II: 900 N/m^2", check=non_negative)
     vertex_mass: float = quantity(1e-15, "mass", "mass of one vertex (Eq. 6); 1 [M] = 1e-15 kg", check=positive)
 
@@ -278,47 +273,56 @@ class SpringNetworkMembranes:
     def violations(self, containment: bool = True) -> list[str]:
         """What is wrong with the membranes now (empty when all is well): NaN, over-stretched edges,
         volume drift, vertices inside a wall and, with ``containment``, nucleus vertices outside the cell."""
+        return [text for _, text in self._violations(containment)]
+
+    def _violations(self, containment: bool) -> list[tuple[str, str]]:
+        """(outcome, text) of each violation: BLEW_UP for NaN/Inf and runaway vertices, else LOST_PHYSICS."""
         out = []
         c = self.config
         for m in self.membranes:
             if not np.isfinite(m.x).all():
-                out.append(f"the {m.name} membrane blew up (NaN/Inf positions): lower units.time_step or the moduli")
+                out.append((BLEW_UP, f"the {m.name} membrane blew up (NaN/Inf positions): lower units.time_step or "
+                                     "the moduli"))
                 continue
             speed = float(np.sqrt((m.v * m.v).sum(axis=1)).max()) if m.n else 0.0
             if not np.isfinite(speed) or speed > c.max_vertex_speed:
                 u = self.units
-                out.append(f"the {m.name} membrane blew up: a vertex moves at {speed:.3g} grid spacings per step "
-                           f"({u.from_lattice(speed, 'velocity'):.3g} m/s), beyond membrane_model.max_vertex_speed "
-                           f"= {c.max_vertex_speed:g}: lower units.time_step, the driving force or the moduli")
+                out.append((BLEW_UP, f"the {m.name} membrane blew up: a vertex moves at {speed:.3g} grid spacings per "
+                                     f"step ({u.from_lattice(speed, 'velocity'):.3g} m/s), beyond "
+                                     f"membrane_model.max_vertex_speed = {c.max_vertex_speed:g}: lower "
+                                     "units.time_step, the driving force or the moduli"))
                 continue
             lam = edge_lengths(m.x, m.edges) / m.reference.edge_length
             n_over = int(np.sum(lam > c.max_edge_stretch))
             if n_over:
-                out.append(f"{n_over} edges of the {m.name} membrane are stretched beyond "
-                           f"membrane_model.max_edge_stretch = {c.max_edge_stretch:g} times their rest length "
-                           f"(largest {lam.max():.2f})")
+                out.append((LOST_PHYSICS, f"{n_over} edges of the {m.name} membrane are stretched beyond "
+                                          f"membrane_model.max_edge_stretch = {c.max_edge_stretch:g} times their "
+                                          f"rest length (largest {lam.max():.2f})"))
             drift = m.volume() / m.reference.volume - 1.0
             if abs(drift) > c.max_volume_drift:
-                out.append(f"the {m.name} volume drifted by {drift:+.1%}, beyond membrane_model.max_volume_drift "
-                           f"= {c.max_volume_drift:g}: raise its volume modulus (k_v)")
+                out.append((LOST_PHYSICS, f"the {m.name} volume drifted by {drift:+.1%}, beyond "
+                                          f"membrane_model.max_volume_drift = {c.max_volume_drift:g}: raise its "
+                                          "volume modulus (k_v)"))
             if self.geometry is not None:
                 d = self.geometry.signed_distance(self.positions_si(m))
                 if np.any(d < 0):
-                    out.append(f"{int(np.sum(d < 0))} vertices of the {m.name} are inside a wall (deepest "
-                               f"{-d.min():.3g} m): strengthen the wall contact or lower the speed")
+                    out.append((LOST_PHYSICS, f"{int(np.sum(d < 0))} vertices of the {m.name} are inside a wall "
+                                              f"(deepest {-d.min():.3g} m): strengthen the wall contact or lower "
+                                              "the speed"))
         if containment and all(np.isfinite(m.x).all() for m in self.membranes):
             outside = self.nucleus_vertices_outside()
             if outside:
-                out.append(f"{outside} nucleus vertices are outside the cell membrane: strengthen the "
-                           "cell-nucleus contact (e.g. [contact.morse] epsilon or r_cut)")
+                out.append((LOST_PHYSICS, f"{outside} nucleus vertices are outside the cell membrane: strengthen "
+                                          "the cell-nucleus contact (e.g. [contact.morse] epsilon or r_cut)"))
         return out
 
     def check(self, sim=None, containment: bool = False):
         """Stop the run with a clear message when a membrane is broken (see violations())."""
-        problems = self.violations(containment)
+        problems = self._violations(containment)
         if problems:
             step = getattr(sim, "step", "?")
-            raise SimulationError(f"at step {step}: " + "; ".join(problems))
+            outcome = BLEW_UP if any(o == BLEW_UP for o, _ in problems) else LOST_PHYSICS
+            raise SimulationError(f"at step {step}: " + "; ".join(t for _, t in problems), outcome)
 
     def operations(self):
         n = max(1, int(round(self.config.check_interval / self.units.time_step)))

@@ -7,16 +7,11 @@ import attrs
 import numba
 import numpy as np
 
-from core.errors import FieldError, SceneError
-from core.scene import one_of, positive, quantity
+from core.errors import SceneError
+from core.scene import one_of, optional_positive, positive, quantity
 from core.simulation import Operation
 from core.stability import Limit, upper_limit
 from plugins import ibm_kernels as K
-
-
-def _opt_positive(instance, attribute, value):
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise FieldError(attribute.name, value, "must be a finite number > 0 (or left out)")
 
 
 @attrs.frozen(kw_only=True)
@@ -24,7 +19,7 @@ class FrictionConfig:
     """Friction coefficient zeta of Eq. 18, by Eq. 19 unless given."""
 
     friction_coefficient: float | None = quantity(None, "friction", "zeta (kg/s); default: Eq. 19",
-                                                  check=_opt_positive)
+                                                  check=optional_positive)
     scale: float = quantity(1.0, None, "multiplies zeta (Eq. 19 or friction_coefficient): a stiffer coupling "
                                        "leaks less fluid through the membrane (slip u - v = F / zeta)",
                             check=positive)

@@ -16,7 +16,7 @@ import attrs
 import numba
 import numpy as np
 
-from core.errors import SceneError, SimulationError
+from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
 from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
@@ -362,7 +362,7 @@ class PairRepulsion:
             self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
                                                   self.a.f, self.b.f)
         if self.pairs < 0:
-            raise SimulationError(blown_up_message(self.a, self.b, self.units, sim))
+            raise SimulationError(blown_up_message(self.a, self.b, self.units, sim), BLEW_UP)
         self.closest = rmin
 
     def snapshot(self) -> dict:

@@ -191,11 +191,9 @@ def _set_attr(path, key, value):
     os.replace(tmp, path)
 
 
-def _worker(args):
-    name, scene, out, overrides, threads, verbosity = args
-    os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
-    from core import console
-    console.set_verbosity(verbosity)          # -q/-v of the sweep reach its worker processes
+def _case_task(args):
+    name, scene, out, overrides = args
+    console.info(f"[{name}] {'resuming' if _resumable(out) else 'running'} ...")
     return run_case(name, scene, out, overrides)
 
 
@@ -283,7 +281,6 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
             log(f"[{name}] cached: {path.name}")
         else:
             todo.append((name, scene, str(path)))
-    threads = max(1, (os.cpu_count() or 1) // max(1, jobs))
     if todo and scheduler:
         try:
             from dask.distributed import Client
@@ -297,27 +294,15 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
                 r = fut.result()
                 rows[r["case"]] = r
                 log(_row_line(r))
-    elif todo and jobs > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            futs = [pool.submit(_worker, (n, s, p, list(overrides), threads, console.verbosity())) for n, s, p in todo]
-            for fut in cf.as_completed(futs):
-                r = fut.result()
-                rows[r["case"]] = r
-                log(_row_line(r))
-                if r["exit_code"] in INTERRUPTED:
-                    for f in futs:
-                        f.cancel()
-                    raise KeyboardInterrupt
-    else:
-        for n, s, p in todo:
-            log(f"[{n}] {'resuming' if _resumable(p) else 'running'} ...")
-            r = run_case(n, s, p, overrides)
-            rows[n] = r
+    elif todo:
+        from core.pool import run_tasks
+
+        def done(r):
+            rows[r["case"]] = r
             log(_row_line(r))
-            if r["exit_code"] in INTERRUPTED:       # Ctrl-C stops the sweep, not just this case
-                raise KeyboardInterrupt
+        # Ctrl-C (or SIGTERM) in a case stops the sweep, not just that case
+        run_tasks(_case_task, [(n, s, p, list(overrides)) for n, s, p in todo], jobs, on_result=done,
+                  stop=lambda r: r["exit_code"] in INTERRUPTED)
     for r in rows.values():
         r.setdefault("cached", False)
     return [rows[n] for n in scenes]

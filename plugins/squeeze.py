@@ -18,7 +18,7 @@ from __future__ import annotations
 import attrs
 import numpy as np
 
-from core.errors import SceneError, SimulationError
+from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import in_range, non_negative, positive, quantity
 from core.simulation import Observable, Operation
 
@@ -88,7 +88,7 @@ class SqueezeObservables:
                 sim.notify("mark", label=key)
         if not np.isfinite(cx):
             raise SimulationError(f"at step {sim.step}: the cell blew up (NaN positions); lower units.time_step "
-                                  "or the driving force")
+                                  "or the driving force", BLEW_UP)
 
     def snapshot(self) -> dict:
         """The crossing times of the passage under way and the (force, velocity) of the passages before."""

@@ -49,10 +49,11 @@ import attrs
 import numpy as np
 
 from core import console
+from core.errors import BLEW_UP, LOST_PHYSICS
 from core.scene import set_path
 
 from plugins import SCENE_DIR as SCENES
-OUTCOMES = ("stable", "lost physics", "blew up")
+OUTCOMES = ("stable", LOST_PHYSICS, BLEW_UP)
 COLOURS = {"stable": "tab:green", "lost physics": "tab:orange", "blew up": "tab:red", "invalid": "0.5"}
 
 
@@ -300,13 +301,6 @@ def mean_edge_over_dx(sim) -> float:
     return float(np.linalg.norm(e, axis=1).mean())       # lattice units: already in grid spacings
 
 
-def classify(message: str) -> str:
-    """The outcome a run-time check's message stands for."""
-    m = message.lower()
-    return "blew up" if ("blew up" in m or "nan" in m or "mach" in m or "faster" in m or "period-2" in m) \
-        else "lost physics"
-
-
 def run_point(p: Point, x: str, y: str | None) -> dict:
     """Build the point's scene, ask the guard, run it; the row of the map. A point with ``steps`` runs
     its Simulation that many steps; one without runs the scene's own protocol through ``Runner`` (the
@@ -365,7 +359,8 @@ def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
                     import h5py
                     with h5py.File(scratch, "r") as h5:
                         msg = str(h5.attrs.get("failure", h5.attrs.get("message", "")))
-                    row.update(outcome=classify(msg), message=msg)
+                        outcome = str(h5.attrs.get("failure_outcome", LOST_PHYSICS))
+                    row.update(outcome=outcome, message=msg)
                 row["steps_run"] = int(sim.step)
             else:
                 if p.perturb:
@@ -375,7 +370,7 @@ def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
                 row["steps_run"] = sim.run(steps=p.steps)
                 row["outcome"] = "stable"
         except SimulationError as e:
-            row.update(outcome=classify(str(e)), message=str(e), steps_run=sim.step)
+            row.update(outcome=e.outcome, message=str(e), steps_run=sim.step)
     solver = sim.components.get("flow_solver")
     if runner is None and solver is not None and hasattr(solver, "max_mach_seen"):
         row["max_lattice_mach"] = solver.max_mach_seen          # what the run reached (checked every 100 steps)
@@ -383,35 +378,21 @@ def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
     return row
 
 
-def _worker(args):
-    p, x, y, threads = args
-    if threads:     # a pool worker: its share of the cores (set before numba starts its threads)
-        os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
-    return run_point(p, x, y)
+def _task(args):
+    return run_point(*args)
 
 
 # the map ------------------------------------------------------------------------------------------
 
 def run_map(families: dict[str, Family], jobs: int = 1, log=print) -> list[dict]:
-    threads = max(1, (os.cpu_count() or 1) // jobs) if jobs > 1 else 0
-    tasks = [(p, f.x, f.y if f.y_from_guard else None, threads) for f in families.values() for p in f.points]
-    rows = []
+    from core.pool import run_tasks
+    tasks = [(p, f.x, f.y if f.y_from_guard else None) for f in families.values() for p in f.points]
 
     def report(r):
-        rows.append(r)
         log(f"[{r['family']}] {r['label']}: {r['outcome']}, guard {r['guard'] or '-'}"
             + (f" ({r['guard_fails']})" if r["guard_fails"] else "") + f", {r['wall_time_s']:.1f} s")
 
-    if jobs > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-        with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
-            for r in pool.map(_worker, tasks):
-                report(r)
-    else:
-        for t in tasks:
-            report(_worker(t))
-    return rows
+    return run_tasks(_task, tasks, jobs, on_result=report)
 
 
 def counts(rows: list[dict]) -> dict:

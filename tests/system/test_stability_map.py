@@ -46,8 +46,21 @@ def test_the_refusals_name_the_parameter_the_family_sweeps(quick_map):
             assert set(row["guard_fails"].split(";")) & set(expect[row["family"]]), row
 
 
-def test_classify_reads_the_runtime_messages():
-    assert S.classify("the flow blew up (NaN/Inf in the velocity) by step 10") == "blew up"
-    assert S.classify("lattice Mach number 0.4 > fluid.max_mach = 0.35 at step 9") == "blew up"
-    assert S.classify("at step 5: the cell volume drifted by -2.0%") == "lost physics"
-    assert S.classify("at step 9: 3 nucleus vertices are outside the cell membrane") == "lost physics"
+def test_each_failure_says_its_outcome(registry, tmp_path):
+    """The map counts a run by the outcome its failure carries (core.errors), not by its message's words: a
+    flow driven far too hard blows up (lattice Mach), and the output file records it."""
+    import h5py
+
+    from core.runner import Runner
+    from core.scene import load_scene
+    scene = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "slab"},
+             "geometry": {"length": 4e-6, "height": 16e-6, "depth": 2e-6},
+             "fluid": {"driving": {"mode": "body_force", "body_force": [3e11, 0.0, 0.0]},
+                       "stability_check_interval": 10},
+             "run": {"steps": 3000, "warmup": {"enabled": False}}}
+    assert Runner(load_scene(scene, registry), registry, tmp_path / "f.h5", quiet=True).execute() == 3
+    with h5py.File(tmp_path / "f.h5") as h5:
+        assert h5.attrs["failure_outcome"] == "blew up" and "Mach" in h5.attrs["failure"]
+
+

@@ -256,10 +256,14 @@ def test_membrane_checks_name_what_broke(make_sim):
     problems = " ".join(model.violations())
     assert "nucleus vertices are outside the cell" in problems
     assert "inside a wall" in problems and "stretched beyond" in problems
-    with pytest.raises(SimulationError, match="at step"):
+    with pytest.raises(SimulationError, match="at step") as e:
         model.check(sim)
+    assert e.value.outcome == "lost physics"             # finite numbers, broken physics
     cell.v[5] = [0.8, 0.0, 0.0]                          # 0.8 grid spacings per step: a blow-up
     assert "moves at 0.8 grid spacings per step" in " ".join(model.violations())
+    with pytest.raises(SimulationError) as e:
+        model.check(sim)
+    assert e.value.outcome == "blew up"                  # the stability map counts it as one
     bad = dict(scene, membrane_model=dict(scene["membrane_model"],
                                           nucleus={"vertices": 100, "radius": 2.5e-6, "center": [10.5e-6, 8e-6, 8e-6]}))
     with pytest.raises(SceneError, match="outside the cell"):

@@ -142,6 +142,8 @@ def test_cli_plugins_json():
     names = {(c["kind"], c["name"]) for c in data["components"]}
     assert ("collision", "trt") in names and ("flow_solver", "lbm-d3q19") in names
     assert all(c["provider"] and c["summary"] for c in data["components"])
+    trt = next(c for c in data["components"] if c["name"] == "trt")       # each component's options, SI units
+    assert [o["name"] for o in trt["options"]] == ["magic_parameter"] and trt["options"][0]["default"] == "0.1875"
 
 
 def test_a_plugin_that_fails_to_import_is_left_out_with_a_warning(tmp_path, monkeypatch, capsys):
@@ -158,7 +160,7 @@ def test_a_plugin_that_fails_to_import_is_left_out_with_a_warning(tmp_path, monk
     reg = Registry(pm)
     err = capsys.readouterr().err
     assert "broken-plugin" in err and "missing dependency foo" in err and "left out" in err
-    assert pm.squeezelab_broken and "broken-plugin" in pm.squeezelab_broken[0]
+    assert pm.broken and "broken-plugin" in pm.broken[0]
     assert "lbm-d3q19" in reg.names("flow_solver")
 
 

@@ -1,0 +1,45 @@
+"""Independent runs side by side: the one process pool of the sweeps (``reproduce``, ``chart``,
+``stability-map``)."""
+from __future__ import annotations
+
+import os
+from typing import Callable, Sequence
+
+
+def _call(fn: Callable, task, threads: int, verbosity: int):
+    """In a worker: its share of the cores (before numba starts its threads) and the caller's -q/-v."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", str(threads))
+    from core import console
+    console.set_verbosity(verbosity)
+    return fn(task)
+
+
+def run_tasks(fn: Callable, tasks: Sequence, jobs: int = 1, on_result: Callable = lambda r: None,
+              stop: Callable = lambda r: False) -> list:
+    """``fn(task)`` for every task, the results in the order of ``tasks``. With ``jobs`` > 1 in that many spawned
+    worker processes, each with ``cpu_count // jobs`` numba threads; else here, one after the other.
+    ``on_result(r)`` is called as each result arrives; a result with ``stop(r)`` (a case interrupted by Ctrl-C)
+    cancels what has not started and raises KeyboardInterrupt. ``fn`` must be a module-level function."""
+    results: list = [None] * len(tasks)
+    if jobs <= 1 or len(tasks) <= 1:
+        for i, t in enumerate(tasks):
+            results[i] = fn(t)
+            on_result(results[i])
+            if stop(results[i]):
+                raise KeyboardInterrupt
+        return results
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from core import console
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        futures = {pool.submit(_call, fn, t, threads, console.verbosity()): i for i, t in enumerate(tasks)}
+        for fut in cf.as_completed(futures):
+            r = results[futures[fut]] = fut.result()
+            on_result(r)
+            if stop(r):
+                for f in futures:
+                    f.cancel()
+                raise KeyboardInterrupt
+    return results
