@@ -75,6 +75,8 @@ def cmd_run(args) -> int:
                              "file's scene is used; --set may change its stop conditions and failure thresholds)")
         if args.output and Path(args.output).resolve() != Path(args.resume).resolve():
             claim_output(Path(args.output), args.overwrite)
+        if args.dry_run:
+            raise SceneError("--dry-run", args.resume, "prints what a scene builds: give the scene, not --resume")
         runner = Runner.resume(args.resume, registry, args.output, overrides=args.set)
         out_path = runner.out_path
     else:
@@ -266,14 +268,20 @@ def build_parser():
     b = sub.add_parser("bench", parents=[common], help="benchmarks (speed is measured here, never in tests)")
     bsub = b.add_subparsers(dest="target", required=True)
     for spec in reg.benchmarks.values():
-        bp = bsub.add_parser(spec.name, parents=[common], help=spec.summary)
+        bp = bsub.add_parser(spec.name, parents=[common], help=spec.summary, conflict_handler="resolve")
         spec.add_arguments(bp)
         bp.set_defaults(func=spec.run)
     for spec in reg.commands.values():
-        cp = sub.add_parser(spec.name, parents=[common], help=spec.summary)
+        cp = sub.add_parser(spec.name, parents=[common], help=spec.summary, conflict_handler="resolve")
         spec.add_arguments(cp)
         cp.set_defaults(func=spec.run)
     return p
+
+
+def argv_command(argv) -> str | None:
+    """The subcommand named on the command line (``run``, ``check``, ...), or None."""
+    words = [w for w in (sys.argv[1:] if argv is None else argv) if not w.startswith("-")]
+    return words[0] if words else None
 
 
 def main(argv=None) -> int:
@@ -285,8 +293,9 @@ def main(argv=None) -> int:
     except SceneError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:             # before a run started (building the scene, a mesh, the kernels)
-        print("interrupted before the run started: nothing was written", file=sys.stderr)
+    except KeyboardInterrupt:             # outside a run's own handling (building a scene, a mesh, the kernels)
+        print("interrupted" + (" before the run started: nothing was written" if argv_command(argv) == "run"
+                               else ""), file=sys.stderr)
         return 130
 
 

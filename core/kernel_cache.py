@@ -23,11 +23,18 @@ from pathlib import Path
 
 PACKAGES = ("core", "flowsolvers", "membranes", "plugins", "damage_models")
 _IMPORT = re.compile(r"^from (flowsolvers|membranes|plugins|damage_models)\.(\w+) import", re.M)
+_KERNEL = re.compile(r"@(numba\.)?(njit|jit)\b")
+"""A module defines a kernel: a numba decorator (also inside generated source, flowsolvers/kernels.py)."""
+KEEP = 8
+"""Digest folders kept (the most recently used); older ones are removed."""
 
 
 def cache_root() -> Path:
     root = os.environ.get("SQUEEZELAB_CACHE_DIR")
-    return Path(root) if root else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "squeezelab"
+    if root:
+        return Path(root)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "squeezelab"
 
 
 def kernel_digest(base: Path | None = None) -> str:
@@ -37,7 +44,7 @@ def kernel_digest(base: Path | None = None) -> str:
     for pkg in PACKAGES:
         for f in sorted((base / pkg).glob("*.py")):
             texts[f"{pkg}/{f.name}"] = f.read_text(encoding="utf-8", errors="replace")
-    keep = {p for p, t in texts.items() if "numba" in t}
+    keep = {p for p, t in texts.items() if _KERNEL.search(t)}
     for p in list(keep):
         keep |= {f"{pkg}/{mod}.py" for pkg, mod in _IMPORT.findall(texts[p]) if f"{pkg}/{mod}.py" in texts}
     h = hashlib.sha256()
@@ -52,7 +59,25 @@ def use_keyed_cache() -> None:
     numba imported before us: its config is read when each cached kernel is created)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
-    folder = str(cache_root() / "numba" / kernel_digest())
-    os.environ["NUMBA_CACHE_DIR"] = folder             # for this process and the sweep's worker processes
+    try:
+        base = cache_root() / "numba"
+    except RuntimeError:                  # no home folder: numba's own cache beside the sources
+        return
+    folder = base / kernel_digest()
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)        # for this process and the sweep's worker processes
     if "numba" in sys.modules:
-        sys.modules["numba"].core.config.CACHE_DIR = folder
+        sys.modules["numba"].core.config.CACHE_DIR = str(folder)
+    _prune(base, folder)
+
+
+def _prune(base: Path, current: Path) -> None:
+    """Mark ``current`` as used and remove all but the KEEP most recently used digest folders."""
+    import shutil
+    try:
+        current.mkdir(parents=True, exist_ok=True)
+        os.utime(current)
+        folders = sorted((p for p in base.iterdir() if p.is_dir()), key=lambda p: p.stat().st_mtime, reverse=True)
+    except OSError:
+        return
+    for old in folders[KEEP:]:
+        shutil.rmtree(old, ignore_errors=True)

@@ -29,7 +29,9 @@ interrupted run always leaves the last complete file (its ``status`` attribute s
 from __future__ import annotations
 
 import atexit
+import errno
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -181,24 +183,41 @@ _LOCKS: dict[str, int] = {}
 def lock_output(h5_path) -> None:
     """Hold an exclusive lock on an output file for as long as this process writes it (``OUT.h5.lock``, an
     advisory ``flock`` that the kernel drops when the process ends, ``kill -9`` included), so that a second
-    run given the same ``-o`` is refused instead of both rewriting one file. Re-entrant within a process."""
-    try:
-        import fcntl
-    except ImportError:                   # no flock (Windows): no protection against a second process
-        return
+    run given the same ``-o`` is refused instead of both rewriting one file. Re-entrant within a process.
+    Where there is no flock (Windows) or the file system does not lock (some network mounts), a warning
+    says so and the run goes on unprotected."""
     from core.errors import SceneError
     key = str(Path(h5_path).resolve())
     if key in _LOCKS:
         return
     Path(key).parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(key + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "a process"
-        os.close(fd)
-        raise SceneError("-o", str(h5_path), f"is being written by another squeezelab run ({holder}): let it "
-                                             "finish (or stop it), or give another output path") from None
+        import fcntl
+    except ImportError:
+        return
+    for _ in range(5):                    # the lock file may be removed (released) between open and flock
+        fd = os.open(key + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "a process"
+                os.close(fd)
+                raise SceneError("-o", str(h5_path), f"is being written by another squeezelab run ({holder}): "
+                                                     "let it finish (or stop it), or give another output path") from None
+            os.close(fd)
+            print(f"warning: {key}.lock cannot be locked ({e.strerror}): a second run writing {h5_path} would "
+                  "not be refused", file=sys.stderr)
+            return
+        try:
+            same = os.fstat(fd).st_ino == os.stat(key + ".lock").st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)                      # we locked a lock file its last holder had just removed: again
+    else:
+        raise SceneError("-o", str(h5_path), "its lock file keeps changing: another run is starting on it")
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"pid {os.getpid()} on {os.uname().nodename}, since {time.strftime('%Y-%m-%d %H:%M:%S')}".encode(), 0)
     _LOCKS[key] = fd

@@ -21,7 +21,7 @@ def run_tasks(fn: Callable, tasks: Sequence, jobs: int = 1, on_result: Callable 
     ``on_result(r)`` is called as each result arrives; a result with ``stop(r)`` (a case interrupted by Ctrl-C)
     cancels what has not started and raises KeyboardInterrupt. ``fn`` must be a module-level function."""
     results: list = [None] * len(tasks)
-    if jobs <= 1 or len(tasks) <= 1:
+    if jobs <= 1:
         for i, t in enumerate(tasks):
             results[i] = fn(t)
             on_result(results[i])
@@ -33,13 +33,16 @@ def run_tasks(fn: Callable, tasks: Sequence, jobs: int = 1, on_result: Callable 
 
     from core import console
     threads = max(1, (os.cpu_count() or 1) // jobs)
-    with cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+    pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn"))
+    try:
         futures = {pool.submit(_call, fn, t, threads, console.verbosity()): i for i, t in enumerate(tasks)}
         for fut in cf.as_completed(futures):
             r = results[futures[fut]] = fut.result()
             on_result(r)
             if stop(r):
-                for f in futures:
-                    f.cancel()
                 raise KeyboardInterrupt
+    except BaseException:                 # Ctrl-C here, a stop, a failed task: queued tasks do not start
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
     return results

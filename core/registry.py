@@ -109,20 +109,25 @@ class Registry:
                 self._add_named(self.scenes, "scene", name, str(path), provider)
 
     def _call_each(self, hook_name: str):
-        """``(provider, result)`` of each plugin's implementation of a hook, each called through pluggy (so that
-        ``SQUEEZELAB_TRACE_PLUGINS`` traces it) and attributed to the distribution that registered it."""
-        impls = getattr(self.pm.hook, hook_name).get_hookimpls()
-        plugins = [i.plugin for i in impls]
-        for impl in impls:
-            caller = self.pm.subset_hook_caller(hook_name, [p for p in plugins if p is not impl.plugin])
-            for result in caller():
-                yield self._provider_of(impl.plugin), result
+        """``(provider, result)`` of each implementation of a hook, in registration order, attributed to the
+        distribution that registered it; with ``SQUEEZELAB_TRACE_PLUGINS`` each call and its result is printed.
+        (Each implementation is called once, by itself: pluggy's combined call would lose who gave what.)"""
+        trace = os.environ.get("SQUEEZELAB_TRACE_PLUGINS", "") not in ("", "0")
+        for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
+            provider = self._provider_of(impl.plugin)
+            result = impl.function()
+            if trace:
+                print(f"squeezelab hook {hook_name} of {provider} ({impl.plugin_name}) --> {result!r}",
+                      file=sys.stderr)
+            yield provider, result
 
     def _add_named(self, table: dict, what: str, name: str, value, provider: str):
-        """Enter a named benchmark, command, chart or scene; a name given twice is an error naming both."""
+        """Enter a named benchmark, command, chart or scene. A name given twice keeps the first and warns,
+        naming both providers (a scene of a plugin named like one of ours must not break every command)."""
         if name in table:
-            raise SceneError(what, name, f"registered twice: by {self._named_by[what, name]!r} and by {provider!r}; "
-                                         "uninstall one of them")
+            print(f"warning: the {what} {name!r} is registered by {self._named_by[what, name]!r} and again by "
+                  f"{provider!r}; the second is left out (uninstall one, or rename it)", file=sys.stderr)
+            return
         table[name] = value
         self._named_by[what, name] = provider
 
@@ -185,9 +190,6 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginMa
             providers[id(plugin)] = dist or ep.value
     for plugin in extra_plugins:
         pm.register(plugin)
-    if os.environ.get("SQUEEZELAB_TRACE_PLUGINS", "") not in ("", "0"):
-        pm.trace.root.setwriter(lambda s: print(s, file=sys.stderr, end=""))
-        pm.enable_tracing()
     return pm
 
 

@@ -56,6 +56,7 @@ class Progress:
 
         self._first_done = threading.Event()
         self._compile_said = False
+        self._said_lock = threading.Lock()
         threading.Thread(target=self._watch_first_step, daemon=True).start()
 
     def _say(self, msg: str):
@@ -72,15 +73,20 @@ class Progress:
         run): say so, and again every 10 s, so that a first run is not silent."""
         wait = COMPILE_NOTICE_S
         while not self._first_done.wait(wait):
-            self._compile_said = True
-            self._say(f"[{self.label}] step 1 still running after {time.perf_counter() - self.t0:.0f} s: numba is "
-                      "compiling the kernels (on a first run only; they are cached for the next ones)")
+            with self._said_lock:
+                if self._first_done.is_set():
+                    return
+                self._compile_said = True
+                self._say(f"[{self.label}] step 1 still running after {time.perf_counter() - self.t0:.0f} s: numba "
+                          "is compiling the kernels (on a first run only; they are cached for the next ones)")
             wait = 10.0
 
     def __call__(self, sim, taken: int, target: int | None):
         if taken == 1 and not self._first_done.is_set():
-            self._first_done.set()
-            if self._compile_said:
+            with self._said_lock:
+                self._first_done.set()
+                said = self._compile_said
+            if said:
                 self._say(f"[{self.label}] kernels compiled: step 1 took {time.perf_counter() - self.t0:.0f} s")
         if self.bar is not None:
             self.bar.update(1)
@@ -123,6 +129,8 @@ def _changed_paths(a: dict, b: dict, prefix: str = "") -> list[str]:
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 """Signals that stop a run at the end of the step under way, writing the state reached (exit 128 + the
 signal's number: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
+INTERRUPTED_EXIT_CODES = tuple(128 + int(s) for s in STOP_SIGNALS)
+"""Exit codes of ``Runner.execute`` for a run stopped by one of STOP_SIGNALS: a sweep stops at them."""
 
 
 class Runner:

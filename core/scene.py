@@ -264,6 +264,8 @@ def _settings(scene: Scene):
                 yield f"{path}.{f.name}", f, value
     for kind, name in scene.components.items():
         yield f"components.{kind}", None, name
+    for key, value in (scene.raw.get("fidelity") or {}).items():      # [fidelity]: as given (never mid-run)
+        yield f"fidelity.{key}", None, value
     for table in CORE_TABLES:
         yield from walk(getattr(scene, table), table)
     for kind, config in scene.configs.items():

@@ -4,3 +4,7 @@
 drug-loading models (Eq. 22-25); ``plugin``: their registration (entry point ``damage_models``). See
 docs/damage_models.md.
 """
+from core.kernel_cache import use_keyed_cache
+
+use_keyed_cache()          # before any kernel of this package is defined (core.kernel_cache says why)
+

@@ -37,6 +37,7 @@ import math
 import attrs
 import numpy as np
 
+from core.errors import SceneError
 from core.scene import in_range, one_of, positive, quantity
 
 PORE_LIFETIME = 30.0                 # s
@@ -188,6 +189,9 @@ class LoadingModel:
         self.name = name
         self.pores = context.component("pore_model")          # used through core.protocols.PoreModel
         membranes = {m.name: m for m in context.component("membrane_model").membranes}
+        if self.pores.membrane_name not in membranes:
+            raise SceneError("components.pore_model", self.pores.membrane_name, "names a membrane this scene does "
+                             "not have; its membranes: " + ", ".join(membranes))
         u = context.units
         vol = u.from_lattice(membranes[self.pores.membrane_name].reference.volume, "volume")
         self.nucleus_volume = 0.0

@@ -216,20 +216,57 @@ def read_mesh(path: str | Path) -> Mesh:
                          + (", ".join(others) if others else "no triangles"))
     tri = np.concatenate(tri).astype(np.int64)
     pts = np.asarray(m.points, float)[:, :3]
-    scale = float(np.ptp(pts, axis=0).max()) or 1.0
-    key = np.round(pts / (scale * 1e-9)).astype(np.int64)         # merge vertices within 1e-9 of the size
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    tri = inverse.reshape(-1)[tri]
-    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
-    used, tri = np.unique(tri, return_inverse=True)
-    v = pts[first][used]
-    tri = tri.reshape(-1, 3)
+    v, tri = _merge_coincident(pts, tri)
+    n_parts = _surface_count(len(v), tri)
+    if n_parts != 1:
+        raise ValueError(f"{path}: holds {n_parts} separate surfaces; give one closed surface per membrane")
     if enclosed_volume(v, tri) < 0:
         tri = tri[:, [0, 2, 1]]
     try:
-        return Mesh(vertices=v, triangles=tri)
+        mesh = Mesh(vertices=v, triangles=tri)
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from None
+    genus = (2 - (len(v) - len(mesh.edges) + len(tri))) // 2
+    if genus:
+        raise ValueError(f"{path}: is a closed surface with {genus} hole(s) through it (Euler characteristic "
+                         f"{2 - 2 * genus}); a membrane is a sphere-like surface")
+    return mesh
+
+
+MERGE_TOLERANCE = 1e-6
+"""Vertices closer than this times the mesh's size are one (STL stores float32 facets, resolution ~6e-8)."""
+
+
+def _merge_coincident(pts: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One vertex for each cluster of points within MERGE_TOLERANCE of the size (in the order the clusters
+    first occur, so a file written from a mesh reads back in its order); degenerate triangles and unused
+    points dropped."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+    scale = float(np.ptp(pts, axis=0).max()) or 1.0
+    pairs = cKDTree(pts).query_pairs(MERGE_TOLERANCE * scale, output_type="ndarray")
+    n = len(pts)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    tri = label[tri]
+    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+    first = np.full(label.max() + 1, n)
+    np.minimum.at(first, label, np.arange(n))          # each cluster's first point
+    used = np.unique(tri)
+    order = used[np.argsort(first[used], kind="stable")]
+    new = np.empty(label.max() + 1, np.int64)
+    new[order] = np.arange(len(order))
+    return pts[first[order]], new[tri]
+
+
+def _surface_count(n_vertices: int, tri: np.ndarray) -> int:
+    """How many connected surfaces the triangles form."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]]])
+    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
+    return int(connected_components(graph, directed=False)[0])
 
 
 def write_vtk(mesh: Mesh, path: str | Path, point_data: dict | None = None, cell_data: dict | None = None,

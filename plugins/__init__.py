@@ -4,6 +4,10 @@ and the study's default bundle. They arrive with the membrane issues; the seams 
 of flowsolvers.lbm.LatticeBoltzmannSolver.request_force_field."""
 from pathlib import Path
 
+from core.kernel_cache import use_keyed_cache
+
+use_keyed_cache()          # before any kernel of this package is defined (core.kernel_cache says why)
+
 _HERE = Path(__file__).resolve().parent
 SCENE_DIR = _HERE / "scenes" if (_HERE / "scenes").is_dir() else _HERE.parent / "scenes"
 """The study's scene files: installed inside this package from a wheel (pyproject maps the package

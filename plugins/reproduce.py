@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from core import console
+from core.runner import INTERRUPTED_EXIT_CODES as INTERRUPTED  # a stopped run stops the sweep
 from core.scene import set_path
 from plugins import SCENE_DIR
 
@@ -234,8 +235,6 @@ def _with_progress(runner, name: str, interval: float = 30.0):
     return runner
 
 
-INTERRUPTED = (130, 143, 129)
-"""Exit codes of a case stopped by Ctrl-C, SIGTERM or SIGHUP (core.runner.STOP_SIGNALS): the sweep stops."""
 
 
 def _status(path) -> tuple[str | None, bool]:

@@ -50,10 +50,12 @@ import numpy as np
 
 from core import console
 from core.errors import BLEW_UP, LOST_PHYSICS
+from core.runner import INTERRUPTED_EXIT_CODES as INTERRUPTED  # a stopped run stops the sweep
 from core.scene import set_path
 
 from plugins import SCENE_DIR as SCENES
 OUTCOMES = ("stable", LOST_PHYSICS, BLEW_UP)
+INTERRUPTED_OUTCOME = "interrupted"
 COLOURS = {"stable": "tab:green", "lost physics": "tab:orange", "blew up": "tab:red", "invalid": "0.5"}
 
 
@@ -353,8 +355,11 @@ def _run_point(p: Point, x: str, y: str | None, scratch: Path) -> dict:
     with np.errstate(all="ignore"):
         try:
             if runner is not None:
-                if runner.execute() == 0:
+                code = runner.execute()
+                if code == 0:
                     row["outcome"] = "stable"
+                elif code in INTERRUPTED:               # Ctrl-C / SIGTERM: the map stops (run_map)
+                    row.update(outcome=INTERRUPTED_OUTCOME, message=f"interrupted (exit {code})")
                 else:
                     import h5py
                     with h5py.File(scratch, "r") as h5:
@@ -392,7 +397,7 @@ def run_map(families: dict[str, Family], jobs: int = 1, log=print) -> list[dict]
         log(f"[{r['family']}] {r['label']}: {r['outcome']}, guard {r['guard'] or '-'}"
             + (f" ({r['guard_fails']})" if r["guard_fails"] else "") + f", {r['wall_time_s']:.1f} s")
 
-    return run_tasks(_task, tasks, jobs, on_result=report)
+    return run_tasks(_task, tasks, jobs, on_result=report, stop=lambda r: r["outcome"] == INTERRUPTED_OUTCOME)
 
 
 def counts(rows: list[dict]) -> dict:
@@ -484,7 +489,11 @@ def run(args) -> int:
     t0 = time.perf_counter()
     log = console.info
     families = {n: FAMILIES[n](args.quick) for n in names}
-    rows = run_map(families, args.jobs, log)
+    try:
+        rows = run_map(families, args.jobs, log)
+    except KeyboardInterrupt:
+        print("interrupted: no map written (the map is written once every point has run)", file=sys.stderr)
+        return 130
     csv_path = write_csv(rows, out_dir / "stability_map.csv")
     png = write_png(rows, families, out_dir / "stability_map.png")
     c = counts(rows)

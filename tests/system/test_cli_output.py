@@ -196,10 +196,10 @@ def test_a_long_first_step_is_said_to_be_compiling(monkeypatch):
     import types
 
     from core import runner
-    monkeypatch.setattr(runner, "COMPILE_NOTICE_S", 0.05)
+    monkeypatch.setattr(runner, "COMPILE_NOTICE_S", 0.3)
     out = io.StringIO()
     prog = runner.Progress("warm-up", 10, stream=out)
-    time.sleep(0.3)                                             # step 1 "compiling"
+    time.sleep(1.0)                                             # step 1 "compiling"
     sim = types.SimpleNamespace(step=1, time=1e-8)
     prog(sim, 1, 10)
     prog.close(sim, 1)
@@ -209,6 +209,6 @@ def test_a_long_first_step_is_said_to_be_compiling(monkeypatch):
     quick = io.StringIO()
     prog = runner.Progress("run", 10, stream=quick)
     prog(sim, 1, 10)                                            # a fast first step: nothing said
-    time.sleep(0.15)
+    time.sleep(0.6)
     prog.close(sim, 1)
     assert "compiling" not in quick.getvalue()

@@ -77,3 +77,32 @@ def test_a_scene_takes_an_stl_cell(tmp_path, registry):
     scene["membrane_model"]["cell"]["mesh_file"] = str(tmp_path / "missing.stl")
     with pytest.raises(SceneError, match="membrane_model.cell.mesh_file.*cannot be read.*not found"):
         Simulation(load_scene(scene, registry), registry)
+
+
+def test_vertex_order_is_kept_and_near_coincident_points_merge(tmp_path):
+    path = tmp_path / "cell.obj"
+    meshio.write_points_cells(path, MESH.vertices, [("triangle", MESH.triangles)])
+    got = read_mesh(path)
+    np.testing.assert_allclose(got.vertices, MESH.vertices, rtol=0, atol=1e-12 * 6e-6)
+    assert np.array_equal(got.triangles, MESH.triangles)              # the same mesh, in the same order
+    soup = MESH.vertices[MESH.triangles.reshape(-1)]
+    soup = soup + 1e-8 * 12e-6 * np.random.default_rng(1).standard_normal(soup.shape)   # float32-like noise
+    meshio.write_points_cells(tmp_path / "noisy.ply", soup, [("triangle", np.arange(len(soup)).reshape(-1, 3))])
+    assert read_mesh(tmp_path / "noisy.ply").n_vertices == MESH.n_vertices
+
+
+def test_two_surfaces_or_a_torus_are_refused(tmp_path):
+    two = np.vstack([MESH.vertices, MESH.vertices + [20e-6, 0, 0]])
+    tris = np.vstack([MESH.triangles, MESH.triangles + MESH.n_vertices])
+    meshio.write_points_cells(tmp_path / "two.stl", two, [("triangle", tris)])
+    with pytest.raises(ValueError, match="holds 2 separate surfaces"):
+        read_mesh(tmp_path / "two.stl")
+    n, k = 16, 8                                       # a torus: R = 3, r = 1
+    u, w = np.meshgrid(2 * np.pi * np.arange(n) / n, 2 * np.pi * np.arange(k) / k, indexing="ij")
+    pts = np.stack([(3 + np.cos(w)) * np.cos(u), (3 + np.cos(w)) * np.sin(u), np.sin(w)], -1).reshape(-1, 3)
+    idx = lambda i, j: (i % n) * k + (j % k)          # noqa: E731
+    tri = [[idx(i, j), idx(i + 1, j), idx(i + 1, j + 1)] for i in range(n) for j in range(k)]
+    tri += [[idx(i, j), idx(i + 1, j + 1), idx(i, j + 1)] for i in range(n) for j in range(k)]
+    meshio.write_points_cells(tmp_path / "torus.ply", pts, [("triangle", np.array(tri))])
+    with pytest.raises(ValueError, match="1 hole"):
+        read_mesh(tmp_path / "torus.ply")

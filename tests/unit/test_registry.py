@@ -79,7 +79,7 @@ def test_two_providers_of_one_name_is_an_error():
         Registry(plugin_manager(load_entry_points=False, extra_plugins=[A(), B()]))
 
 
-def test_two_commands_or_scenes_of_one_name_are_an_error():
+def test_two_commands_or_scenes_of_one_name_keep_the_first_and_warn(capsys):
     from core.registry import CommandSpec
 
     class A:
@@ -90,16 +90,19 @@ def test_two_commands_or_scenes_of_one_name_are_an_error():
     class B(A):
         pass
 
-    with pytest.raises(SceneError, match="'sweep'.*registered twice"):
-        Registry(plugin_manager(load_entry_points=False, extra_plugins=[A(), B()]))
+    reg = Registry(plugin_manager(load_entry_points=False, extra_plugins=[A(), B()]))
+    assert list(reg.commands) == ["sweep"]
+    assert "the command 'sweep' is registered by" in capsys.readouterr().err
 
     class S:
         @hookspecs.hookimpl
         def squeezelab_scenes(self):
             return {"study_squeeze": "/elsewhere/study_squeeze.toml"}
 
-    with pytest.raises(SceneError, match="'study_squeeze'.*registered twice.*squeezelab"):
-        Registry(plugin_manager(extra_plugins=[S()]))
+    reg = Registry(plugin_manager(extra_plugins=[S()]))       # ours is kept, the other named on stderr
+    assert reg.scenes["study_squeeze"].endswith("scenes/study_squeeze.toml")
+    err = capsys.readouterr().err
+    assert "the scene 'study_squeeze' is registered by 'squeezelab' and again by" in err
 
 
 def test_trace_switch_traces_every_hook_call(monkeypatch, capsys):
@@ -107,7 +110,7 @@ def test_trace_switch_traces_every_hook_call(monkeypatch, capsys):
     Registry(plugin_manager())
     err = capsys.readouterr().err
     for hook in ("squeezelab_components", "squeezelab_commands", "squeezelab_scenes"):
-        assert f"finish {hook} -->" in err
+        assert f"squeezelab hook {hook} of squeezelab" in err
 
 
 def test_a_shipped_scene_is_found_by_name_from_any_folder(registry, tmp_path, monkeypatch):
