@@ -14,6 +14,18 @@ def squeezelab(*args, cwd):
                           timeout=300)
 
 
+def start_run(out: Path, steps: int) -> subprocess.Popen:
+    """`squeezelab run` of the channel in the background, returned once its output file exists."""
+    import time
+    p = subprocess.Popen([sys.executable, "-m", "core.cli", "run", str(ROOT / "scenes" / "channel.toml"), "-o", str(out),
+                          "--set", "run.warmup.enabled=false", "--set", f"run.steps={steps}",
+                          "--set", "output.fields=false"], cwd=out.parent, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not out.exists() and time.time() - t0 < 200:
+        time.sleep(0.1)
+    return p
+
+
 def test_an_existing_output_is_refused_and_kept(tmp_path):
     scene = str(ROOT / "scenes" / "channel.toml")
     out = tmp_path / "out.h5"
@@ -54,14 +66,8 @@ def test_sigterm_stops_a_run_like_ctrl_c_and_it_resumes(tmp_path):
     import os
     import signal
     import time
-    scene = str(ROOT / "scenes" / "channel.toml")
     out = tmp_path / "out.h5"
-    p = subprocess.Popen([sys.executable, "-m", "core.cli", "run", scene, "-o", str(out),
-                          "--set", "run.warmup.enabled=false", "--set", "run.steps=20000",
-                          "--set", "output.fields=false"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while not out.exists() and time.time() - t0 < 200:
-        time.sleep(0.2)
+    p = start_run(out, 20000)
     time.sleep(3.0)
     os.kill(p.pid, signal.SIGTERM)
     _, err = p.communicate(timeout=120)
@@ -82,15 +88,9 @@ def test_a_second_run_on_the_same_output_is_refused_while_the_first_writes(tmp_p
     and the first goes on with its file intact (stopped here by SIGTERM); no lock file is left behind."""
     import os
     import signal
-    import time
     scene = str(ROOT / "scenes" / "channel.toml")
     out = tmp_path / "out.h5"
-    first = subprocess.Popen([sys.executable, "-m", "core.cli", "run", scene, "-o", str(out),
-                              "--set", "run.warmup.enabled=false", "--set", "run.steps=1000000",
-                              "--set", "output.fields=false"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while not out.exists() and time.time() - t0 < 200:
-        time.sleep(0.1)
+    first = start_run(out, 1000000)
     assert first.poll() is None, "the first run ended before the second one started"
     second = squeezelab("run", scene, "-o", str(out), "--overwrite", *SHORT, cwd=tmp_path)
     assert first.poll() is None, "the first run ended while the second one was refused"
