@@ -109,17 +109,10 @@ def cmd_run(args) -> int:
     if code == 0:
         sim = runner.sim
         d = sim.derived()
-        console.info(f"wrote {out_path} ({sim.step} steps, {sim.wall_time:.1f} s wall): tau = "
-                     f"{d.get('relaxation_time', 0):.4f}, mean velocity {d.get('mean_velocity', 0):.4g} m/s, "
-                     f"Re = {d.get('reynolds_number', 0):.3g}, max lattice Mach {d.get('max_lattice_mach', 0):.3g}")
-        results = [(k, label, fmt) for k, label, fmt in (
-            ("average_cell_velocity", "average cell velocity", "{:.4g} m/s"),
-            ("max_porosity", "maximum porosity", "{:.3g}"),
-            ("concentration_ratio_final", "C/C_b at the end of the loading", "{:.3g}"),
-            ("cell_volume_drift", "cell volume drift", "{:+.2%}"),
-            ("nucleus_volume_drift", "nucleus volume drift", "{:+.2%}")) if k in d]
-        if results:
-            console.info("  " + ", ".join(f"{label} {fmt.format(float(d[k]))}" for k, label, fmt in results))
+        console.info(f"wrote {out_path} ({sim.step} steps, {sim.wall_time:.1f} s wall)")
+        for comp in sim.all_components():    # each component's own words on its result (Component.summary)
+            for line in getattr(comp, "summary", lambda: [])():
+                console.info(f"  {line}")
         for key, note in d.items():          # a model that ran outside the range it was derived for says so
             if key.endswith("_range") and isinstance(note, str) and note:
                 print(f"  note: {key[:-len('_range')].replace('_', ' ')} outside its data: {note}", file=sys.stderr)

@@ -26,6 +26,7 @@ class Component(Protocol):
     * ``fields() -> dict[str, Field]``: grid fields written to /fluid.
     * ``derived() -> dict``: numbers and notes for the output's root attributes (``*_range``: a model ran
       outside its data; the run prints it).
+    * ``summary() -> list[str]``: what ``squeezelab run`` says of the component's result at the end.
     * ``snapshot() -> tree`` / ``restore(tree)``: the state, for checkpoints, good states and rewinds.
     * ``meshes() -> dict`` / ``mesh_cell_data() -> dict``: membranes for /meshes and their per-triangle data.
     * ``datasets() -> dict[path, (array, unit, doc)]``: extra arrays (e.g. /loading/...).

@@ -112,6 +112,3 @@ class UnitSystem:
         """Model-unit value (Table II's "LB value") in SI."""
         return value * self._factor(DIMENSIONS[quantity], False)
 
-    def relaxation_time(self, kinematic_viscosity: float) -> float:
-        """Lattice BGK relaxation time tau = 3 nu dt/dx^2 + 1/2 (c_s^2 = 1/3)."""
-        return 3.0 * self.to_lattice(kinematic_viscosity, "kinematic_viscosity") + 0.5

@@ -258,6 +258,9 @@ class LoadingModel:
         return (f"the membrane thickness L0 / (1 + eps) = {L * 1e9:.2g} nm at eps = {self.used['thickness_strain']:.2f} "
                 f"is below {THICKNESS_FLOOR * 1e9:g} nm, thinner than a bilayer's core")
 
+    def summary(self) -> list[str]:
+        return [f"C/C_b at the end of the loading {float(self.ratio[-1]):.3g}"] if self.ratio is not None else []
+
     def derived(self) -> dict:
         out = {"loading_model": self.name}
         if self.ratio is not None:

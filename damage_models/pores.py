@@ -352,6 +352,9 @@ class PoreModel:
             notes.append(f"the porosity {o['porosity']:.3g} exceeds 1: more pore area than the reference membrane")
         return "; ".join(notes)
 
+    def summary(self) -> list[str]:
+        return [f"maximum porosity {self.maximum.porosity:.3g}"] if self.maximum is not None else []
+
     def derived(self) -> dict:
         mx = self.maximum
         o = self.outside_data()

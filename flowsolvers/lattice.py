@@ -20,5 +20,20 @@ Q = 19
 CS2 = 1.0 / 3.0
 """Lattice speed of sound squared, c_s^2 = 1/3."""
 
+
+
+def relaxation_time(units, kinematic_viscosity: float) -> float:
+    """The LB relaxation time of a kinematic viscosity (SI) on the scene's lattice (core.units.UnitSystem):
+    nu = c_s^2 (tau - 1/2) in lattice units, so tau = 3 nu + 1/2 (the study's Sec. III A; 0.53 for water at
+    dt = 1e-8 s, dx = 1 um)."""
+    return 3.0 * units.to_lattice(kinematic_viscosity, "kinematic_viscosity") + 0.5
+
+
+def time_step_for(tau_minus_half: float, kinematic_viscosity: float, grid_spacing: float) -> float:
+    """The time step (s) at which ``kinematic_viscosity`` (SI) has tau - 1/2 = ``tau_minus_half`` on a grid of
+    ``grid_spacing`` (m): the inverse of ``relaxation_time``, dt = (tau - 1/2) dx^2 / (3 nu)."""
+    return tau_minus_half * grid_spacing * grid_spacing / (3.0 * kinematic_viscosity)
+
+
 assert np.all(VELOCITIES[OPPOSITE] == -VELOCITIES)
 assert abs(WEIGHTS.sum() - 1.0) < 1e-15

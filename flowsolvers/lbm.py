@@ -18,7 +18,7 @@ from core.simulation import Field, Observable, Operation
 from core.stability import Limit
 from flowsolvers import kernels
 from flowsolvers.diagnostics import odd_even_amplitude
-from flowsolvers.lattice import CS2
+from flowsolvers.lattice import CS2, relaxation_time, time_step_for
 
 DTYPES = {"f64": np.float64, "f32": np.float32}
 _COUPLING_FIELDS = ("force_field", "force_applied", "velocity_field", "density_field")
@@ -77,7 +77,7 @@ class LatticeBoltzmannSolver:
         self.units = units
         self.dtype = DTYPES[config.precision]
         nu = config.viscosity / config.density
-        self.tau = units.relaxation_time(nu)
+        self.tau = relaxation_time(units, nu)
         if self.tau <= 0.5 + 1e-4:
             raise SceneError(path("viscosity"), config.viscosity,
                              f"gives the lattice relaxation time tau = {self.tau:.6f}, which must exceed 1/2: "
@@ -408,6 +408,12 @@ class LatticeBoltzmannSolver:
         out["geometry"] = self.geometry.description.get("geometry", "")
         return out
 
+    def summary(self) -> list[str]:
+        """What ``squeezelab run`` says of the fluid at the end (core.protocols.Component)."""
+        d = self.derived()
+        return [f"tau = {d['relaxation_time']:.4f}, mean velocity {d['mean_velocity']:.4g} m/s, "
+                f"Re = {d['reynolds_number']:.3g}, max lattice Mach {d['max_lattice_mach']:.3g}"]
+
 
     # ------------------------------------------------------------------------------------------
     def expected_flow(self) -> dict:
@@ -463,7 +469,7 @@ class LatticeBoltzmannSolver:
 
         tau_p, tau_m = 1.0 / self.omega_plus, 1.0 / self.omega_minus
         spec = f"viscosity {self.config.viscosity:.3g} Pa s, grid spacing {dx:.3g} m"
-        dt_min = MIN_TAU_MARGIN * dx * dx / (3.0 * nu_si)          # the time step of tau = 1/2 + margin
+        dt_min = time_step_for(MIN_TAU_MARGIN, nu_si, dx)          # the time step of tau = 1/2 + margin
         add("units.time_step", tau_p - 0.5, MIN_TAU_MARGIN, "tau - 1/2",
             f"time step {dt:.3g} s gives the lattice relaxation time tau = {tau_p:.5g} ({spec}), tau - 1/2 = "
             f"{tau_p - 0.5:.3g}",
@@ -476,7 +482,7 @@ class LatticeBoltzmannSolver:
                 "lower units.time_step or raise collision.magic_parameter (tau- - 1/2 = Lambda / (tau - 1/2))",
                 lower=True)
         else:
-            dt_max = (MAX_BGK_TAU - 0.5) * dx * dx / (3.0 * nu_si)
+            dt_max = time_step_for(MAX_BGK_TAU - 0.5, nu_si, dx)
             add("units.time_step", tau_p, MAX_BGK_TAU, "tau (BGK)",
                 f"time step {dt:.3g} s gives the BGK relaxation time tau = {tau_p:.4g} ({spec}), whose bounce-back "
                 "walls move with tau",

@@ -418,6 +418,9 @@ class SpringNetworkMembranes:
                          f"{self.path}.{m.name}.{field} or raise the vertex_mass")))
         return out
 
+    def summary(self) -> list[str]:
+        return [", ".join(f"{m.name} volume drift {m.volume() / m.reference.volume - 1.0:+.2%}" for m in self.membranes)]
+
     def derived(self):
         out = {"membrane_model": self.name}
         for m in self.membranes:

@@ -188,6 +188,9 @@ class SqueezeObservables:
                                             "smallest vertex-wall distance"),
         }
 
+    def summary(self) -> list[str]:
+        return [f"average cell velocity {self.average_velocity():.4g} m/s"]
+
     def derived(self):
         dx = self.units.grid_spacing
         ox = self.geometry.origin[0]

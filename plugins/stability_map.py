@@ -103,10 +103,12 @@ def _with(scene: dict, changes: dict) -> dict:
 # families ------------------------------------------------------------------------------------------
 
 NU_WATER = 1e-6
+"""m^2/s: the map's scenes keep the study's water (fluid.viscosity 1e-3 Pa s, density 1000 kg/m^3)."""
 
 
 def _dt_for_tau(tau: float, dx: float = 1e-6) -> float:
-    return (tau - 0.5) * dx * dx / (3.0 * NU_WATER)
+    from flowsolvers.lattice import time_step_for
+    return time_step_for(tau - 0.5, NU_WATER, dx)
 
 
 def lb_family(quick: bool) -> Family:

@@ -167,6 +167,7 @@ def test_quiet_and_verbose(tmp_path):
     (tmp_path / "s.toml").write_text(SCENE)
     normal = squeezelab("run", "s.toml", "-o", "a.h5", cwd=tmp_path)
     assert normal.returncode == 0 and "wrote a.h5" in normal.stderr
+    assert "  tau = 0.5300, mean velocity" in normal.stderr          # the fluid's own summary line
     for args in (["-q", "run", "s.toml", "-o", "b.h5"], ["run", "-q", "s.toml", "-o", "c.h5"]):
         quiet = squeezelab(*args, cwd=tmp_path)
         assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr

@@ -23,7 +23,9 @@ def test_study_scales_give_table_ii_lb_values():
 
 def test_relaxation_time_of_the_study():
     """nu = 1e-6 m^2/s, dt = 1e-8 s, dx = 1e-6 m: tau = 3 nu dt/dx^2 + 1/2 = 0.53."""
-    assert UnitSystem().relaxation_time(1e-6) == pytest.approx(0.53)
+    from flowsolvers.lattice import relaxation_time, time_step_for
+    assert relaxation_time(UnitSystem(), 1e-6) == pytest.approx(0.53)      # the study's tau for water (Sec. III A)
+    assert time_step_for(0.03, 1e-6, 1e-6) == pytest.approx(1e-8)
 
 
 def test_lattice_units_are_dx_dt_and_unit_density():
