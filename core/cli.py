@@ -185,16 +185,6 @@ def cmd_plugins(args) -> int:
     return 0
 
 
-def cmd_plot(args) -> int:
-    from core.plot import plot_run
-    notes = []
-    for path in plot_run(args.file, args.prefix, notes):
-        print(path)
-    for note in notes:
-        print(f"note: {note}", file=sys.stderr)
-    return 0
-
-
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
     try:
@@ -250,12 +240,6 @@ def build_parser():
     pl = sub.add_parser("plugins", parents=[common], help="list every registered component")
     pl.add_argument("--json", action="store_true")
     pl.set_defaults(func=cmd_plugins)
-
-    pt = sub.add_parser("plot", parents=[common], help="PNG figures of a squeeze run: profiles (Fig. 6(a)-(c)) and outlines (Fig. 5)")
-    pt.add_argument("file", metavar="OUT.h5", help="HDF5 output of `squeezelab run`")
-    pt.add_argument("-o", "--prefix", help="figure path prefix: PREFIX_profiles.png, PREFIX_outlines.png "
-                    "(default: OUT without .h5)")
-    pt.set_defaults(func=cmd_plot)
 
     reg = default_registry()
     b = sub.add_parser("bench", parents=[common], help="benchmarks (speed is measured here, never in tests)")

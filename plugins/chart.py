@@ -63,7 +63,7 @@ def observables(path) -> dict:
     """The study's observables of one finished run (SI), from the cell's release on."""
     import h5py
 
-    from core.plot import read_run, released
+    from plugins.plot import read_run, released
     run = read_run(path)
     s = released(run)
     x_m = float(run["attrs"]["x_m"])
@@ -109,7 +109,7 @@ def chart_rows(rows: list[dict], paths: dict, reference: str) -> list[dict]:
 def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
-    from core.plot import _figure, _save
+    from plugins.plot import _figure, _save
     out_dir = Path(out_dir)
     csv_path = out_dir / "chart.csv"
     keys = ["setting", "label", "wall_time_s", "reference"] + [k for k, _ in OBSERVABLES] + [f"error_{k}" for k, _ in OBSERVABLES]

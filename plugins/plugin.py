@@ -54,8 +54,10 @@ def squeezelab_benchmarks():
 @hookimpl
 def squeezelab_commands():
     from core.registry import CommandSpec
-    from plugins import chart, reproduce, stability_map
-    return [CommandSpec(name="chart", summary="speed against accuracy of the V2/L2/W2 case over fidelity settings "
+    from plugins import chart, plot, reproduce, stability_map
+    return [CommandSpec(name="plot", summary="PNG figures of a squeeze run: profiles (Fig. 6(a)-(c)) and outlines "
+                                             "(Fig. 5)", add_arguments=plot.add_arguments, run=plot.run),
+            CommandSpec(name="chart", summary="speed against accuracy of the V2/L2/W2 case over fidelity settings "
                                               "(mesh, grid, precision, coupling, collision): PNG + CSV",
                         add_arguments=chart.add_arguments, run=chart.run),
             CommandSpec(name="reproduce", summary="the study's sweep (velocity, width, length, simple cell): "

@@ -389,7 +389,7 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
     C/C_b against time, one curve per case of the sweep."""
     import h5py
 
-    from core.plot import MM_S, UM, _constriction, _figure, _save, read_run, released
+    from plugins.plot import MM_S, UM, _constriction, _figure, _save, read_run, released
     done = {r["case"] for r in rows if r["status"] == "finished"}
     written = []
     for group, (stem, names, title) in SWEEPS.items():

@@ -426,7 +426,7 @@ def write_csv(rows: list[dict], path: Path) -> Path:
 
 
 def write_png(rows: list[dict], families: dict[str, Family], path: Path) -> Path:
-    from core.plot import _figure, _save
+    from plugins.plot import _figure, _save
     fams = [f for f in families.values() if any(r["family"] == f.name for r in rows)]
     ncol = 2 if len(fams) > 1 else 1
     nrow = math.ceil(len(fams) / ncol)

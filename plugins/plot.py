@@ -5,7 +5,8 @@
 * ``PREFIX_outlines.png``, Fig. 5: the cell and nucleus outlines in the mid-plane z = z_c at the
   labelled snapshots x_s, x_m, x_e, x_f, with the channel walls; the cell coloured by areal strain.
 
-The file is in SI units (see ``core/output.py``); the axes show µm and mm/s.
+The file is in SI units (see ``core/output.py``); the axes show µm and mm/s. Registered as a command
+(``squeezelab_commands``, plugins/plugin.py); the sweeps draw their figures with its helpers.
 """
 from __future__ import annotations
 
@@ -304,3 +305,20 @@ def plot_run(path, prefix=None, notes=None) -> list[Path]:
     elif notes is not None:
         notes.append(f"{p}: no outlines, /meshes has no snapshots labelled {', '.join(POSITIONS)}")
     return written
+
+
+def add_arguments(p):
+    p.add_argument("file", metavar="OUT.h5", help="HDF5 output of `squeezelab run`")
+    p.add_argument("-o", "--prefix", help="figure path prefix: PREFIX_profiles.png, PREFIX_outlines.png "
+                   "(default: OUT without .h5)")
+
+
+def run(args) -> int:
+    """``squeezelab plot OUT.h5``: print the PNGs written; notes (a failed run, no snapshots) on stderr."""
+    import sys
+    notes = []
+    for path in plot_run(args.file, args.prefix, notes):
+        print(path)
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    return 0
