@@ -374,18 +374,21 @@ class OutputFile:
             h5.attrs["status"] = status
             h5.attrs["squeezelab_layout"] = 1
             h5.create_dataset("scene", data=sim.scene.source, dtype=h5py.string_dtype())
+            grid = None
             if fields:
                 fl = sim.fields()
                 if fl:
                     g = h5.create_group("fluid")
                     for name, field in fl.items():
-                        d = g.create_dataset(name, data=field.value(), compression="gzip", compression_opts=1)
+                        value = field.value()
+                        d = g.create_dataset(name, data=value, compression="gzip", compression_opts=1)
                         d.attrs["unit"] = field.unit
                         d.attrs["doc"] = field.doc
-                    geo = getattr(sim.components.get("flow_solver"), "geometry", None)
-                    if geo is not None:
-                        g.attrs["origin"] = np.asarray(geo.origin)
-                        g.attrs["spacing"] = geo.spacing
+                        if grid is None and field.origin is not None:
+                            grid = (np.shape(value)[:3], field.spacing, field.origin)
+                    if grid is not None:
+                        g.attrs["origin"] = np.asarray(grid[2])
+                        g.attrs["spacing"] = grid[1]
                         g.attrs["unit"] = "m"
             if self.series is not None:
                 g = h5.create_group("series")
@@ -408,8 +411,6 @@ class OutputFile:
         os.replace(tmp, self.path)
         if self.meshes:
             write_mesh_xdmf(self.path, self.meshes)
-        if fields:
-            geo = getattr(sim.components.get("flow_solver"), "geometry", None)
-            if geo is not None:
-                write_xdmf(self.path, geo.shape, geo.spacing, geo.origin, sim.time)
+        if grid is not None:
+            write_xdmf(self.path, *grid, sim.time)
         self._last_flush = time.monotonic()

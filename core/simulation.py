@@ -57,11 +57,15 @@ class Observable:
 
 @attrs.frozen
 class Field:
-    """A grid field for the output: ``value()`` in SI, shape [nx, ny, nz, ...], with its unit."""
+    """A grid field for the output: ``value()`` in SI, shape [nx, ny, nz, ...], with its unit, and where its
+    grid lies: ``origin`` (m) of node (0, 0, 0) and ``spacing`` (m) (written as /fluid's attributes and the
+    XDMF sidecar's geometry)."""
 
     value: Callable
     unit: str
     doc: str = ""
+    origin: tuple | None = None
+    spacing: float | None = None
 
 
 class BuildContext:

@@ -26,34 +26,8 @@ The providers (derivations in their docstrings):
 runs, each point against the guard, and writes the map (CSV + PNG; README "Stability map"); its
 ``--quick`` form is a test (tests/system/test_stability_map.py: no unstable point passes the guard).
 
-Measured when the limits were set (NUMBA_NUM_THREADS = 1; "blew up": NaN, a vertex faster than 0.5 dx per
-step, or lattice Mach above fluid.max_mach within the run):
-
-| case | set-up | stable | unstable | guard's limit |
-|---|---|---|---|---|
-| single spring | 2 vertices, leapfrog, linear spring | omega dt 1.9999 | 2.0001 (29 steps) | omega dt < 2 (exact) |
-| damped spring | + friction on v(t - 1/2), zeta dt / m = a = 0.3, 0.5, 0.9 | omega dt 1.8440, 1.7323, 1.4837 | just above | sqrt(4 - 2a) = 1.8439, 1.7321, 1.4832 |
-| membrane meshes | cell 2000 v, nucleus 1000 v, 200 v Table II; volume-, bending-dominated; no fluid | omega dt 1.9 | 2.1 (12-20 steps) | largest eigenvalue = the kernels' finite-difference one (rel. 1e-3) |
-| cell alone, 500 v | scene with membrane_model + integrator only | omega dt 1.9, 1000 steps | 2.1 (26 steps) | omega dt < 2 |
-| LB near tau = 1/2 | TRT channel 40 x 11 x 11, gap 4 nodes, from rest, 4e4 steps; Ma = estimated | tau 0.502 at Ma 0.03-0.05 (2e5 steps), 0.505 at 0.2, >= 0.51 at 0.3 | tau 0.5005 and 0.501 at every Ma >= 0.05; 0.502 at 0.1; 0.505 at 0.3 | tau - 1/2 >= 0.005 and u dx / nu < 40 (ran at <= 69, blew at >= 87) |
-| LB near tau = 1/2, BGK | as above | 0.505 at 0.3 (2e5 steps) | 0.5005 at 0.1, 0.501 at 0.2, 0.502 at 0.3 | as above |
-| LB accuracy | TRT channel at u dx / nu = 2 (same flow), Ma 0.02-0.3 | flow rate within 0.2 %; peak +0.5 / 2.6 / 6 % and density range 2.3 / 9 / 21 % at Ma 0.1 / 0.2 / 0.3 | - | Ma < 0.2 |
-| LB high tau | TRT channel tau 5-50 | dp / (rho c_s^2) = 0.51 (estimated) | 1.1, 2.0 | density variation < 0.2 |
-| LB high tau, no pressure drop | TRT slab tau 5-200 | g dt / c_s <= 0.11 | 0.16, 0.22 (49 steps) | g dt / c_s < 0.05 |
-| LB high tau, BGK | slab and channel | tau 2: peak 26 % high; 5: 87 %; 10: 5x | tau 50 (g dt / c_s = 0.022) | BGK tau < 2 |
-| LB high tau, TRT tau- | slab tau 200 (tau- - 1/2 = 9e-4) | low forcing | tau 1000 (2e-4): 12x off | tau- - 1/2 >= 0.001 |
-| flow estimate | lubrication vs steady LB: slab, duct, channel (force / mean velocity) | within 0.6 %; channel +13 % / -3 % | - | - |
-| friction, fluid side | capsule 200-1600 v in a periodic box, springs off, uniform flow; beta = zeta dt N_w / (rho dx^3) | delta4: 0.22 / 0.41-0.57 / 0.79-1.07 / 2.25 / 3.05 at tau 0.51 / 0.53 / 0.56 / 0.65 / 0.8; trilinear: 0.036 / 0.050 / 0.072 / 0.177 / 0.216 at 0.51 / 0.53 / 0.56 / 0.8 / 1.1 | 5-10 % above each (bisection) | delta4 min(12 (tau - 1/2), 2.5), trilinear min(0.025 + 0.5 (tau - 1/2), 0.15) |
-| friction, study | study_squeeze, fluid_coupling.scale 10-100 (beta 0.16 per 10 x) | 10, 20, 30 x: whole passage | 40 x: nucleus volume drift at step 8679; 50 x: blew at ~600; 100 x: at 79 (also with 10 x the vertex mass: fluid side) | 10 x and 20 x pass, 30 x and up refused |
-| wall contact | study passage; closest vertex-wall distance | 116 nm (scene), 15.9 nm (Eq. 26 values, 0.1 um cut-off) | - | expected closest 93 nm, 9.3 nm (pressing force 10 x driving pressure x area per vertex) |
-| Morse contact | study passage; closest cell-nucleus pair | 0.93 um (eps 1e-15 J), 0.98 um (1e-14 J) | - | expected closest 0.51 um, 0.86 um |
-| Morse hold (map) | study squeeze, 500-v cell, one passage | eps >= 1e-14 J (balance at 0.86 r_cut) | eps <= 1e-15 J (0.22 r_cut; held before the global-area force was halved): nucleus vertices out of the cell | balance distance >= 0.4 r_cut |
-| odd-even mode (map) | study squeeze, 500-v cell, V1's force; slits of 5 and 7 nodes; friction reading u(t) | W3 (7 nodes) 7 x and 10 x; every point with the two-step mean (10 x, 20 x) | W2 (5 nodes) from 7 x (beta 0.11), W3 at 14-20 x: a node-to-node velocity mode (fluid.max_odd_even) | a warning for u(t) at beta > 0.05 in a slit of <= 7 nodes |
-| wall hold (map) | as above, wall strength a | a >= 5e-24 (largest force / pressing 0.99) | a <= 1e-24 (0.20): a vertex in a wall | largest force / pressing force >= 0.5 |
-
-Over the 180 scenes and variants above (99 ran, 81 blew up or failed) no unstable one passes the guard;
-59 stable ones are refused, most of them the stable ends of the bisections (within 10 % of a blow-up)
-and LB runs that ran but were inaccurate (BGK at high tau, Mach 0.2-0.3).
+The runs that set each limit (the calibration table: 180 scenes and variants, no unstable one passing the
+guard) are in docs/stability_calibration.md.
 """
 from __future__ import annotations
 

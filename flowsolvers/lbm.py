@@ -373,10 +373,11 @@ class LatticeBoltzmannSolver:
         u_si = lambda: self.units.from_lattice(np.transpose(self.moments()[1], (3, 2, 1, 0)), "velocity")  # noqa
         rho_si = lambda: self.units.from_lattice(  # noqa: E731
             np.transpose(self.moments()[0], (2, 1, 0)) * self._density_lattice_factor(), "density")
+        grid = {"origin": tuple(np.asarray(self.geometry.origin, float)), "spacing": self.geometry.spacing}
         return {
-            "velocity": Field(u_si, "m/s", "fluid velocity [nx, ny, nz, 3]"),
-            "density": Field(rho_si, "kg/m^3", "fluid density [nx, ny, nz]"),
-            "solid": Field(lambda: self.geometry.solid.copy(), "", "solid nodes (bool) [nx, ny, nz]"),
+            "velocity": Field(u_si, "m/s", "fluid velocity [nx, ny, nz, 3]", **grid),
+            "density": Field(rho_si, "kg/m^3", "fluid density [nx, ny, nz]", **grid),
+            "solid": Field(lambda: self.geometry.solid.copy(), "", "solid nodes (bool) [nx, ny, nz]", **grid),
         }
 
     def derived(self):
