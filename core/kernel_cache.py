@@ -1,14 +1,20 @@
 """Where numba caches the compiled kernels: a folder keyed on the source of every kernel module.
 
-numba's own cache (``cache=True``) is invalidated only when the file that defines a kernel changes. A kernel
-that calls a jitted function of another module, or reads a constant imported from one, keeps its compiled
-code when only that other module changes. Measured here: kernels cached before the previous session's edits
-gave a study run that differed from a fresh compilation of the same source in the last digits (max porosity
-0.8522025536254726, fresh 0.8522025536254723; the series from the cell's release on), and a changed callee
-can change far more than the last digit. So the cache folder is
+numba's own cache (``cache=True``) is invalidated only when the file that defines a kernel changes: "changes
+in symbols defined in another file are not recognised" and globals are frozen at compile time (numba's
+developer notes, "Notes on Caching", cache limitations). A kernel that calls a jitted function of another
+module, or reads a constant imported from one, would keep its old code when only that other module changes.
+So the cache folder is
 ``<cache root>/numba/<digest>``, the digest taken over every module of the five packages that contains a
 numba kernel and the modules of the physics packages those import (e.g. flowsolvers/lattice.py's constants):
 an edit to any of them compiles everything afresh, once. Kernels never read constants from ``core``.
+
+Measured, and not cured by this: a run whose kernels were compiled in the process and a run that loads them
+from the cache differ in the last digits from the cell's release on (study case, one thread: max porosity
+0.8522025536254723 compiled, ...706 / ...726 loaded; each is repeatable). In a loaded run the helper kernels
+that only other kernels call are never compiled (their code comes inside the callers'), in a compiled run
+they are; why the arithmetic then differs is not known. Compare bit for bit only runs with the same cache
+state (both compiled fresh, or both loaded).
 
 ``NUMBA_CACHE_DIR``, when set, is used as it is. The cache root is ``$SQUEEZELAB_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/squeezelab`` or ``~/.cache/squeezelab`` (the generated LB kernel sits in its ``kernels``).
