@@ -70,19 +70,19 @@ class SoftSphereWall:
         self.min_distance = np.inf
         self.solver = context.component("flow_solver")
         self.path = context.path("contact")
+        self.origin = np.asarray(self.geometry.origin, dtype=np.float64)
+        self.force_to_lattice = units.to_lattice(1.0, "force")
+        """N -> lattice force units, converted once (the kernel works in SI distances and forces)."""
 
     def add_forces(self, sim=None):
-        u = self.units
         cfg = self.cfg
         walls = self.geometry.walls
         if walls is None:
             return
-        origin = np.asarray(self.geometry.origin, dtype=np.float64)
-        scale = u.to_lattice(1.0, "force")
         for m in self.model.membranes:
-            dmin = add_wall_repulsion(m.x, origin, u.grid_spacing, walls.planes, walls.segments, walls.period,
-                                      cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance, self.h, scale,
-                                      m.f)
+            dmin = add_wall_repulsion(m.x, self.origin, self.units.grid_spacing, walls.planes, walls.segments,
+                                      walls.period, cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance,
+                                      self.h, self.force_to_lattice, m.f)
             self.min_distance = min(self.min_distance, dmin)
 
     def snapshot(self) -> dict:
