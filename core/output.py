@@ -193,7 +193,10 @@ def lock_output(h5_path) -> None:
     Path(key).parent.mkdir(parents=True, exist_ok=True)
     try:
         import fcntl
-    except ImportError:
+    except ImportError:                   # Windows: no flock
+        print(f"warning: no file locking on this system: a second run writing {h5_path} would not be refused",
+              file=sys.stderr)
+        _LOCKS[key] = -1                  # said once per file
         return
     for _ in range(5):                    # the lock file may be removed (released) between open and flock
         fd = os.open(key + ".lock", os.O_RDWR | os.O_CREAT, 0o644)
@@ -226,7 +229,7 @@ def lock_output(h5_path) -> None:
 def release_output(h5_path) -> None:
     """Drop the lock of ``lock_output`` (and its lock file)."""
     fd = _LOCKS.pop(str(Path(h5_path).resolve()), None)
-    if fd is not None:
+    if fd is not None and fd >= 0:
         try:
             os.unlink(str(Path(h5_path).resolve()) + ".lock")
         except OSError:
