@@ -8,12 +8,13 @@ are called once the run is over (post-processing such as the drug loading over 3
 Checkpoints. Every flush of the output (``output.flush_interval``), an interruption and a failure write
 /checkpoint: the snapshot of every component, the last good state, and where the run stands (its
 *position*: the phase, the stage and its first step, the state of the stage's stop check, the driver's
-own state, the recorders' lengths and the output attributes). Checkpoints are taken at step boundaries,
-after the reporters and the stage's stop check of that step, so every ``due(step)`` picks up where it
-left off; Ctrl-C only asks the run to stop at the next boundary. ``Runner.resume(OUT.h5)`` rebuilds the
+own state, the recorders' lengths and the output attributes). Checkpoints are taken at step boundaries
+(``Simulation.run``'s ``after_step``, not inside the stop check), after the reporters and the stage's stop
+check of that step, so every ``due(step)`` picks up where it left off; Ctrl-C only asks the run to stop at the next boundary. ``Runner.resume(OUT.h5)`` rebuilds the
 run from the file and ``run()`` continues it: the same operations at the same steps, so the result is
 bit-identical to a run straight through (with the same NUMBA_NUM_THREADS: the threaded membrane and
-coupling kernels sum per-thread buffers, whose order depends on the thread count).
+coupling kernels sum per-thread buffers, whose order depends on the thread count; and with kernels that came
+the same way, compiled or loaded from the cache, core.kernel_cache).
 """
 from __future__ import annotations
 
@@ -209,11 +210,8 @@ class Runner:
         if not checked and check_due(sim) and until(sim):    # the check the checkpoint was taken before
             return done
 
-        def boundary(s) -> bool:
-            if check_due(s) and until(s):
-                return True
-            self._at_boundary(s)
-            return False
+        def stop_check(s) -> bool:
+            return check_due(s) and until(s)
 
         remaining = None if total is None else total - done
         if remaining is not None and remaining <= 0:
@@ -230,7 +228,8 @@ class Runner:
 
         t0 = time.perf_counter()
         try:
-            n = sim.run(steps=remaining, until=boundary, check_interval=1, roles=roles, on_progress=cb_count)
+            n = sim.run(steps=remaining, until=stop_check if until is not None else None, check_interval=1,
+                        roles=roles, on_progress=cb_count, after_step=self._at_boundary)
         finally:
             self.stages.append((label, taken["n"], time.perf_counter() - t0))
             self.stage_operation_time.append(dict(sim.operation_time))    # cumulative (``sim.profile``)

@@ -240,11 +240,13 @@ class Simulation:
     def run(self, steps: int | None = None, duration: float | None = None,
             until: Callable[["Simulation"], bool] | None = None, check_interval: int = 1,
             roles: tuple[str, ...] = ROLES, max_steps: int | None = None,
-            on_progress: Callable[["Simulation", int, int | None], None] | None = None) -> int:
+            on_progress: Callable[["Simulation", int, int | None], None] | None = None,
+            after_step: Callable[["Simulation"], None] | None = None) -> int:
         """Advance the simulation; returns the number of steps taken.
 
         Stops at the first of: ``steps`` steps, ``duration`` seconds of simulated time, ``until(sim)``
-        true (checked every ``check_interval`` steps). ``roles`` restricts which operations run (the
+        true (checked every ``check_interval`` steps). ``after_step(sim)`` runs at each step boundary the run
+        goes on from (after the reporters and the stop check): where the runner flushes its checkpoints. ``roles`` restricts which operations run (the
         warm-up runs only ``fluid``). One step, in order::
 
             for op in operations (sorted by role: forces, coupling, fluid, integration, damage):
@@ -289,6 +291,8 @@ class Simulation:
                     on_progress(self, taken, target)
                 if until is not None and taken % check_interval == 0 and until(self):
                     break
+                if after_step is not None:
+                    after_step(self)
         finally:
             self.wall_time += _time.perf_counter() - t0
         return taken
