@@ -228,10 +228,11 @@ def lock_output(h5_path) -> None:
 
 def release_output(h5_path) -> None:
     """Drop the lock of ``lock_output`` (and its lock file)."""
-    fd = _LOCKS.pop(str(Path(h5_path).resolve()), None)
+    key = str(Path(h5_path).resolve())
+    fd = _LOCKS.pop(key, None)
     if fd is not None and fd >= 0:
         try:
-            os.unlink(str(Path(h5_path).resolve()) + ".lock")
+            os.unlink(key + ".lock")
         except OSError:
             pass
         os.close(fd)

@@ -237,18 +237,23 @@ MERGE_TOLERANCE = 1e-6
 """Vertices closer than this times the mesh's size are one (STL stores float32 facets, resolution ~6e-8)."""
 
 
+def _connected(n: int, pairs: np.ndarray) -> tuple[int, np.ndarray]:
+    """(count, label per node) of the connected components of the graph on ``n`` nodes with edges ``pairs``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)
+
+
 def _merge_coincident(pts: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One vertex for each cluster of points within MERGE_TOLERANCE of the size (in the order the clusters
     first occur, so a file written from a mesh reads back in its order); degenerate triangles and unused
     points dropped."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
     scale = float(np.ptp(pts, axis=0).max()) or 1.0
     pairs = cKDTree(pts).query_pairs(MERGE_TOLERANCE * scale, output_type="ndarray")
     n = len(pts)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
+    _, label = _connected(n, pairs)
     tri = label[tri]
     tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
     first = np.full(label.max() + 1, n)
@@ -262,11 +267,7 @@ def _merge_coincident(pts: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.
 
 def _surface_count(n_vertices: int, tri: np.ndarray) -> int:
     """How many connected surfaces the triangles form."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    e = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]]])
-    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
-    return int(connected_components(graph, directed=False)[0])
+    return int(_connected(n_vertices, np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]]]))[0])
 
 
 def write_vtk(mesh: Mesh, path: str | Path, point_data: dict | None = None, cell_data: dict | None = None,
