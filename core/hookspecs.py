@@ -38,7 +38,8 @@ def squeezelab_components():
     """Return an iterable of :class:`core.registry.ComponentSpec` this plugin provides.
 
     Each spec names a kind (``flow_solver``, ``collision``, ``geometry``, ``membrane_model``,
-    ``fluid_coupling``, ``contact``, ``integrator``, ``pore_model``, ``loading_model``, ``reporter``),
+    ``fluid_coupling``, ``contact``, ``integrator``, ``pore_model``, ``loading_model``, ``reporter``,
+    ``protocol``: the run's stages, core.protocols.RunProtocol),
     a name unique within the kind, a factory ``factory(config, context) -> component`` and the attrs
     class of its options (its scene table). Two plugins giving the same (kind, name) is an error.
     """

@@ -31,8 +31,7 @@ class Component(Protocol):
     * ``meshes() -> dict`` / ``mesh_cell_data() -> dict``: membranes for /meshes and their per-triangle data.
     * ``datasets() -> dict[path, (array, unit, doc)]``: extra arrays (e.g. /loading/...).
     * ``stability_limits() -> list[core.stability.Limit]``: the pre-run guard's limits.
-    * ``drive(runner) -> dict``: run a protocol of its own instead of a main run of fixed length.
-    * ``finish(sim)``: post-processing once the run is over.
+    * ``finish(sim)``: post-processing once the run is over (after the run protocol).
     """
 
 
@@ -92,6 +91,9 @@ class FlowSolver(Protocol):
 
     def steady_state(self, tolerance: float) -> Callable:
         """A stop check ``until(sim) -> bool``: the flow is steady to ``tolerance``."""
+
+    body_force: float
+    """The driving body force along x now (SI, N/m^3)."""
 
     def scale_flow(self, factor: float) -> None:
         """Multiply the driving force and the flow by ``factor`` (velocity targeting)."""
@@ -188,13 +190,64 @@ class Contact(Component, Protocol):
 
 
 class Reporter(Component, Protocol):
-    """kind ``reporter``: observes (observables, derived, marks); it may ``drive`` the run."""
+    """kind ``reporter``: observes (observables, derived, marks). It only reads the state: a reporter never
+    steps, rewinds or rescales the simulation (that is a run protocol's)."""
+
+
+class PassageReporter(Reporter, Protocol):
+    """A reporter that follows a cell through a constriction (plugins/squeeze.py): what the squeeze-passage
+    protocol reads."""
+
+    interval: int
+    """Steps between two of its samples (the passage's end is checked as often)."""
+
+    def start_passage(self, sim) -> None:
+        """Forget the crossings of a passage before (a new passage starts at the state now)."""
+
+    def passed(self, margin: float = 0.0) -> bool:
+        """The whole cell is past the constriction's end plus ``margin`` (lattice units)."""
+
+    def average_velocity(self) -> float:
+        """Average cell velocity (m/s) over the constriction in the passage so far; 0 until measured."""
+
+    def where(self) -> str:
+        """Where the cell is, in words with SI figures (for a message)."""
+
+
+class RunProtocol(Component, Protocol):
+    """kind ``protocol``: the stages of a whole run, in order (core.runner). ``fixed-run`` is the default.
+
+    ``run(runner)`` runs them with the runner's verbs: ``runner.stage(label, steps=, duration=, until=,
+    check_interval=, until_state=)`` (one stage of ``Simulation.run`` with progress, flushes and
+    checkpoints), ``runner.warm_up(steady)``, ``runner.rewind(snapshot)``, ``runner.record(**attrs)``,
+    ``runner.log(msg)``. A stage is named by its label; in a resumed run, the first stage run again must be
+    the one the checkpoint was taken in (it goes on from its step), so ``run`` skips what ``position()``
+    said was done. The components' ``finish`` runs after ``run`` returns."""
+
+    phase: str
+    """Where the run is: 'start' before the first stage, then the protocol's own names ('warm-up', 'main',
+    ...); recorded in checkpoints."""
+
+    def run(self, runner) -> dict | None:
+        """Run the stages; returns attributes for the output's root (or None)."""
+
+    def has_work(self) -> bool:
+        """The scene asks for something to run (else ``squeezelab run`` refuses it)."""
+
+    def plan(self) -> list[str]:
+        """The stages in words, in order (``squeezelab run --dry-run``)."""
+
+    def position(self):
+        """Where the protocol stands (a tree: dicts, lists, arrays, scalars), for checkpoints."""
+
+    def resume_at(self, position) -> None:
+        """Go on from ``position`` (what ``position()`` gave when the checkpoint was taken)."""
 
 
 PROTOCOLS: dict[str, type] = {
     "flow_solver": FlowSolver, "collision": Collision, "geometry": Geometry, "membrane_model": MembraneModel,
     "fluid_coupling": FluidCoupling, "contact": Contact, "integrator": Integrator, "pore_model": PoreModel,
-    "loading_model": LoadingModel, "reporter": Reporter}
+    "loading_model": LoadingModel, "reporter": Reporter, "protocol": RunProtocol}
 """The protocol of each kind (core.registry.KINDS)."""
 
 NESTED: dict[str, tuple[str, type]] = {"membrane_model": ("membranes", Membrane), "flow_solver": ("geometry", Geometry)}

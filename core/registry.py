@@ -21,8 +21,12 @@ ENTRY_POINT_GROUP = "squeezelab"
 DISTRIBUTION = "squeezelab"
 
 KINDS = ("flow_solver", "collision", "geometry", "membrane_model", "fluid_coupling", "contact",
-         "integrator", "pore_model", "loading_model", "reporter")
+         "integrator", "pore_model", "loading_model", "reporter", "protocol")
 """Component kinds the core knows; a scene picks one component per kind in [components]."""
+
+DEFAULT_COMPONENTS = {"protocol": "fixed-run"}
+"""kind -> the component a scene gets where it names none of that kind (and the registry has it): every run
+has a run protocol, the warm-up and a main run of fixed length unless the scene names another."""
 
 
 def normalise(name: str) -> str:

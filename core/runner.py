@@ -1,20 +1,23 @@
-"""One run of a scene: warm-up, main run (or a component's own protocol), output.
+"""One run of a scene: the simulation, its recorders, the run protocol's stages, the output file.
 
-``Runner`` is what ``squeezelab run`` uses and what sweeps (``reproduce``) reuse in other processes.
-A component may take over the main run by providing ``drive(runner)``: the squeeze reporter does, to
-iterate the body force until the cell's average velocity hits its target. Components with ``finish(sim)``
-are called once the run is over (post-processing such as the drug loading over 30 s).
+``Runner`` is what ``squeezelab run`` uses and what sweeps (``reproduce``) reuse in other processes. A
+whole run, in order:
 
-Checkpoints. Every flush of the output (``output.flush_interval``), an interruption and a failure write
-/checkpoint: the snapshot of every component, the last good state, and where the run stands (its
-*position*: the phase, the stage and its first step, the state of the stage's stop check, the driver's
-own state, the recorders' lengths and the output attributes). Checkpoints are taken at step boundaries
-(``Simulation.run``'s ``after_step``, not inside the stop check), after the reporters and the stage's stop
-check of that step, so every ``due(step)`` picks up where it left off; Ctrl-C only asks the run to stop at the next boundary. ``Runner.resume(OUT.h5)`` rebuilds the
-run from the file and ``run()`` continues it: the same operations at the same steps, so the result is
-bit-identical to a run straight through (with the same NUMBA_NUM_THREADS: the threaded membrane and
-coupling kernels sum per-thread buffers, whose order depends on the thread count; and with kernels that came
-the same way, compiled or loaded from the cache, core.kernel_cache).
+1. ``Runner(scene, ...)`` builds the simulation (every component, core.simulation) and adds the recorders'
+   operations: /series samples, mesh snapshots, the good state kept every output.good_state_interval.
+2. ``run()`` writes the file once ("running", with a checkpoint), then hands the run to the scene's *run
+   protocol* (kind ``protocol``, core.protocols.RunProtocol; ``fixed-run`` when the scene names none):
+   the protocol runs *stages* through ``stage()`` and ``warm_up()`` (the flow alone until steady), may
+   ``rewind()`` to a snapshot, and returns the attributes to record. ``fixed-run`` is the warm-up, then a
+   main run of run.steps / run.duration / run.until_steady; ``squeeze-passage`` is the warm-up, then
+   passages of the cell with the body force iterated to a target velocity (plugins/protocols.py).
+3. Every component's ``finish(sim)`` (post-processing: the drug loading over 30 s), then the file is
+   written "finished".
+
+A stage is ``Simulation.run`` with a progress display (core.progress), a stop check every few steps, and
+a boundary callback after every step: there Ctrl-C stops the run, and every output.flush_interval the file
+is rewritten with a checkpoint (core.resume: checkpoints and ``Runner.resume``). ``execute()`` wraps
+``run()`` with the exit codes and signal handling of ``squeezelab run``.
 """
 from __future__ import annotations
 
@@ -27,104 +30,9 @@ from pathlib import Path
 
 from core import console
 from core.errors import SceneError, SimulationError
+from core.progress import Progress
+from core.resume import Resumable
 from core.simulation import ROLES, Operation, Simulation
-
-CHECKPOINT_FORMAT = 1
-COMPILE_NOTICE_S = 3.0
-"""A stage's first step that takes longer than this (wall seconds) is said to be compiling the kernels."""
-
-
-class Progress:
-    """A progress bar on a terminal, plain log lines every few seconds otherwise."""
-
-    def __init__(self, label: str, total: int | None, log_interval: float = 5.0, stream=None, plain: bool = False):
-        self.stream = stream or sys.stderr
-        self.label = label
-        self.total = total
-        self.log_interval = log_interval
-        self.t0 = time.perf_counter()
-        self.last_log = self.t0
-        self.bar = None
-        self.taken0 = 0
-        self.eta = True
-        if self.stream.isatty() and not plain:
-            try:
-                from tqdm import tqdm
-                self.bar = tqdm(total=total, desc=label, unit="step", file=self.stream, dynamic_ncols=True,
-                                mininterval=0.5)
-            except ImportError:  # pragma: no cover - tqdm is a dependency
-                self.bar = None
-
-        self._first_done = threading.Event()
-        self._compile_said = False
-        self._said_lock = threading.Lock()
-        threading.Thread(target=self._watch_first_step, daemon=True).start()
-
-    def _say(self, msg: str):
-        try:
-            if self.bar is not None:
-                self.bar.write(msg, file=self.stream)
-            else:
-                print(msg, file=self.stream, flush=True)
-        except ValueError:                # the stage ended and closed its stream meanwhile
-            pass
-
-    def _watch_first_step(self):
-        """A first step that takes long is numba compiling the kernels (37 s for the study's case on a first
-        run): say so, and again every 10 s, so that a first run is not silent."""
-        wait = COMPILE_NOTICE_S
-        while not self._first_done.wait(wait):
-            with self._said_lock:
-                if self._first_done.is_set():
-                    return
-                self._compile_said = True
-                self._say(f"[{self.label}] step 1 still running after {time.perf_counter() - self.t0:.0f} s: numba "
-                          "is compiling the kernels (on a first run only; they are cached for the next ones)")
-            wait = 10.0
-
-    def __call__(self, sim, taken: int, target: int | None):
-        if taken == 1 and not self._first_done.is_set():
-            with self._said_lock:
-                self._first_done.set()
-                said = self._compile_said
-            if said:
-                self._say(f"[{self.label}] kernels compiled: step 1 took {time.perf_counter() - self.t0:.0f} s")
-        if self.bar is not None:
-            self.bar.update(1)
-            if taken % 200 == 0:
-                self.bar.set_postfix_str(f"t={sim.time:.3e} s", refresh=False)
-            return
-        now = time.perf_counter()
-        if taken == 1:  # the first step may include JIT compilation: measure rates from here on
-            self.t0, self.last_log, self.taken0 = now, now, 1
-            return
-        if now - self.last_log >= self.log_interval:
-            self.last_log = now
-            rate = (taken - self.taken0) / (now - self.t0)
-            eta = f", ETA {((target - taken) / rate):.0f} s" if (target and self.eta) else ""
-            print(f"[{self.label}] step {sim.step}, t = {sim.time:.4e} s, {rate:.0f} steps/s{eta}",
-                  file=self.stream, flush=True)
-
-    def close(self, sim, taken: int):
-        self._first_done.set()
-        if self.bar is not None:
-            self.bar.close()
-        dt = time.perf_counter() - self.t0
-        print(f"[{self.label}] {taken} steps in {dt:.1f} s ({taken / max(dt, 1e-9):.0f} steps/s), "
-              f"t = {sim.time:.4e} s", file=self.stream, flush=True)
-
-
-def _changed_paths(a: dict, b: dict, prefix: str = "") -> list[str]:
-    """The TOML paths whose values differ between two scene dicts."""
-    out = []
-    for k in sorted(set(a) | set(b)):
-        path = f"{prefix}{k}"
-        va, vb = a.get(k), b.get(k)
-        if isinstance(va, dict) and isinstance(vb, dict):
-            out += _changed_paths(va, vb, path + ".")
-        elif va != vb:
-            out.append(path)
-    return out
 
 
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -134,7 +42,7 @@ INTERRUPTED_EXIT_CODES = tuple(128 + int(s) for s in STOP_SIGNALS)
 """Exit codes of ``Runner.execute`` for a run stopped by one of STOP_SIGNALS: a sweep stops at them."""
 
 
-class Runner:
+class Runner(Resumable):
     """Builds the simulation and its recorders for one scene and runs it to the end."""
 
     def __init__(self, scene, registry, out_path, quiet: bool = False):
@@ -161,26 +69,30 @@ class Runner:
         sim.add_operation(Operation("keep-good-position", "reporter", self._keep_good_position,
                                     interval=sim.steps_for(o.good_state_interval)))
         self.out = OutputFile(self.out_path, sim, self.series, self.meshes if self.meshes else None)
-        self.solver = sim.components.get("flow_solver")
         self.stages: list[tuple[str, int, float]] = []
         """(label, steps, wall seconds) of every stage run so far."""
         self.stage_operation_time: list[dict] = []
         """``sim.operation_time`` (cumulative) at the end of each stage of ``stages``: with ``sim.profile``
         on, the time of each operation within a stage is the difference to the stage before."""
-        # the position of the run (what a checkpoint records besides the components' snapshots)
-        self.phase = "start"
-        """'start', 'warm-up', 'main' (run.steps/duration/until_steady) or 'drive' (a component's drive)."""
-        self.driver_index: int | None = None
-        self.driver_state = None
-        """A driver sets it to a callable returning where it stands (a tree: dicts, lists, arrays, scalars);
-        ``resumed_driver_state()`` gives that back in a resumed run."""
+        self.protocol = sim.components.get("protocol")
+        """The run protocol (core.protocols.RunProtocol): the stages of this run."""
+        if self.protocol is None:
+            raise SceneError("components.protocol", None, "this scene builds no run protocol and none is registered "
+                             "as the default (fixed-run, plugins/protocols.py): name one in [components]")
+        self.finished = False
         self.rewinds = 0
         self._stage: dict | None = None
         self._resume: dict | None = None
+        """The position of the checkpoint a resumed run goes on from (core.resume), until its stage is reached."""
         self._stop_requested = False
         self._stopped_at: int | None = None
         self.good_position = self.position(checked=False)
         """The position that goes with ``sim.last_good``."""
+
+    @property
+    def phase(self) -> str:
+        """Where the run is: the protocol's phase ('start', 'warm-up', 'main', ...) or 'finish'."""
+        return "finish" if self.finished else self.protocol.phase
 
     # stages ----------------------------------------------------------------------------------------
     def stage(self, label: str, *, steps=None, duration=None, until=None, check_interval: int = 1,
@@ -196,7 +108,7 @@ class Runner:
         if total is None and until is None:
             raise SceneError("run", None, "no stop condition: give steps, duration or a steadiness criterion")
         start, checked = sim.step, True
-        resume = self._resume_stage(label)
+        resume = self.resumed_stage(label)
         if resume is not None:
             start, checked = resume["start"], resume["checked"]
             if until_state is not None:
@@ -266,11 +178,13 @@ class Runner:
         """Called at every step boundary of every stage (after the stage's stop check); nothing by default.
         A subclass may raise KeyboardInterrupt here: the run then stops as on Ctrl-C."""
 
-    def warm_up(self, roles=("fluid", "reporter"), label: str = "warm-up") -> int:
-        """Run the flow alone until steady (run.warmup); an error if it is not steady in max_time."""
+    def warm_up(self, steady, roles=("fluid", "reporter"), label: str = "warm-up") -> int:
+        """Run the flow alone (``roles``) until ``steady(sim)`` (a flow solver's ``steady_state`` check, its
+        ``state`` kept in checkpoints), checked every run.warmup.check_interval; an error if it is not steady
+        within run.warmup.max_time."""
         w = self.scene.run.warmup
         reached = {"steady": False}
-        pred = self.solver.steady_state(w.tolerance)
+        pred = steady
 
         def until(s):
             reached["steady"] = pred(s)
@@ -296,67 +210,37 @@ class Runner:
         if not self.quiet:
             console.info(f"[{self.case}] {msg}" if self.case else msg)
 
+    def record(self, **attrs):
+        """Attributes for the output's root (written with the next flush)."""
+        self.out.attrs.update(attrs)
+
     # the whole run ---------------------------------------------------------------------------------
     def run(self) -> str:
-        """Warm-up and main run; returns the final status ('finished'). Raises SimulationError or
-        KeyboardInterrupt after writing the output (see ``execute`` for the handling ``run`` uses).
-        A resumed runner (``Runner.resume``) skips what was done before its checkpoint."""
-        sim, run_cfg = self.sim, self.scene.run
-        resumed = self._resume["phase"] if self._resume is not None else "start"
+        """The run protocol, then every component's ``finish``; returns the final status ('finished').
+        Raises SimulationError or KeyboardInterrupt after writing the output (see ``execute`` for the
+        handling ``run`` uses). A resumed runner (``Runner.resume``) skips what was done before its checkpoint."""
         if self._resume is None:
             self.out.flush("running", fields=False, checkpoint=self.checkpoint())
-        if resumed in ("start", "warm-up") and run_cfg.warmup.enabled and hasattr(self.solver, "steady_state"):
-            self.phase = "warm-up"
-            n = self.warm_up()
-            self.out.attrs.update(warmup_steps=n, warmup_time=n * self.scene.units.time_step, warmup_converged=True)
-        drivers = self._drivers()
-        if run_cfg.steps or run_cfg.duration or run_cfg.until_steady:
-            self.phase = "main"
-            until = self.solver.steady_state(run_cfg.warmup.tolerance) if run_cfg.until_steady else None
-            self.stage("run", steps=run_cfg.steps or None, duration=run_cfg.duration or None, until=until,
-                       check_interval=sim.steps_for(run_cfg.warmup.check_interval),
-                       until_state=getattr(until, "state", None))
-        elif drivers:
-            first = self._resume["driver"] if resumed == "drive" else 0
-            for i, d in enumerate(drivers):
-                if i < first:
-                    continue
-                self.phase, self.driver_index, self.driver_state = "drive", i, None
-                self.out.attrs.update(d.drive(self) or {})
-                self.driver_state = None
+        self.record(**(self.protocol.run(self) or {}))
         self._resume = None
-        self.phase = "finish"
-        for c in sim.all_components():      # post-processing at the end of the run (e.g. drug loading)
+        self.finished = True
+        for c in self.sim.all_components():      # post-processing at the end of the run (e.g. drug loading)
             if hasattr(c, "finish"):
-                c.finish(sim)
+                c.finish(self.sim)
         self.out.flush("finished")
         return "finished"
 
     def has_work(self) -> bool:
-        """The scene asks for something to run: a warm-up, a stop condition of the main run (steps, duration,
-        until_steady) or a component that drives its own protocol (e.g. the squeeze passage)."""
-        run = self.scene.run
-        warmup = run.warmup.enabled and hasattr(self.solver, "steady_state")
-        return bool(warmup or run.steps or run.duration or run.until_steady or self._drivers())
+        """The scene asks for something to run (the protocol's ``has_work``: a warm-up, a stop condition
+        of the main run, a passage)."""
+        return bool(self.protocol.has_work())
 
     def describe(self) -> str:
-        """``Simulation.describe`` and the run's protocol: the warm-up, then the main run or the drivers."""
-        run, plan = self.scene.run, []
-        if run.warmup.enabled and hasattr(self.solver, "steady_state"):
-            plan.append(f"warm-up of the flow alone until steady (tolerance {run.warmup.tolerance:g}, at most "
-                        f"{run.warmup.max_time:g} s)")
-        if run.steps or run.duration or run.until_steady:
-            stops = [f"{run.steps} steps"] * bool(run.steps) + [f"{run.duration:g} s"] * bool(run.duration) + \
-                ["until steady"] * run.until_steady
-            plan.append("main run: " + ", ".join(stops) + " (the first reached)")
-        else:
-            plan += [f"{type(d).__name__}.drive (a component's own protocol)" for d in self._drivers()]
+        """``Simulation.describe`` and the whole run: the protocol's stages, then the finish steps."""
+        plan = list(self.protocol.plan())
         plan += [f"{type(c).__name__}.finish (after the run)" for c in self.sim.all_components() if hasattr(c, "finish")]
-        return self.sim.describe() + "\nthe run:\n" + "\n".join(f"  {i}. {p}" for i, p in enumerate(plan, 1))
-
-    def _drivers(self) -> list:
-        """The components that drive their own protocol (``drive(runner)``, e.g. the squeeze passage)."""
-        return [c for c in self.sim.all_components() if hasattr(c, "drive")]
+        return self.sim.describe() + f"\nthe run ({self.scene.components['protocol']}):\n" + \
+            "\n".join(f"  {i}. {p}" for i, p in enumerate(plan, 1))
 
     def execute(self) -> int:
         """``run()`` with the exit codes of ``squeezelab run``: 0, 3 (failure; last good state written),
@@ -409,145 +293,3 @@ class Runner:
             self.out.close()
         return 0
 
-    # checkpoints -----------------------------------------------------------------------------------
-    def position(self, checked: bool = True) -> dict:
-        """Where the run stands now (a tree for the checkpoint). ``checked``: the stage's stop check of this
-        step has been done (at a step boundary), or not yet (in the reporters, where the good state is kept)."""
-        st = self._stage
-        if st is not None:
-            st = {"label": st["label"], "start": st["start"],
-                  "until_state": dict(st["until_state"]) if st["until_state"] is not None else None}
-        return {"phase": self.phase, "driver": self.driver_index, "stage": st, "checked": checked,
-                "driver_state": self.driver_state() if self.driver_state is not None else None,
-                "series_samples": len(self.series.time), "mesh_snapshots": len(self.meshes.time),
-                "mesh_layout": self.meshes.layout(), "attrs": dict(self.out.attrs), "rewinds": self.rewinds}
-
-    def _keep_good_position(self, sim):
-        self.good_position = self.position(checked=False)
-
-    def _checkpoint(self, state: dict, position: dict) -> dict:
-        import numba
-        return {"format": CHECKPOINT_FORMAT, "numba_threads": int(numba.get_num_threads()),
-                "scene_source": self.sim.scene.source,
-                "step": state["step"], "phase": position["phase"],
-                "stage": position["stage"]["label"] if position["stage"] else "",
-                "components": [f"{type(c).__module__}.{type(c).__qualname__}" for c in self.sim.all_components()],
-                "wall_time": self.sim.wall_time, "state": state, "position": position,
-                "good_state": self.sim.last_good, "good_position": self.good_position}
-
-    def checkpoint(self) -> dict:
-        """The checkpoint of the state now (taken at a step boundary, or between stages)."""
-        return self._checkpoint(self.sim.snapshot(), self.position(checked=True))
-
-    def good_checkpoint(self) -> dict | None:
-        """A checkpoint of the last good state (a failed run, or one stopped in the middle of a step); None
-        when the run was rewound since (the recorders no longer hold what was recorded up to it)."""
-        if self.good_position["rewinds"] != self.rewinds:
-            return None
-        return self._checkpoint(self.sim.last_good, self.good_position)
-
-    def resumed_driver_state(self):
-        """For a component's ``drive``: the state it kept in ``driver_state`` when the checkpoint this run
-        resumes from was taken (once), or None (a fresh start)."""
-        res = self._resume
-        if res is None or res["phase"] != "drive" or res["driver"] != self.driver_index:
-            return None
-        state, res["driver_state"] = res["driver_state"], None
-        return state
-
-    def _resume_stage(self, label: str) -> dict | None:
-        res = self._resume
-        if res is None or res["stage"] is None:
-            return None
-        st = res["stage"]
-        if st["label"] != label:
-            raise RuntimeError(f"the checkpoint was taken in stage {st['label']!r}, but the resumed run reached "
-                               f"{label!r} first")
-        res["stage"] = None
-        return {"start": st["start"], "checked": res["checked"], "until_state": st["until_state"]}
-
-    @classmethod
-    def resume(cls, path, registry, out_path=None, quiet: bool = False, overrides=()) -> "Runner":
-        """A runner that continues the run of the output file ``path`` from its checkpoint (the scene is
-        the file's /scene); ``run()``/``execute()`` then write to ``out_path`` (default: ``path``).
-        ``overrides`` (``PATH=VALUE``) change settings that may change mid-run (``mid_run`` fields: stop
-        conditions, failure thresholds); any other change is refused, naming it. SceneError when the file
-        cannot be resumed (not an output, finished, no checkpoint)."""
-        import tomllib
-
-        import h5py
-        import numba
-
-        from core.checkpoint import read_tree
-        from core.scene import changed_settings, load_scene, mid_run_settings
-        path = Path(path)
-        if not path.is_file():
-            raise SceneError("--resume", str(path), "file not found")
-        try:
-            h5 = h5py.File(path, "r")
-        except OSError as e:
-            raise SceneError("--resume", str(path), f"is not a readable HDF5 file ({e})") from None
-        with h5:
-            status = h5.attrs.get("status", "")
-            status = status.decode() if isinstance(status, bytes) else str(status)
-            if "scene" not in h5:
-                raise SceneError("--resume", str(path), "is not a squeezelab output file (no /scene)")
-            if status == "finished":
-                raise SceneError("--resume", str(path), "is a finished run (status 'finished'): there is nothing "
-                                 "to resume")
-            if "checkpoint" not in h5:
-                raise SceneError("--resume", str(path), f"holds no checkpoint (/checkpoint; status '{status}'), so "
-                                 "it cannot be resumed: run the scene again")
-            ck = read_tree(h5["checkpoint"])
-            if ck.get("format") != CHECKPOINT_FORMAT:
-                raise SceneError("--resume", str(path), f"has a checkpoint of format {ck.get('format')!r}; this "
-                                 f"version reads format {CHECKPOINT_FORMAT}")
-            text = h5["scene"][()].decode()
-            taken = ck.get("scene_source")
-            if taken is not None and taken != text:
-                changed = _changed_paths(tomllib.loads(taken), tomllib.loads(text))
-                raise SceneError("--resume", str(path), "has a /scene that differs from the one its checkpoint was "
-                                 f"taken with ({', '.join(changed) or 'formatting only'}): resuming would mix two "
-                                 "sets of parameters; run the edited scene from the start instead")
-            scene = load_scene(tomllib.loads(text), registry)
-            changes = []
-            if overrides:
-                changed = load_scene(tomllib.loads(text), registry, list(overrides))
-                changes = changed_settings(scene, changed)
-                refused = [c[0] for c in changes if not c[1]]
-                if refused:
-                    raise SceneError("--set", ", ".join(refused), "cannot change when a run is resumed (its state so "
-                                     "far was computed with the old value; run the scene again with it). Settings "
-                                     "that can: " + ", ".join(mid_run_settings(scene)))
-                scene = changed
-            runner = cls(scene, registry, out_path if out_path is not None else path, quiet=quiet)
-            names = [f"{type(c).__module__}.{type(c).__qualname__}" for c in runner.sim.all_components()]
-            if list(ck["components"]) != names:
-                raise SceneError("--resume", str(path), "has a checkpoint of other components than its scene builds "
-                                 "now (written by another version of squeezelab or its plugins?)")
-            threads = int(numba.get_num_threads())
-            if ck["numba_threads"] != threads:
-                print(f"warning: {path} was written with NUMBA_NUM_THREADS={ck['numba_threads']}, this run has "
-                      f"{threads} threads: the threaded kernels then sum in another order and the result is not "
-                      "bit-identical to a run straight through (set NUMBA_NUM_THREADS="
-                      f"{ck['numba_threads']} for that)", file=sys.stderr, flush=True)
-            pos = ck["position"]
-            runner.series.load(h5["series"], pos["series_samples"])
-            runner.meshes.load(h5.get("meshes"), pos["mesh_snapshots"], pos["mesh_layout"])
-        sim = runner.sim
-        sim.restore(ck["state"])
-        sim.last_good = ck["good_state"]
-        sim.wall_time = ck["wall_time"]
-        runner.good_position = ck["good_position"]
-        runner.out.attrs = dict(pos["attrs"])
-        if changes:
-            said = "; ".join(f"{p} {old!r} -> {new!r} at step {sim.step}" for p, _, old, new in changes)
-            before = runner.out.attrs.get("resume_changes", "")
-            runner.out.attrs["resume_changes"] = f"{before}; {said}" if before else said
-            runner.log(f"changed on resume: {said}")
-        runner.rewinds = pos["rewinds"]
-        runner.phase = pos["phase"]
-        runner._resume = pos
-        runner.log(f"resuming {path} at step {sim.step} ({pos['phase']}"
-                   + (f", {pos['stage']['label']}" if pos["stage"] else "") + ")")
-        return runner

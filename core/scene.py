@@ -26,6 +26,7 @@ from pathlib import Path
 import attrs
 
 from core.errors import FieldError, SceneError
+from core.registry import DEFAULT_COMPONENTS
 from core.units import SI_UNIT, UnitSystem
 
 # --------------------------------------------------------------------------------------------------
@@ -426,6 +427,9 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
                     if req_kind not in components:
                         components[req_kind] = registry.get(req_kind, default, path=f"components.{req_kind}").name
                         changed = True
+    for kind, default in DEFAULT_COMPONENTS.items():
+        if kind not in components and kind in known_kinds and default in registry.names(kind):
+            components[kind] = default
     table_kinds = {table_of(k): k for k in components}
     allowed_top = set(CORE_TABLES) | {"components", "fidelity"} | set(table_kinds)
     for key in raw:

@@ -3,7 +3,12 @@
 Components are built from the scene through the registry (a BuildContext builds each kind on demand,
 so a scene builds only what it names and what those require). Each built component may offer
 ``operations()`` (what runs each step), ``observables()`` (scalars for the time series),
-``fields()`` (grid fields for the output) and ``derived()`` (numbers for the output's attributes).
+``fields()`` (grid fields for the output) and ``derived()`` (numbers for the output's attributes);
+what each kind must offer is in core.protocols.
+
+One time step is every due operation, in the order of ROLES below. ``run()`` repeats steps until a stop
+condition (steps, simulated time, a predicate) holds; which steps make up a whole run (warm-up, passages,
+rewinds) is the run protocol's, driven by core.runner.
 """
 from __future__ import annotations
 

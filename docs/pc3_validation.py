@@ -68,7 +68,7 @@ def analyse(path: str) -> dict:
             import tomllib
             text = h5["scene"][()]
             text = text.decode() if isinstance(text, bytes) else str(text)
-            a["target_velocity"] = tomllib.loads(text).get("reporter", {}).get("target_velocity", 0.0)
+            a["target_velocity"] = tomllib.loads(text).get("protocol", {}).get("target_velocity", 0.0)
         s = {k: h5["series"][k][:] for k in h5["series"]}
         m = h5["meshes"]
         mt = m["time"][:]

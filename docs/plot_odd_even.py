@@ -3,7 +3,7 @@
 Two runs of the V1 case (one passage at the force the targeting found, 10 x Eq. 19, the odd-even stop
 disabled so the mode can be seen), mesh snapshots with the fluid every 1 us:
 
-    squeezelab run scenes/study_squeeze.toml -o fig_current.h5 --set reporter.target_velocity=0.0 \\
+    squeezelab run scenes/study_squeeze.toml -o fig_current.h5 --set protocol.target_velocity=0.0 \\
         --set "fluid.driving.body_force=[6.2652631578947e7,0.0,0.0]" --set fluid_coupling.fluid_velocity=current \\
         --set fluid.max_odd_even=1000 --set output.mesh_interval=1e-6 --set output.fluid_snapshots=true
     (the same with fluid_coupling.fluid_velocity=two-step -o fig_two-step.h5)

@@ -312,6 +312,13 @@ class LatticeBoltzmannSolver:
                 "gives its limit in a slit)", BLEW_UP)
 
     # ------------------------------------------------------------------------------------------
+    @property
+    def body_force(self) -> float:
+        """The driving body force along x now (SI, N/m^3): the scene's, or where velocity targeting or the
+        mean-velocity driving changed it, the force reached."""
+        return float(self.body_force_lattice[0] * self._density_lattice_factor()
+                     * self.units.from_lattice(1.0, "force_density"))
+
     def scale_flow(self, factor: float):
         """Multiply the body force and the flow by ``factor``: the populations are stored as deviations
         from w_i, so density deviation, velocity and stress all scale with them. For Stokes flow (Re << 1)
@@ -398,8 +405,7 @@ class LatticeBoltzmannSolver:
             "time_step": self.units.time_step,
             "fluid_nodes": self.n_fluid,
             "precision": self.config.precision,
-            "body_force": float(self.body_force_lattice[0] * self._density_lattice_factor()
-                                * self.units.from_lattice(1.0, "force_density")),
+            "body_force": self.body_force,
             "mean_velocity": self.units.from_lattice(self.mean_velocity_lattice(), "velocity"),
         }
         out.update(self.collision.describe())

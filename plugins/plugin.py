@@ -1,7 +1,8 @@
-"""Registers the couplings, the integrator, the wall contact and the shear reporter (entry point ``plugins``)."""
+"""Registers the couplings, the integrator, the contacts, the reporters and the run protocols (entry point
+``plugins``)."""
 from core.hookspecs import hookimpl
 from core.registry import ComponentSpec
-from plugins import coupling, integrator, pair_contact, shear, squeeze, wall
+from plugins import coupling, integrator, pair_contact, protocols, shear, squeeze, wall
 
 
 @hookimpl
@@ -33,12 +34,20 @@ def squeezelab_components():
                       summary="cell-nucleus soft-sphere repulsion U = a r^-n, cell list",
                       requires={"membrane_model": "oif-neohookean"}),
         ComponentSpec(kind="reporter", name="squeeze", factory=squeeze.make_squeeze, config_cls=squeeze.SqueezeConfig,
-                      summary="cell velocity, D, H, wall distance and constriction crossings; stop rule",
+                      summary="cell velocity, D, H, wall distance, constriction crossings and average velocity",
                       requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
         ComponentSpec(kind="reporter", name="shear-deformation", factory=shear.make_shear_deformation,
                       config_cls=shear.ShearDeformationConfig,
                       summary="Taylor deformation and inclination of a capsule in shear, capillary number",
                       requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
+        ComponentSpec(kind="protocol", name="fixed-run", factory=protocols.make_fixed_run, config_cls=None,
+                      summary="warm-up of the flow alone until steady, then run.steps / run.duration / run.until_steady"),
+        ComponentSpec(kind="protocol", name="squeeze-passage", factory=protocols.make_squeeze_passage,
+                      config_cls=protocols.SqueezePassageConfig,
+                      summary="warm-up, then the cell's passage until it has left the constriction, the body force "
+                              "iterated (secant) to a target average velocity",
+                      citation="Sec. II of the study (V1-V3 reached by adjusting the driving force)",
+                      requires={"reporter": "squeeze", "flow_solver": "lbm-d3q19"}),
     ]
 
 

@@ -40,9 +40,9 @@ CASES = {
     "V2-L2-W2": {"groups": ("velocity", "width", "length", "cell"), "label": "V2 L2 W2 (compound)",
                  "set": {}},
     "V1": {"groups": ("velocity",), "label": "V1 = 200 mm/s",
-           "set": {"reporter.target_velocity": 0.2, "fluid.driving.body_force": [0.6e8, 0.0, 0.0]}},
+           "set": {"protocol.target_velocity": 0.2, "fluid.driving.body_force": [0.6e8, 0.0, 0.0]}},
     "V3": {"groups": ("velocity",), "label": "V3 = 700 mm/s",
-           "set": {"reporter.target_velocity": 0.7, "fluid.driving.body_force": [2.1e8, 0.0, 0.0]}},
+           "set": {"protocol.target_velocity": 0.7, "fluid.driving.body_force": [2.1e8, 0.0, 0.0]}},
     # W1 = 3.6 um is 3 nodes at 1 um (voxelised to 3 um, and the cell jams at the entrance): the width
     # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly; tau 0.6), beside W2 at the same grid
     "W1": {"groups": ("width",), "label": "W1 = 0.3 D (dx 0.6 um)",
@@ -77,7 +77,7 @@ TRENDS = (
     ("longer constriction loads more (L1 -> L2)", "V2-L2-W2", "L1", None, "ratio > 1"),
     ("compound cell loads more than simple", "V2-L2-W2", "simple", 1.75, "ratio > 1"),
 )
-QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "reporter.velocity_tolerance": 0.06,
+QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
 
 

@@ -215,7 +215,7 @@ def mesh_grid_family(quick: bool) -> Family:
 
 def _squeeze_500() -> dict:
     """The study's squeeze with a 500-vertex cell, one passage at the scene's body force."""
-    return _with(_scene("study_squeeze"), {"membrane_model.cell.vertices": 500, "reporter.target_velocity": 0.0,
+    return _with(_scene("study_squeeze"), {"membrane_model.cell.vertices": 500, "protocol.target_velocity": 0.0,
                                            "output.mesh_interval": 0.0, "output.fields": False})
 
 

@@ -196,7 +196,7 @@ def test_a_long_first_step_is_said_to_be_compiling(monkeypatch):
     import time
     import types
 
-    from core import runner
+    from core import progress as runner      # the progress display (core.progress)
     monkeypatch.setattr(runner, "COMPILE_NOTICE_S", 0.3)
     out = io.StringIO()
     prog = runner.Progress("warm-up", 10, stream=out)

@@ -8,7 +8,7 @@ from plugins import reproduce as R
 
 def test_case_scenes_follow_table_i_and_the_sweeps():
     base = R.case_scene("V2-L2-W2")
-    assert base["reporter"]["target_velocity"] == 0.4 and "nucleus" in base["membrane_model"]
+    assert base["protocol"]["target_velocity"] == 0.4 and "nucleus" in base["membrane_model"]
     l1 = R.case_scene("L1")
     assert l1["geometry"]["constriction_length"] == pytest.approx(0.15 * 64.8e-6)
     assert l1["membrane_model"]["cell"]["center"][0] == pytest.approx(20.3e-6)       # x0 of Table I
@@ -16,7 +16,7 @@ def test_case_scenes_follow_table_i_and_the_sweeps():
     simple = R.case_scene("simple")
     assert "nucleus" not in simple["membrane_model"] and "morse" not in simple["components"]["contact"]
     assert "morse" not in simple.get("contact", {})
-    assert R.case_scene("V3")["reporter"]["target_velocity"] == 0.7
+    assert R.case_scene("V3")["protocol"]["target_velocity"] == 0.7
     assert R.case_scene("W1")["geometry"]["constriction_width"] == pytest.approx(3.6e-6)
     hashes = {R.scene_hash(R.case_scene(n)) for n in R.CASES}
     assert len(hashes) == len(R.CASES) == 9                              # 9 distinct runs
@@ -41,7 +41,7 @@ def test_trend_report_compares_loading_ratios():
 
 def test_tiny_sweep_writes_every_file_and_resumes_from_the_cache(tmp_path, capsys):
     args = ["reproduce", "--quick", "--cases", "V2-L2-W2,simple", "-o", str(tmp_path),
-            "--set", "reporter.target_velocity=0", "--set", "run.warmup.tolerance=1e-3"]
+            "--set", "protocol.target_velocity=0", "--set", "run.warmup.tolerance=1e-3"]
     code = main(args)
     out = capsys.readouterr()
     assert code == 0, out.err

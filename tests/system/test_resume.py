@@ -185,7 +185,7 @@ def squeeze_scene(registry):
     del scene["membrane_model"]["nucleus"], scene["contact"]["morse"]
     scene["components"]["contact"] = ["soft-sphere-wall"]
     scene["fluid"]["driving"]["body_force"] = [2.4e8, 0.0, 0.0]
-    scene["reporter"].update(target_velocity=0.85, velocity_tolerance=0.04)
+    scene["protocol"].update(target_velocity=0.85, velocity_tolerance=0.04)
     scene["output"].update(mesh_interval=0.0)
     return scene
 
@@ -204,17 +204,17 @@ def test_a_squeeze_run_interrupted_in_every_stage_resumes_bit_for_bit(squeeze_sc
     s = Straight(load_scene(squeeze_scene, registry), registry, tmp_path / "straight.h5", quiet=True)
     assert s.execute() == 0
     assert [label for label, *_ in s.stages] == ["warm-up", "passage 1", "re-warm-up 1", "passage 2"]
-    assert checkpoint_at(tmp_path / "killed.h5") == ("running", "drive", "passage 1", 8000)
+    assert checkpoint_at(tmp_path / "killed.h5") == ("running", "passages", "passage 1", 8000)
 
     r = Interrupting.resume(tmp_path / "killed.h5", registry, tmp_path / "ctrl-c.h5", quiet=True)
     r.stop = ("re-warm-up 1", 4800)
     assert r.execute() == 130
-    assert checkpoint_at(tmp_path / "ctrl-c.h5") == ("interrupted", "drive", "re-warm-up 1", 4800)
+    assert checkpoint_at(tmp_path / "ctrl-c.h5") == ("interrupted", "passages", "re-warm-up 1", 4800)
 
     r = Interrupting.resume(tmp_path / "ctrl-c.h5", registry, tmp_path / "hard.h5", quiet=True)
     r.hard = ("passage 2", 7777)
     assert r.execute() == 130
-    assert checkpoint_at(tmp_path / "hard.h5") == ("interrupted", "drive", "passage 2", 7700)
+    assert checkpoint_at(tmp_path / "hard.h5") == ("interrupted", "passages", "passage 2", 7700)
 
     assert Runner.resume(tmp_path / "hard.h5", registry, tmp_path / "resumed.h5", quiet=True).execute() == 0
     assert differences(tmp_path / "straight.h5", tmp_path / "resumed.h5") == []

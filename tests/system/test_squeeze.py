@@ -10,27 +10,27 @@ import pytest
 from core.runner import Runner
 from core.scene import load_scene
 from membranes import forces as F
-from plugins.squeeze import SqueezeObservables
+from plugins.protocols import SqueezePassage
 
 SCENE = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
 
 
 def test_secant_step_is_exact_for_a_linear_law():
     """V(f) = a f + b: the first step assumes proportionality, the secant step then lands on the target."""
-    rep = SqueezeObservables.__new__(SqueezeObservables)
+    protocol = SqueezePassage.__new__(SqueezePassage)
     a, b = 3e-9, -0.05
-    rep.iterations = [(1e8, a * 1e8 + b)]
-    f1 = rep._next_force(0.4)
+    protocol.passages = [(1e8, a * 1e8 + b)]
+    f1 = protocol.next_force(0.4)
     assert f1 == pytest.approx(1e8 * 0.4 / (a * 1e8 + b))
-    rep.iterations.append((f1, a * f1 + b))
-    assert a * rep._next_force(0.4) + b == pytest.approx(0.4, rel=1e-12)
+    protocol.passages.append((f1, a * f1 + b))
+    assert a * protocol.next_force(0.4) + b == pytest.approx(0.4, rel=1e-12)
 
 
 @pytest.fixture(scope="module")
 def squeeze_run(registry, tmp_path_factory):
     scene = tomllib.loads(SCENE.read_text())
     scene["membrane_model"]["cell"]["vertices"] = 500           # coarse cell (250-vertex nucleus)
-    scene["reporter"].update(target_velocity=0.44, velocity_tolerance=0.04)
+    scene["protocol"].update(target_velocity=0.44, velocity_tolerance=0.04)
     scene["output"].update(mesh_interval=0.0, fields=False)
     out = tmp_path_factory.mktemp("squeeze") / "squeeze.h5"
     runner = Runner(load_scene(scene, registry), registry, out, quiet=True)

@@ -11,8 +11,8 @@ def test_extents_stop_rule_and_crossing_velocity(make_sim):
                             "reporter": "squeeze"},
              "geometry": {"length": 40e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 10e-6,
                           "constriction_width": 10e-6},
-             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [6e-6, 7.5e-6, 7.5e-6]}},
-             "reporter": {"exit_margin": 1e-6}}
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [6e-6, 7.5e-6, 7.5e-6]}}}
+    margin = 1.0                       # lattice units (1 um): the squeeze-passage protocol's exit_margin
     sim = make_sim(scene)
     rep = sim.components["reporter"]
     cell = sim.components["membrane_model"].membranes[0]
@@ -26,10 +26,10 @@ def test_extents_stop_rule_and_crossing_velocity(make_sim):
         cell.x[:, 0] += 1.0
         sim.step += rep.interval
         rep.sample(sim)
-        if rep.passed():
+        if rep.passed(margin):
             break
-    assert cell.x[:, 0].min() > rep.x_e + rep.margin
-    assert cell.x[:, 0].min() - 1.0 <= rep.x_e + rep.margin      # and not a step later
+    assert cell.x[:, 0].min() > rep.x_e + margin
+    assert cell.x[:, 0].min() - 1.0 <= rep.x_e + margin      # and not a step later
     v = 1.0 * sim.units.grid_spacing / (rep.interval * sim.units.time_step)
     # crossings are detected at the first sample past x_s and x_e; 10 lattice units apart and moving one
     # unit per sample, both are detected with the same lag, so the speed comes out exact

@@ -104,3 +104,58 @@ def test_nested_members_are_checked():
     model = types.SimpleNamespace(membranes=[membrane], origin=0, positions_si=print, omega_dt=print)
     with pytest.raises(SceneError, match=r"lacks membranes\[0\].shear_modulus"):
         check_component("membrane_model", model, "mine")
+
+
+class TwoStages:
+    """A third party's run protocol: two fixed stages of the whole time step, nothing of ours subclassed."""
+
+    def __init__(self, cfg, context):
+        self.phase = "start"
+
+    def run(self, runner):
+        for label, n in (("first", 7), ("second", 5)):
+            self.phase = label
+            runner.stage(label, steps=n)
+        return {"stages_run": 2}
+
+    def has_work(self):
+        return True
+
+    def plan(self):
+        return ["7 steps", "5 steps"]
+
+    def position(self):
+        return {"phase": self.phase}
+
+    def resume_at(self, position):
+        self.phase = position["phase"]
+
+
+class ProtocolPlugin:
+    @hookimpl
+    def squeezelab_components(self):
+        return [ComponentSpec(kind="protocol", name="two-stages", factory=TwoStages),
+                ComponentSpec(kind="reporter", name="watcher", factory=lambda cfg, ctx: types.SimpleNamespace())]
+
+
+def test_a_scene_runs_by_its_protocol(tmp_path):
+    """The protocol decides the stages of a run (core.runner); a scene that names none gets fixed-run."""
+    from core.runner import Runner
+    reg = Registry(plugin_manager(extra_plugins=[ProtocolPlugin()]))
+    plain = load_scene(_scene("md-cgmd"), reg)
+    assert plain.components["protocol"] == "fixed-run"
+    scene = _scene("md-cgmd")
+    scene["components"]["protocol"] = "two-stages"
+    runner = Runner(load_scene(scene, reg), reg, tmp_path / "o.h5", quiet=True)
+    assert "1. 7 steps" in runner.describe() and "2. 5 steps" in runner.describe()
+    assert runner.execute() == 0
+    assert [(label, n) for label, n, _ in runner.stages] == [("first", 7), ("second", 5)]
+    assert runner.sim.step == 12 and runner.out.attrs["stages_run"] == 2
+
+
+def test_the_squeeze_passage_needs_a_passage_reporter():
+    reg = Registry(plugin_manager(extra_plugins=[ProtocolPlugin()]))
+    scene = _scene("md-cgmd")
+    scene["components"].update(protocol="squeeze-passage", reporter="watcher")
+    with pytest.raises(SceneError, match="PassageReporter"):
+        Simulation(load_scene(scene, reg), reg)
