@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 
 PACKAGES = ("core", "flowsolvers", "membranes", "plugins", "damage_models")
-_IMPORT = re.compile(r"^from (flowsolvers|membranes|plugins|damage_models)\.(\w+) import", re.M)
+_IMPORT = re.compile(r"^from ((?:flowsolvers|membranes|plugins|damage_models)(?:\.\w+)+) import", re.M)
 _KERNEL = re.compile(r"@(numba\.)?(njit|jit)\b")
 """A module defines a kernel: a numba decorator (also inside generated source, flowsolvers/kernels.py)."""
 KEEP = 8
@@ -48,11 +48,11 @@ def kernel_digest(base: Path | None = None) -> str:
     base = base or Path(__file__).resolve().parents[1]
     texts = {}
     for pkg in PACKAGES:
-        for f in sorted((base / pkg).glob("*.py")):
-            texts[f"{pkg}/{f.name}"] = f.read_text(encoding="utf-8", errors="replace")
+        for f in sorted((base / pkg).rglob("*.py")):
+            texts[f.relative_to(base).as_posix()] = f.read_text(encoding="utf-8", errors="replace")
     keep = {p for p, t in texts.items() if _KERNEL.search(t)}
     for p in list(keep):
-        keep |= {f"{pkg}/{mod}.py" for pkg, mod in _IMPORT.findall(texts[p]) if f"{pkg}/{mod}.py" in texts}
+        keep |= {f"{mod.replace('.', '/')}.py" for mod in _IMPORT.findall(texts[p]) if f"{mod.replace('.', '/')}.py" in texts}
     h = hashlib.sha256()
     for p in sorted(keep):
         h.update(p.encode())

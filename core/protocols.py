@@ -79,6 +79,10 @@ class FlowSolver(Protocol):
     """Fluid density (SI, kg/m^3)."""
     viscosity: float
     """Dynamic viscosity (SI, Pa s)."""
+    density_lattice: float
+    """The fluid density in lattice units (converts the normalised populations' density)."""
+    body_force_lattice: np.ndarray
+    """[3] driving body force per unit (normalised) density, lattice units."""
     force_field_scale: float
     """Factor from a lattice force density to the units of the requested force field."""
 
@@ -195,7 +199,7 @@ class Reporter(Component, Protocol):
 
 
 class PassageReporter(Reporter, Protocol):
-    """A reporter that follows a cell through a constriction (plugins/squeeze.py): what the squeeze-passage
+    """A reporter that follows a cell through a constriction (plugins/reporters/squeeze.py): what the squeeze-passage
     protocol reads."""
 
     interval: int

@@ -90,7 +90,7 @@ class Resumable:
         return {"start": st["start"], "checked": res["checked"], "until_state": st["until_state"]}
 
     @classmethod
-    def resume(cls, path, registry, out_path=None, quiet: bool = False, overrides=()) -> "Runner":
+    def resume(cls, path, registry, out_path=None, quiet: bool = False, overrides=()):
         """A runner that continues the run of the output file ``path`` from its checkpoint (the scene is
         the file's /scene); ``run()``/``execute()`` then write to ``out_path`` (default: ``path``).
         ``overrides`` (``PATH=VALUE``) change settings that may change mid-run (``mid_run`` fields: stop

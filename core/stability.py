@@ -17,12 +17,12 @@ The providers (derivations in their docstrings):
   the body force per step and the density variation along the channel;
 * membranes/model.py: omega dt < 2 of each membrane's stiffest mode (largest eigenvalue of the assembled
   stiffness matrix at the reference shape) under the explicit velocity Verlet;
-* plugins/coupling.py: zeta dt / m < min(1, 2 - (omega dt)^2 / 2) per membrane, and the friction of the
+* plugins/couplings/ibm.py: zeta dt / m < min(1, 2 - (omega dt)^2 / 2) per membrane, and the friction of the
   vertices spread onto one lattice node against the node's fluid mass;
-* plugins/wall.py, plugins/pair_contact.py: omega dt of the contact stiffness at the closest expected
+* plugins/contacts/wall.py, plugins/contacts/pair.py: omega dt of the contact stiffness at the closest expected
   distance (warnings).
 
-``squeezelab stability-map`` (plugins/stability_map.py) reruns the failure modes below as families of
+``squeezelab stability-map`` (plugins/study/stability_map.py) reruns the failure modes below as families of
 runs, each point against the guard, and writes the map (CSV + PNG; README "Stability map"); its
 ``--quick`` form is a test (tests/system/test_stability_map.py: no unstable point passes the guard).
 

@@ -112,3 +112,14 @@ class UnitSystem:
         """Model-unit value (Table II's "LB value") in SI."""
         return value * self._factor(DIMENSIONS[quantity], False)
 
+
+    # strengths of power laws U = a r^-n: a carries [energy][length]^n, with a fractional n
+    def strength_to_lattice(self, a: float, exponent: float) -> float:
+        """a of U = a r^-n (SI, N m^(n+1)) in lattice units: a / (F_lattice dx^(n+1))."""
+        return a / (self.from_lattice(1.0, "force") * self.grid_spacing ** (exponent + 1.0))
+
+    def strength_from_model_units(self, a_model: float, exponent: float) -> float:
+        """a given in the model units [F][L]^(n+1) (Eq. 2's [F] = 1e-9 N, [L] = 1e-6 m by default) in SI,
+        N m^(n+1): U = a r^-n is an energy [F][L], so a carries [L]^n more. The exponent is fractional (2.2
+        for n = 1.2); dropping its 0.2 would make the study's a = 0.0005 158 x too large."""
+        return a_model * self.force_scale * self.length_scale ** (exponent + 1.0)

@@ -57,6 +57,7 @@ import numpy as np
 from core.errors import SceneError
 from core.scene import positive, quantity
 from core.simulation import Observable, Operation
+from membranes.forces import triangle_area
 
 MODELS = {"md-cgmd": 0, "cgmd": 1, "threshold": 2}
 """Pore model name -> kernel code (the weight applied to pi R^2)."""
@@ -144,18 +145,8 @@ def pore_kernel(x, tri, area0, area_scale, mode, mean, std, k_a, gamma, strain, 
     total_area = 0.0
     weighted_strain = 0.0
     for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        ax = x[j, 0] - x[i, 0]
-        ay = x[j, 1] - x[i, 1]
-        az = x[j, 2] - x[i, 2]
-        bx = x[k, 0] - x[i, 0]
-        by = x[k, 1] - x[i, 1]
-        bz = x[k, 2] - x[i, 2]
-        cx = ay * bz - az * by
-        cy = az * bx - ax * bz
-        cz = ax * by - ay * bx
-        a = 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
-        eps = a / area0[t] - 1.0
+        a = triangle_area(x, tri[t, 0], tri[t, 1], tri[t, 2])
+        eps = a / area0[t] - 1.0                       # the areal strain (membranes.forces.areal_strain)
         strain[t] = eps
         a_si = a * area_scale
         a0_si = area0[t] * area_scale

@@ -29,6 +29,11 @@ def relaxation_time(units, kinematic_viscosity: float) -> float:
     return 3.0 * units.to_lattice(kinematic_viscosity, "kinematic_viscosity") + 0.5
 
 
+def lattice_viscosity(tau: float) -> float:
+    """The lattice kinematic viscosity of a relaxation time: nu = c_s^2 (tau - 1/2)."""
+    return (tau - 0.5) * CS2
+
+
 def time_step_for(tau_minus_half: float, kinematic_viscosity: float, grid_spacing: float) -> float:
     """The time step (s) at which ``kinematic_viscosity`` (SI) has tau - 1/2 = ``tau_minus_half`` on a grid of
     ``grid_spacing`` (m): the inverse of ``relaxation_time``, dt = (tau - 1/2) dx^2 / (3 nu)."""

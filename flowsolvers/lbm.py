@@ -18,7 +18,7 @@ from core.simulation import Field, Observable, Operation
 from core.stability import Limit
 from flowsolvers import kernels
 from flowsolvers.diagnostics import odd_even_amplitude
-from flowsolvers.lattice import CS2, relaxation_time, time_step_for
+from flowsolvers.lattice import CS2, lattice_viscosity, relaxation_time, time_step_for
 
 DTYPES = {"f64": np.float64, "f32": np.float32}
 _COUPLING_FIELDS = ("force_field", "force_applied", "velocity_field", "density_field")
@@ -122,7 +122,7 @@ class LatticeBoltzmannSolver:
         d = config.driving
         if d.mode == "body_force":
             self.body_force_lattice = np.asarray(units.to_lattice(np.asarray(d.body_force), "force_density")
-                                                 / self._density_lattice_factor(), float)
+                                                 / self.density_lattice, float)
         else:
             self.body_force_lattice = np.array([self._initial_force_guess(d.mean_velocity), 0.0, 0.0])
         self.max_mach_seen = 0.0
@@ -132,8 +132,9 @@ class LatticeBoltzmannSolver:
         """The zig-zags of the last odd_even_growth_checks + 1 checks (lattice units)."""
 
     # ------------------------------------------------------------------------------------------
-    def _density_lattice_factor(self) -> float:
-        """Lattice density of the fluid (populations are normalised to rho_lattice = 1)."""
+    @property
+    def density_lattice(self) -> float:
+        """The fluid's density in lattice units (the populations are normalised to 1: this converts them)."""
         return self.units.to_lattice(self.config.density, "density")
 
     def _initial_force_guess(self, mean_velocity: float) -> float:
@@ -145,7 +146,7 @@ class LatticeBoltzmannSolver:
     @property
     def nu_lattice(self) -> float:
         """Lattice kinematic viscosity (tau - 1/2) c_s^2."""
-        return (self.tau - 0.5) * CS2
+        return lattice_viscosity(self.tau)
 
     def initialize(self, velocity=None, density=None):
         """Set the populations to the equilibrium of a velocity field [nx, ny, nz, 3] (m/s) and a density
@@ -214,7 +215,7 @@ class LatticeBoltzmannSolver:
     @property
     def force_field_scale(self) -> float:
         """Factor from a lattice force density to the force field's units (the kernel normalises rho to 1)."""
-        return 1.0 / self._density_lattice_factor()
+        return 1.0 / self.density_lattice
 
     def request_force_field(self) -> np.ndarray:
         """Per-node force density [3, z, y, x] (lattice units) that couplings add into; zeroed after each step."""
@@ -316,7 +317,7 @@ class LatticeBoltzmannSolver:
     def body_force(self) -> float:
         """The driving body force along x now (SI, N/m^3): the scene's, or where velocity targeting or the
         mean-velocity driving changed it, the force reached."""
-        return float(self.body_force_lattice[0] * self._density_lattice_factor()
+        return float(self.body_force_lattice[0] * self.density_lattice
                      * self.units.from_lattice(1.0, "force_density"))
 
     def scale_flow(self, factor: float):
@@ -370,16 +371,16 @@ class LatticeBoltzmannSolver:
             "max_velocity": Observable(self.max_speed_lattice, "velocity", "largest fluid speed"),
             "odd_even_velocity": Observable(lambda: self.odd_even()["zigzag"], "velocity",
                                             "largest node-to-node zig-zag of the fluid velocity (a period-2 mode)"),
-            "fluid_mass": Observable(lambda: self.total_mass_lattice() * self._density_lattice_factor(), "mass",
+            "fluid_mass": Observable(lambda: self.total_mass_lattice() * self.density_lattice, "mass",
                                      "total fluid mass"),
-            "body_force": Observable(lambda: float(self.body_force_lattice[0] * self._density_lattice_factor()),
+            "body_force": Observable(lambda: float(self.body_force_lattice[0] * self.density_lattice),
                                      "force_density", "x body force density"),
         }
 
     def fields(self):
         u_si = lambda: self.units.from_lattice(np.transpose(self.moments()[1], (3, 2, 1, 0)), "velocity")  # noqa
         rho_si = lambda: self.units.from_lattice(  # noqa: E731
-            np.transpose(self.moments()[0], (2, 1, 0)) * self._density_lattice_factor(), "density")
+            np.transpose(self.moments()[0], (2, 1, 0)) * self.density_lattice, "density")
         grid = {"origin": tuple(np.asarray(self.geometry.origin, float)), "spacing": self.geometry.spacing}
         return {
             "velocity": Field(u_si, "m/s", "fluid velocity [nx, ny, nz, 3]", **grid),
@@ -516,7 +517,7 @@ class LatticeBoltzmannSolver:
             "lower the driving or units.time_step" + (f" below {dt * math.sqrt(MAX_FORCE_PER_STEP / kick):.3g} s "
                                                      "(it goes as dt^2)" if kick > 0 else ""))
         drho = est["pressure_range"] / CS2
-        dp_si = u.from_lattice(est["pressure_range"] * self._density_lattice_factor(), "pressure")
+        dp_si = u.from_lattice(est["pressure_range"] * self.density_lattice, "pressure")
         add(self._path("driving"), drho, MAX_DENSITY_VARIATION, "expected density variation dp / (rho c_s^2)",
             f"the expected pressure drop along the channel, {dp_si:.3g} Pa, makes the LB density vary by {drho:.3g} "
             f"of its mean (c_s = dx / (sqrt(3) dt) at time step {dt:.3g} s)",

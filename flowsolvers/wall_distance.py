@@ -3,8 +3,8 @@
 A geometry describes its walls as a ``WallShape``: planes ``(axis, offset, sign)`` with distance
 ``sign * (p[axis] - offset)``, and closed polygons in the x-y plane (solid inside), periodic in x with
 ``period``. The distance is the minimum over all of them, positive in the fluid (SI, m). Gradients are
-central differences of the same function, so the wall force points along -grad U exactly where the
-distance is smooth.
+central differences of the same function (the wall contact, plugins/contacts/wall.py, takes them so), so the
+wall force points along -grad U exactly where the distance is smooth.
 """
 from __future__ import annotations
 
@@ -15,7 +15,8 @@ import numpy as np
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def _distance(px, py, pz, planes, segments, period):
+def distance_to_walls(px, py, pz, planes, segments, period):
+    """Signed distance of the point (px, py, pz) to the walls (planes, polygon segments, period as in WallShape)."""
     d = math.inf
     p = (px, py, pz)
     for k in range(planes.shape[0]):
@@ -59,37 +60,7 @@ def _distance(px, py, pz, planes, segments, period):
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def signed_distances(points, planes, segments, period, out):
     for i in numba.prange(points.shape[0]):
-        out[i] = _distance(points[i, 0], points[i, 1], points[i, 2], planes, segments, period)
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
-def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, floor, h,
-                       force_scale, force):
-    """Eq. 26 of the study: U = a d^-n for d < r_cut, d the distance of a vertex to the nearest wall; the
-    force n a d^-(n+1) along grad d is added to ``force`` (times ``force_scale``: SI -> lattice); closer
-    than ``floor`` the force keeps its value at the floor. ``x`` in lattice coordinates, origin/dx/cutoff/
-    floor/h in m. Returns the smallest distance seen (m)."""
-    dist = np.empty(x.shape[0])
-    for i in numba.prange(x.shape[0]):
-        px = origin[0] + dx * x[i, 0]
-        py = origin[1] + dx * x[i, 1]
-        pz = origin[2] + dx * x[i, 2]
-        d = _distance(px, py, pz, planes, segments, period)
-        dist[i] = d
-        if d >= cutoff:
-            continue
-        gx = (_distance(px + h, py, pz, planes, segments, period)
-              - _distance(px - h, py, pz, planes, segments, period)) / (2 * h)
-        gy = (_distance(px, py + h, pz, planes, segments, period)
-              - _distance(px, py - h, pz, planes, segments, period)) / (2 * h)
-        gz = (_distance(px, py, pz + h, planes, segments, period)
-              - _distance(px, py, pz - h, planes, segments, period)) / (2 * h)
-        r = max(d, floor)
-        mag = force_scale * exponent * strength * r ** (-exponent - 1.0)
-        force[i, 0] += mag * gx
-        force[i, 1] += mag * gy
-        force[i, 2] += mag * gz
-    return dist.min()
+        out[i] = distance_to_walls(points[i, 0], points[i, 1], points[i, 2], planes, segments, period)
 
 
 class WallShape:

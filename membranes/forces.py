@@ -88,72 +88,28 @@ def volume(x, tri):
     return surface_and_volume(x, tri)[1]
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
+@numba.njit(cache=True, error_model="numpy")
+def triangle_area(x, i, j, k):
+    """Area of the triangle (i, j, k) of the positions ``x``: half the norm of its edges' cross product (exact
+    arithmetic, no fastmath: the areal strain below and the pore model's read the same bits)."""
+    ax = x[j, 0] - x[i, 0]
+    ay = x[j, 1] - x[i, 1]
+    az = x[j, 2] - x[i, 2]
+    bx = x[k, 0] - x[i, 0]
+    by = x[k, 1] - x[i, 1]
+    bz = x[k, 2] - x[i, 2]
+    cx = ay * bz - az * by
+    cy = az * bx - ax * bz
+    cz = ax * by - ay * bx
+    return 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
+
+
+@numba.njit(cache=True, error_model="numpy")
 def areal_strain(x, tri, area0, out):
-    """Per-triangle areal strain (A - A0)/A0 into ``out``."""
+    """Per-triangle areal strain eps_A = (A - A0)/A0 into ``out`` (the strain of the study's Eq. 20-21; the
+    pore model computes it with the same ``triangle_area``)."""
     for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
-                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
-        out[t] = 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz) / area0[t] - 1.0
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_local_area(x, tri, area0, kal, force):
-    """Eq. 8, centroid form (momentum conserving)."""
-    for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
-                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
-        area = 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
-        gx = (x[i, 0] + x[j, 0] + x[k, 0]) / 3.0
-        gy = (x[i, 1] + x[j, 1] + x[k, 1]) / 3.0
-        gz = (x[i, 2] + x[j, 2] + x[k, 2]) / 3.0
-        m2 = 0.0
-        for v in (i, j, k):
-            m2 += (x[v, 0] - gx) ** 2 + (x[v, 1] - gy) ** 2 + (x[v, 2] - gz) ** 2
-        fac = -kal * (area - area0[t]) / m2
-        for v in (i, j, k):
-            force[v, 0] += fac * (x[v, 0] - gx)
-            force[v, 1] += fac * (x[v, 1] - gy)
-            force[v, 2] += fac * (x[v, 2] - gz)
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_global_area(x, tri, s0, kag, force):
-    """Eq. 9 global part: F = -AREA_CONVENTION k_ag (S - S0)/S0 grad S. Returns S."""
-    s = surface_area(x, tri)
-    fac = -AREA_CONVENTION * kag * (s - s0) / s0
-    for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        nx, ny, nz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
-                            x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
-        nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-        nx /= nn
-        ny /= nn
-        nz /= nn
-        # grad_i A = 0.5 n x (x_k - x_j), and cyclic
-        for (p, q, r) in ((i, j, k), (j, k, i), (k, i, j)):
-            gx, gy, gz = _cross(nx, ny, nz, x[r, 0] - x[q, 0], x[r, 1] - x[q, 1], x[r, 2] - x[q, 2])
-            force[p, 0] += fac * 0.5 * gx
-            force[p, 1] += fac * 0.5 * gy
-            force[p, 2] += fac * 0.5 * gz
-    return s
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_volume(x, tri, v0, kv, force):
-    """Eq. 11: F = -k_v (V - V0)/V0 grad V. Returns V."""
-    v = volume(x, tri)
-    fac = -kv * (v - v0) / v0 / 6.0
-    for t in range(tri.shape[0]):
-        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        for (p, q, r) in ((i, j, k), (j, k, i), (k, i, j)):
-            gx, gy, gz = _cross(x[q, 0], x[q, 1], x[q, 2], x[r, 0], x[r, 1], x[r, 2])
-            force[p, 0] += fac * gx
-            force[p, 1] += fac * gy
-            force[p, 2] += fac * gz
-    return v
+        out[t] = triangle_area(x, tri[t, 0], tri[t, 1], tri[t, 2]) / area0[t] - 1.0
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)

@@ -2,19 +2,22 @@
 ``plugins``)."""
 from core.hookspecs import hookimpl
 from core.registry import ComponentSpec
-from plugins import coupling, integrator, pair_contact, protocols, shear, squeeze, wall
+from plugins import integrator, protocols
+from plugins.contacts import pair, wall
+from plugins.couplings import ibm
+from plugins.reporters import shear, squeeze
 
 
 @hookimpl
 def squeezelab_components():
     return [
-        ComponentSpec(kind="fluid_coupling", name="friction-ibm", factory=coupling.make_friction,
-                      config_cls=coupling.FrictionConfig,
+        ComponentSpec(kind="fluid_coupling", name="friction-ibm", factory=ibm.make_friction,
+                      config_cls=ibm.FrictionConfig,
                       summary="friction coupling F = zeta (u - v), trilinear (the study's Eq. 18-19)",
                       citation="Sec. III C of the study; Ahlrichs & Duenweg, IJMPC 9, 1429 (1998)",
                       requires={"membrane_model": "oif-neohookean", "integrator": "velocity-verlet",
                                 "flow_solver": "lbm-d3q19"}),
-        ComponentSpec(kind="fluid_coupling", name="peskin-ibm", factory=coupling.make_peskin, config_cls=None,
+        ComponentSpec(kind="fluid_coupling", name="peskin-ibm", factory=ibm.make_peskin, config_cls=None,
                       summary="classical immersed boundary, 4-point delta, vertices advected with the fluid",
                       citation="Peskin, Acta Numerica 11, 479 (2002)",
                       requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
@@ -25,12 +28,12 @@ def squeezelab_components():
                       config_cls=wall.SoftSphereWallConfig,
                       summary="vertex-wall repulsion U = a r^-1.2 (the study's Eq. 26)",
                       requires={"membrane_model": "oif-neohookean", "flow_solver": "lbm-d3q19"}),
-        ComponentSpec(kind="contact", name="morse", factory=pair_contact.make_morse,
-                      config_cls=pair_contact.MorseConfig,
+        ComponentSpec(kind="contact", name="morse", factory=pair.make_morse,
+                      config_cls=pair.MorseConfig,
                       summary="cell-nucleus Morse repulsion, r_cut = r_min (the study's Eq. 17), cell list",
                       requires={"membrane_model": "oif-neohookean"}),
-        ComponentSpec(kind="contact", name="soft-sphere-pair", factory=pair_contact.make_soft_sphere_pair,
-                      config_cls=pair_contact.SoftSpherePairConfig,
+        ComponentSpec(kind="contact", name="soft-sphere-pair", factory=pair.make_soft_sphere_pair,
+                      config_cls=pair.SoftSpherePairConfig,
                       summary="cell-nucleus soft-sphere repulsion U = a r^-n, cell list",
                       requires={"membrane_model": "oif-neohookean"}),
         ComponentSpec(kind="reporter", name="squeeze", factory=squeeze.make_squeeze, config_cls=squeeze.SqueezeConfig,
@@ -54,7 +57,7 @@ def squeezelab_components():
 @hookimpl
 def squeezelab_benchmarks():
     from core.registry import BenchmarkSpec
-    from plugins import bench
+    from plugins.study import bench
     return [BenchmarkSpec(name="squeeze", summary="the study's whole case (warm-up, velocity targeting, passage): "
                                                   "wall time and the coupled step split by operation",
                           add_arguments=bench.add_arguments, run=bench.run)]
@@ -63,7 +66,7 @@ def squeezelab_benchmarks():
 @hookimpl
 def squeezelab_commands():
     from core.registry import CommandSpec
-    from plugins import chart, plot, reproduce, stability_map
+    from plugins.study import chart, plot, reproduce, stability_map
     return [CommandSpec(name="plot", summary="PNG figures of a squeeze run: profiles (Fig. 6(a)-(c)) and outlines "
                                              "(Fig. 5)", add_arguments=plot.add_arguments, run=plot.run),
             CommandSpec(name="chart", summary="speed against accuracy of the V2/L2/W2 case over fidelity settings "

@@ -1,7 +1,7 @@
 """The speed-accuracy chart: settings, the Pareto front, and the chart files from synthetic results."""
 import numpy as np
 
-from plugins import chart as C
+from plugins.study import chart as C
 
 
 def test_pareto_front_of_a_known_point_set():

@@ -2,11 +2,12 @@
 import numpy as np
 import pytest
 
-from plugins import ibm_kernels as K
+from plugins.couplings import kernels as K
+from tests import reference_kernels as R
 from tests.conftest import lattice_units
 
 
-@pytest.mark.parametrize("interp, spread", [(K.interpolate_trilinear, K.spread_trilinear),
+@pytest.mark.parametrize("interp, spread", [(R.interpolate_trilinear, R.spread_trilinear),
                                             (K.interpolate_delta4, K.spread_delta4)])
 def test_interpolation_and_spreading_are_adjoint(interp, spread):
     rng = np.random.default_rng(0)
@@ -118,7 +119,7 @@ def test_friction_with_the_delta4_stencil_carries_the_capsule(make_sim):
 
 @pytest.mark.parametrize("stencil", ["trilinear", "delta4"])
 def test_fused_friction_pass_equals_interpolate_exchange_spread(stencil):
-    interpolate, spread, fused = {"trilinear": (K.interpolate_trilinear, K.spread_trilinear, K.friction_trilinear),
+    interpolate, spread, fused = {"trilinear": (R.interpolate_trilinear, R.spread_trilinear, K.friction_trilinear),
                                   "delta4": (K.interpolate_delta4, K.spread_delta4, K.friction_delta4)}[stencil]
     rng = np.random.default_rng(1)
     u = rng.standard_normal((3, 6, 7, 9))
@@ -128,7 +129,7 @@ def test_fused_friction_pass_equals_interpolate_exchange_spread(stencil):
     field_a, field_b = np.zeros_like(u), np.zeros_like(u)
     uv, ff = np.zeros((50, 3)), np.zeros((50, 3))
     interpolate(u, pos, uv)
-    K.friction_exchange(uv, v, 0.3, fa, ff)
+    R.friction_exchange(uv, v, 0.3, fa, ff)
     spread(field_a, pos, ff, 0.9)
     fused(u, pos, v, 0.3, fb, field_b, 0.9)
     np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)

@@ -2,7 +2,8 @@
 import numpy as np
 import pytest
 
-from plugins import pair_contact as P
+from plugins.contacts import laws as L
+from plugins.contacts import pair as P
 
 
 def brute_force(xa, xb, law, params, r_cut):
@@ -12,14 +13,14 @@ def brute_force(xa, xb, law, params, r_cut):
             d = xa[i] - xb[j]
             r = np.linalg.norm(d)
             if r < r_cut:   # the kernel's regularisation: force capped below 1e-6 r_cut, none at r = 0
-                f = P.pair_force(law, max(r, 1e-6 * r_cut), *params) / max(r, 1e-12)
+                f = L.pair_force(law, max(r, 1e-6 * r_cut), *params) / max(r, 1e-12)
                 fa[i] += f * d
                 fb[j] -= f * d
     return fa, fb
 
 
-@pytest.mark.parametrize("law, params, r_cut", [(P.MORSE, (10.0, 2.0, 1.0), 1.0),
-                                                (P.SOFT_SPHERE, (5e-4, 1.2, 0.0), 0.4)])
+@pytest.mark.parametrize("law, params, r_cut", [(L.MORSE, (10.0, 2.0, 1.0), 1.0),
+                                                (L.SOFT_SPHERE, (5e-4, 1.2, 0.0), 0.4)])
 def test_cell_list_finds_exactly_the_pairs_of_the_all_pairs_loop(law, params, r_cut):
     rng = np.random.default_rng(0)
     xa = rng.uniform(0, 6, (300, 3))
@@ -38,9 +39,9 @@ def test_morse_force_is_minus_the_derivative_of_eq17_and_vanishes_at_r_min():
     U = lambda r: eps * (np.exp(-2 * alpha * (r - rmin)) - 2 * np.exp(-alpha * (r - rmin)))  # noqa: E731
     for r in (0.3, 0.6, 0.9):
         h = 1e-6
-        assert P.pair_force(P.MORSE, r, eps, alpha, rmin) == pytest.approx(-(U(r + h) - U(r - h)) / (2 * h), rel=1e-6)
-        assert P.pair_force(P.MORSE, r, eps, alpha, rmin) > 0            # repulsive below r_min
-    assert P.pair_force(P.MORSE, rmin, eps, alpha, rmin) == pytest.approx(0.0, abs=1e-12)
+        assert L.pair_force(L.MORSE, r, eps, alpha, rmin) == pytest.approx(-(U(r + h) - U(r - h)) / (2 * h), rel=1e-6)
+        assert L.pair_force(L.MORSE, r, eps, alpha, rmin) > 0            # repulsive below r_min
+    assert L.pair_force(L.MORSE, rmin, eps, alpha, rmin) == pytest.approx(0.0, abs=1e-12)
 
 
 def test_compound_cell_scene_lists_two_contacts(make_sim):
@@ -86,10 +87,10 @@ def test_cell_list_pairs_equal_brute_force_on_generated_point_sets(xa, xb, r_cut
     """The neighbour search finds exactly the pairs an all-pairs loop finds (count, closest distance and
     forces), on point sets with duplicates, clusters and points on cell boundaries."""
     fa, fb = np.zeros_like(xa), np.zeros_like(xb)
-    pairs, rmin = P.add_pair_repulsion(xa, xb, P.MORSE, 10.0, 2.0, r_cut, r_cut, fa, fb)
+    pairs, rmin = P.add_pair_repulsion(xa, xb, L.MORSE, 10.0, 2.0, r_cut, r_cut, fa, fb)
     d = np.linalg.norm(xa[:, None, :] - xb[None, :, :], axis=2)
     within = d < r_cut
-    ga, gb = brute_force(xa, xb, P.MORSE, (10.0, 2.0, r_cut), r_cut)
+    ga, gb = brute_force(xa, xb, L.MORSE, (10.0, 2.0, r_cut), r_cut)
     assert pairs == int(np.sum(d < r_cut))
     if within.any():
         assert rmin == pytest.approx(d[within].min(), rel=1e-12)
@@ -103,7 +104,7 @@ def test_pair_force_is_zero_beyond_the_cut_off():
     for r in (1.0, 1.0 + 1e-9, 1.5, 5.0):
         xb = np.array([[r, 0.0, 0.0]])
         fa, fb = np.zeros_like(xa), np.zeros_like(xb)
-        pairs, _ = P.add_pair_repulsion(xa, xb, P.MORSE, 10.0, 2.0, 1.0, 1.0, fa, fb)
+        pairs, _ = P.add_pair_repulsion(xa, xb, L.MORSE, 10.0, 2.0, 1.0, 1.0, fa, fb)
         assert pairs == 0 and not fa.any() and not fb.any()
 
 
@@ -115,7 +116,7 @@ MORSE = (1e-3, 2.0, 1.0)             # eps, alpha, r_min (lattice units); r_cut 
 
 def _surface(xs, tri, xp):
     fs, fp = np.zeros_like(xs), np.zeros_like(xp)
-    hits, rmin = P.add_surface_repulsion(xs, tri.astype(np.int64), xp, P.MORSE, *MORSE, 1.0, fs, fp)
+    hits, rmin = P.add_surface_repulsion(xs, tri.astype(np.int64), xp, L.MORSE, *MORSE, 1.0, fs, fp)
     return hits, rmin, fs, fp
 
 
@@ -144,14 +145,14 @@ def test_surface_contact_has_no_gaps_where_the_vertices_are_far():
     tri = np.array([[0, 1, 2]])                              # normal +z: the inside is z < 0
     xp = np.array([[0.0, 0.0, -0.3]])
     fa, fb = np.zeros_like(xs), np.zeros_like(xp)
-    assert P.add_pair_repulsion(xs, xp, P.MORSE, *MORSE, 1.0, fa, fb)[0] == 0
+    assert P.add_pair_repulsion(xs, xp, L.MORSE, *MORSE, 1.0, fa, fb)[0] == 0
     hits, rmin, fs, fp = _surface(xs, tri, xp)
     assert hits == 1 and rmin == pytest.approx(0.3)
-    np.testing.assert_allclose(fp[0], [0, 0, -P.pair_force(P.MORSE, 0.3, *MORSE)], atol=1e-15)
+    np.testing.assert_allclose(fp[0], [0, 0, -L.pair_force(L.MORSE, 0.3, *MORSE)], atol=1e-15)
     np.testing.assert_allclose(fs.sum(axis=0), -fp[0], atol=1e-15)      # Newton's third law
     # a point pushed through the surface is pushed back in, with the force at contact
     hits, _, _, fp = _surface(xs, tri, np.array([[0.0, 0.0, 0.2]]))
-    assert hits == 1 and fp[0, 2] == pytest.approx(-P.pair_force(P.MORSE, 1e-6, *MORSE))
+    assert hits == 1 and fp[0, 2] == pytest.approx(-L.pair_force(L.MORSE, 1e-6, *MORSE))
 
 
 def test_surface_contact_force_is_minus_the_gradient_of_the_energy():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from core.cli import main
-from plugins.plot import enclosed_area, plane_section, read_run, released
+from plugins.study.plot import enclosed_area, plane_section, read_run, released
 from membranes.mesh import sphere
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

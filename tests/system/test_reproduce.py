@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from core.cli import main
-from plugins import reproduce as R
+from plugins.study import reproduce as R
 
 
 def test_case_scenes_follow_table_i_and_the_sweeps():

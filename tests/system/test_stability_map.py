@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from plugins import stability_map as S
+from plugins.study import stability_map as S
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from plugins.coupling import FrictionConfig, friction_coefficient
+from plugins.couplings.ibm import FrictionConfig, friction_coefficient
 from tests.conftest import lattice_units
 
 # Eq. 19's reference point (the study's Table II / Sec. III C)

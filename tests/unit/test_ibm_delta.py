@@ -11,7 +11,7 @@ import numba
 import numpy as np
 import pytest
 
-from plugins import ibm_kernels as K
+from plugins.couplings import kernels as K
 
 R_VALUES = [0.1, 0.25, 0.4, 0.73, 0.9, -0.35]
 

@@ -26,7 +26,7 @@ def test_the_digest_follows_the_kernels_and_what_they_import(tmp_path):
     d0 = kernel_digest(base)
     assert d0 == kernel_digest(REPO)                              # the same source, wherever it lies
     _append(base / "core" / "cli.py", "\n# not read by a kernel\n")
-    _append(base / "plugins" / "chart.py", "\n# nor this\n")
+    _append(base / "plugins" / "study" / "chart.py", "\n# nor this\n")
     _append(base / "core" / "runner.py", "\n# nor the runner, which only mentions numba\n")
     assert kernel_digest(base) == d0
     _append(base / "flowsolvers" / "lattice.py", "\n# constants kernels.py imports\n")
@@ -34,7 +34,7 @@ def test_the_digest_follows_the_kernels_and_what_they_import(tmp_path):
     assert d1 != d0
     _append(base / "membranes" / "forces.py", "\n# a kernel module\n")
     assert kernel_digest(base) not in (d0, d1)
-    _append(base / "plugins" / "ibm_kernels.py", "\n# a kernel module of another package\n")
+    _append(base / "plugins" / "couplings" / "kernels.py", "\n# a kernel module of another package, in a subpackage\n")
     assert kernel_digest(base) != d1
 
 

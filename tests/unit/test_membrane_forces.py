@@ -4,6 +4,7 @@ import pytest
 from scipy.integrate import quad
 
 from membranes import forces as F
+from tests import reference_kernels as R
 from membranes.mesh import dihedral_angles, enclosed_volume, read_off, sphere, triangle_areas, write_off, write_vtk
 
 MESH = sphere(162, 5.0)
@@ -13,10 +14,10 @@ REF = MESH.reference()
 def all_forces(x, ks=0.7, kal=0.5, kag=0.3, kb=0.05, kv=0.9, neo=True):
     f = np.zeros_like(x)
     F.add_stretching(x, MESH.edges, REF.edge_length, ks, neo, f)
-    F.add_local_area(x, MESH.triangles, REF.triangle_area, kal, f)
-    F.add_global_area(x, MESH.triangles, REF.area, kag, f)
+    R.add_local_area(x, MESH.triangles, REF.triangle_area, kal, f)
+    R.add_global_area(x, MESH.triangles, REF.area, kag, f)
     F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)
-    F.add_volume(x, MESH.triangles, REF.volume, kv, f)
+    R.add_volume(x, MESH.triangles, REF.volume, kv, f)
     return f
 
 
@@ -91,10 +92,10 @@ def test_stretching_volume_global_area_and_bending_are_energy_gradients():
     energies = {
         "stretching": (stretch_energy, lambda f: F.add_stretching(x, MESH.edges, REF.edge_length, ks, True, f)),
         "volume": (lambda y: kv * (enclosed_volume(y, MESH.triangles) - REF.volume) ** 2 / (2 * REF.volume),
-                   lambda f: F.add_volume(x, MESH.triangles, REF.volume, kv, f)),
+                   lambda f: R.add_volume(x, MESH.triangles, REF.volume, kv, f)),
         "global_area": (lambda y: 0.5 * kag * (triangle_areas(y, MESH.triangles).sum() - REF.area) ** 2
                         / (2 * REF.area),
-                        lambda f: F.add_global_area(x, MESH.triangles, REF.area, kag, f)),
+                        lambda f: R.add_global_area(x, MESH.triangles, REF.area, kag, f)),
         "bending": (lambda y: 0.5 * kb * ((dihedral_angles(y, MESH.wings) - REF.dihedral_angle) ** 2).sum(),
                     lambda f: F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)),
     }
@@ -115,9 +116,9 @@ def test_stretching_volume_global_area_and_bending_are_energy_gradients():
 def test_fused_area_and_volume_pass_equals_the_separate_terms():
     x = deformed()
     a, b = np.zeros_like(x), np.zeros_like(x)
-    F.add_local_area(x, MESH.triangles, REF.triangle_area, 0.5, a)
-    F.add_global_area(x, MESH.triangles, REF.area, 0.3, a)
-    F.add_volume(x, MESH.triangles, REF.volume, 0.9, a)
+    R.add_local_area(x, MESH.triangles, REF.triangle_area, 0.5, a)
+    R.add_global_area(x, MESH.triangles, REF.area, 0.3, a)
+    R.add_volume(x, MESH.triangles, REF.volume, 0.9, a)
     s, v = F.add_area_and_volume(x, MESH.triangles, REF.triangle_area, 0.5, REF.area, 0.3, REF.volume, 0.9, b)
     np.testing.assert_allclose(b, a, atol=1e-13 * np.abs(a).max())
     assert s == pytest.approx(triangle_areas(x, MESH.triangles).sum()) and v == pytest.approx(
@@ -137,7 +138,7 @@ def test_threaded_internal_forces_equal_the_separate_terms(threads):
 def test_local_area_pushes_a_stretched_triangle_back():
     x = MESH.vertices * 1.1          # every triangle 21 % larger
     f = np.zeros_like(x)
-    F.add_local_area(x, MESH.triangles, REF.triangle_area, 1.0, f)
+    R.add_local_area(x, MESH.triangles, REF.triangle_area, 1.0, f)
     radial = np.einsum("ij,ij->i", f, x / np.linalg.norm(x, axis=1)[:, None])
     assert np.all(radial < 0)
 
@@ -157,11 +158,11 @@ def test_inflated_sphere_feels_the_tension_of_its_area_modulus(term):
     f = np.zeros_like(x)
     k = 0.37
     if term == "local_area":
-        F.add_local_area(x, mesh.triangles, ref.triangle_area, k, f)
+        R.add_local_area(x, mesh.triangles, ref.triangle_area, k, f)
         K = macroscopic_moduli(0.0, k, 0.0)["compression_modulus"]
         expected = K * (S - ref.area) / S
     else:
-        F.add_global_area(x, mesh.triangles, ref.area, k, f)
+        R.add_global_area(x, mesh.triangles, ref.area, k, f)
         K = macroscopic_moduli(0.0, 0.0, k)["compression_modulus"]
         expected = K * (S - ref.area) / ref.area
     assert K == pytest.approx(k / 2)
@@ -180,7 +181,7 @@ def test_local_area_is_half_the_energy_gradient_on_an_equilateral_triangle():
     a0 = np.array([np.sqrt(3) / 4])
     kal = 0.8
     f = np.zeros_like(x)
-    F.add_local_area(x, tri, a0, kal, f)
+    R.add_local_area(x, tri, a0, kal, f)
     area = lambda y: triangle_areas(y, tri).sum()  # noqa: E731
     energy = lambda y: kal * (area(y) - a0[0]) ** 2 / (2 * a0[0])  # noqa: E731
     g = np.zeros_like(x)
@@ -199,7 +200,7 @@ def test_volume_term_restores_the_volume():
     x = MESH.vertices * 0.9
     for _ in range(3000):
         f = np.zeros_like(x)
-        F.add_volume(x, MESH.triangles, REF.volume, 5.0, f)
+        R.add_volume(x, MESH.triangles, REF.volume, 5.0, f)
         F.add_stretching(x, MESH.edges, REF.edge_length, 0.2, True, f)
         x += 0.05 * f
     assert enclosed_volume(x, MESH.triangles) == pytest.approx(REF.volume, rel=1e-3)

@@ -14,9 +14,9 @@ from core.units import UnitSystem
 from membranes import forces as F
 from membranes.mesh import ReferenceGeometry, sphere
 from membranes.model import MembraneConfig, SpringNetworkMembranes, network_stiffness
-from plugins.coupling import friction_beta_limit
+from plugins.couplings.ibm import friction_beta_limit
 from plugins.integrator import leapfrog
-from plugins import pair_contact as P
+from plugins.contacts import laws as L
 
 SCENES = Path(__file__).resolve().parents[2] / "scenes"
 
@@ -251,19 +251,24 @@ def test_friction_limit_is_below_every_measured_threshold(stencil, tau, beta_c):
 # Contacts
 
 
-@pytest.mark.parametrize("law, params, r_cut", [(P.MORSE, (1e-3, 2.0, 1.0), 1.0), (P.MORSE, (1e-4, 2.0, 1.0), 1.5),
-                                                (P.SOFT_SPHERE, (7.9e-6, 1.2, 0.0), 0.5)])
-def test_pair_stiffness_and_closest_distance(law, params, r_cut):
+@pytest.mark.parametrize("law, r_cut", [(L.MorseLaw(1e-3, 2.0, 1.0), 1.0), (L.MorseLaw(1e-4, 2.0, 1.0), 1.5),
+                                        (L.SoftSphereLaw(7.9e-6, 1.2), 0.5)])
+def test_pair_stiffness_and_closest_distance(law, r_cut):
+    """The laws' stiffness is -dF/dr of the force the kernels use (laws.pair_force), and their balance distance
+    is where that force equals the given one."""
+    def force(r):
+        return L.pair_force(law.law, r, *law.kernel_params())
     for r in (0.2, 0.5, 0.9):
         h = 1e-6
-        fd = -(P.pair_force(law, r + h, *params) - P.pair_force(law, r - h, *params)) / (2 * h)
-        assert P.pair_stiffness(law, r, *params) == pytest.approx(fd, rel=1e-6)
-    for force in (1e-4, 1e-3, 1e-2):
-        r = P.closest_distance(law, force, *params, r_cut)
+        fd = -(force(r + h) - force(r - h)) / (2 * h)
+        assert law.stiffness(r) == pytest.approx(fd, rel=1e-6)
+        assert law.force(r) == pytest.approx(force(r), rel=1e-12)
+    for f in (1e-4, 1e-3, 1e-2):
+        r = law.balance_distance(f, r_cut)
         assert r <= r_cut
         if r < r_cut:
-            assert P.pair_force(law, r, *params) == pytest.approx(force, rel=1e-9)
-    assert P.closest_distance(law, 0.0, *params, r_cut) == r_cut
+            assert force(r) == pytest.approx(f, rel=1e-9)
+    assert law.balance_distance(0.0, r_cut) == r_cut
 
 
 def _hold_limits(registry, overrides):
@@ -278,8 +283,9 @@ def test_contact_hold_limits(registry):
     wall's force stops growing at min_distance: its largest force is linear in the strength a."""
     eps, alpha, rmin = 1e-3, 2.0, 1.0
     f_max = 2 * alpha * eps * (math.exp(2 * alpha * rmin) - math.exp(alpha * rmin))
-    assert P.closest_distance(P.MORSE, 0.999 * f_max, eps, alpha, rmin, rmin) == pytest.approx(0.0, abs=1e-3)
-    assert P.closest_distance(P.MORSE, 1.001 * f_max, eps, alpha, rmin, rmin) == 1e-6 * rmin
+    morse = L.MorseLaw(eps, alpha, rmin)
+    assert morse.balance_distance(0.999 * f_max, rmin) == pytest.approx(0.0, abs=1e-3)
+    assert morse.balance_distance(1.001 * f_max, rmin) == 1e-6 * rmin
     weak = _hold_limits(registry, ["contact.morse.epsilon=1e-16", "contact.soft-sphere-wall.strength=5e-26"])
     ok = _hold_limits(registry, ["contact.morse.epsilon=1e-14"])
     d, w = "closest expected distance / r_cut", "largest wall force / expected pressing force"

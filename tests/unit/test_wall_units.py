@@ -3,7 +3,7 @@ import pytest
 
 from core.errors import FieldError
 from core.units import UnitSystem
-from plugins.wall import STUDY_A, SoftSphereWallConfig, strength_from_model_units
+from plugins.contacts.wall import STUDY_A, SoftSphereWallConfig
 
 
 def test_study_wall_constant_converts_with_its_fractional_exponent():
@@ -11,11 +11,11 @@ def test_study_wall_constant_converts_with_its_fractional_exponent():
     by_hand = 0.0005 * 1e-9 * 10.0 ** -13.2          # 3.1548e-26 N m^2.2
     assert by_hand == pytest.approx(3.1548e-26, rel=1e-4)
     assert STUDY_A == pytest.approx(by_hand, rel=1e-12)
-    assert strength_from_model_units(0.0005, 1.2, UnitSystem()) == pytest.approx(by_hand, rel=1e-12)
+    assert UnitSystem().strength_from_model_units(0.0005, 1.2) == pytest.approx(by_hand, rel=1e-12)
     # the slip the scenes once made: "10 x" as 0.005 [F][L]^2, where [L]^2 instead of [L]^2.2 is 10^1.2 more
     assert 0.005 * 1e-9 * (1e-6) ** 2 / by_hand == pytest.approx(10 * 10 ** 1.2, rel=1e-12)
     # other model units: [F] = 1e-12 N, [L] = 1e-7 m
-    assert strength_from_model_units(2.0, 1.2, UnitSystem(force_scale=1e-12, length_scale=1e-7)) == pytest.approx(
+    assert UnitSystem(force_scale=1e-12, length_scale=1e-7).strength_from_model_units(2.0, 1.2) == pytest.approx(
         2.0 * 1e-12 * 10.0 ** -15.4, rel=1e-12)
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from core import console
 from core.scene import set_path
-from plugins import reproduce as R
+from plugins.study import reproduce as R
 
 STUDY = "study"
 OBSERVABLES = (("max_porosity", "maximum porosity"), ("D_at_x_m", "D at x_m"), ("H_at_x_m", "H at x_m"),
@@ -63,7 +63,7 @@ def observables(path) -> dict:
     """The study's observables of one finished run (SI), from the cell's release on."""
     import h5py
 
-    from plugins.plot import read_run, released
+    from plugins.study.plot import read_run, released
     run = read_run(path)
     s = released(run)
     x_m = float(run["attrs"]["x_m"])
@@ -109,7 +109,7 @@ def chart_rows(rows: list[dict], paths: dict, reference: str) -> list[dict]:
 def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
-    from plugins.plot import _figure, _save
+    from plugins.study.plot import _figure, _save
     out_dir = Path(out_dir)
     csv_path = out_dir / "chart.csv"
     keys = ["setting", "label", "wall_time_s", "reference"] + [k for k, _ in OBSERVABLES] + [f"error_{k}" for k, _ in OBSERVABLES]

@@ -53,6 +53,7 @@ from core.errors import BLEW_UP, LOST_PHYSICS
 from core.runner import INTERRUPTED_EXIT_CODES as INTERRUPTED  # a stopped run stops the sweep
 from core.scene import set_path
 
+from flowsolvers.lattice import lattice_viscosity
 from plugins import SCENE_DIR as SCENES
 OUTCOMES = ("stable", LOST_PHYSICS, BLEW_UP)
 INTERRUPTED_OUTCOME = "interrupted"
@@ -102,13 +103,17 @@ def _with(scene: dict, changes: dict) -> dict:
 
 # families ------------------------------------------------------------------------------------------
 
-NU_WATER = 1e-6
-"""m^2/s: the map's scenes keep the study's water (fluid.viscosity 1e-3 Pa s, density 1000 kg/m^3)."""
+def _kinematic_viscosity(scene: dict) -> float:
+    """nu = mu / rho (m^2/s) of a scene's fluid table, the solver's defaults where it gives none."""
+    from flowsolvers.lbm import LBMConfig
+    fluid, default = scene.get("fluid", {}), LBMConfig()
+    return fluid.get("viscosity", default.viscosity) / fluid.get("density", default.density)
 
 
-def _dt_for_tau(tau: float, dx: float = 1e-6) -> float:
+def _dt_for_tau(tau: float, scene: dict) -> float:
+    """The time step at which the scene's fluid has the relaxation time ``tau`` on its grid."""
     from flowsolvers.lattice import time_step_for
-    return time_step_for(tau - 0.5, NU_WATER, dx)
+    return time_step_for(tau - 0.5, _kinematic_viscosity(scene), scene["units"]["grid_spacing"])
 
 
 def lb_family(quick: bool) -> Family:
@@ -124,10 +129,10 @@ def lb_family(quick: bool) -> Family:
                             "expected lattice Mach number") / (probe_g * probe_dt)
     depth = base["geometry"]["width"] / base["units"]["grid_spacing"]
     # long enough for the flow to develop: twice the viscous time (W/2)^2 / nu of the wide section
-    steps = lambda tau: 4000 if quick else int(min(max(2 * (depth / 2) ** 2 / ((tau - 0.5) / 3), 4000), 200000))  # noqa: E731
+    steps = lambda tau: 4000 if quick else int(min(max(2 * (depth / 2) ** 2 / lattice_viscosity(tau), 4000), 200000))  # noqa: E731
     pts = [Point(family="lb", label=f"tau {tau:g}, Ma {ma:g}", steps=steps(tau),
-                 scene=_with(base, {"units.time_step": _dt_for_tau(tau),
-                                    "fluid.driving.body_force": [ma / (mach_per * _dt_for_tau(tau)), 0.0, 0.0]}))
+                 scene=_with(base, {"units.time_step": _dt_for_tau(tau, base),
+                                    "fluid.driving.body_force": [ma / (mach_per * _dt_for_tau(tau, base)), 0.0, 0.0]}))
            for tau in taus for ma in machs]
     return Family(name="lb", title="LB: relaxation time against the lattice Mach number (channel, fluid only)",
                   x="tau - 1/2", y="expected lattice Mach number", y_from_guard=True, points=pts)
@@ -161,8 +166,9 @@ def integrator_family(quick: bool) -> Family:
 def _capsule(tau: float, changes: dict) -> dict:
     """The shear validation capsule (500 v, a = 4 um) with the friction coupling and the explicit integrator,
     at lattice relaxation time ``tau`` (water)."""
-    base = _with(_scene("shear_capsule"), {
-        "units.time_step": _dt_for_tau(tau), "components.fluid_coupling": "friction-ibm",
+    capsule = _scene("shear_capsule")
+    base = _with(capsule, {
+        "units.time_step": _dt_for_tau(tau, capsule), "components.fluid_coupling": "friction-ibm",
         "components.integrator": "velocity-verlet", "fluid_coupling.stencil": "delta4",
         "membrane_model.cell.volume": 9e4, "membrane_model.cell.bending": 3e-19,
         "membrane_model.max_volume_drift": 0.01, "run": None, "output": None})
@@ -256,7 +262,7 @@ def odd_even_family(quick: bool) -> Family:
         for s in scales:
             pts.append(Point(family="odd-even", label=f"scale {s:g}, {tag}", y=y,
                              scene=_with(base, {"fluid_coupling.scale": s, "fluid_coupling.fluid_velocity": reading,
-                                                "units.time_step": _dt_for_tau(tau),
+                                                "units.time_step": _dt_for_tau(tau, base),
                                                 "geometry.constriction_width": widths[wname]})))
     return Family(name="odd-even", title="period-2 mode in the slit (W2 5 nodes, W3 7): friction against the "
                                          "velocity read, width and tau (study squeeze, 500 v, V1's force)",
@@ -426,7 +432,7 @@ def write_csv(rows: list[dict], path: Path) -> Path:
 
 
 def write_png(rows: list[dict], families: dict[str, Family], path: Path) -> Path:
-    from plugins.plot import _figure, _save
+    from plugins.study.plot import _figure, _save
     fams = [f for f in families.values() if any(r["family"] == f.name for r in rows)]
     ncol = 2 if len(fams) > 1 else 1
     nrow = math.ceil(len(fams) / ncol)

@@ -1,9 +1,11 @@
-"""Soft-sphere repulsion between membrane vertices and the channel walls (the study's Eq. 26)."""
+"""Soft-sphere repulsion between membrane vertices and the channel walls (the study's Eq. 26): the kernel
+over the geometry's signed wall distance (flowsolvers/wall_distance.py) with the soft-sphere law of laws.py."""
 from __future__ import annotations
 
 import math
 
 import attrs
+import numba
 import numpy as np
 
 from core.errors import FieldError
@@ -11,19 +13,43 @@ from core.scene import positive, quantity
 from core.units import UnitSystem
 from core.simulation import Operation
 from core.stability import Limit, upper_limit
-from flowsolvers.wall_distance import add_wall_repulsion
-
-def strength_from_model_units(a_model: float, exponent: float, units) -> float:
-    """a of Eq. 26 given in the model units [F][L]^(n+1) (Eq. 2's [F] = 1e-9 N, [L] = 1e-6 m by default) in SI,
-    N m^(n+1): U = a r^-n is an energy [F][L], so a carries [L]^n more. The exponent is fractional (2.2 for
-    n = 1.2); dropping its 0.2 would make the study's a = 0.0005 158 x too large."""
-    return a_model * units.force_scale * units.length_scale ** (exponent + 1.0)
-
+from flowsolvers.wall_distance import distance_to_walls
+from plugins.contacts.laws import SoftSphereLaw, soft_sphere_force
 
 STUDY_A_MODEL = 0.0005
 """Eq. 26's a in the study's model units [F][L]^2.2."""
-STUDY_A = strength_from_model_units(STUDY_A_MODEL, 1.2, UnitSystem.from_study())
+STUDY_A = UnitSystem.from_study().strength_from_model_units(STUDY_A_MODEL, 1.2)
 """The same in SI: 3.15e-26 N m^2.2."""
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
+def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, floor, h,
+                       force_scale, force):
+    """Eq. 26 of the study: U = a d^-n for d < r_cut, d the distance of a vertex to the nearest wall; the
+    force n a d^-(n+1) along grad d is added to ``force`` (times ``force_scale``: SI -> lattice); closer
+    than ``floor`` the force keeps its value at the floor. ``x`` in lattice coordinates, origin/dx/cutoff/
+    floor/h in m. Returns the smallest distance seen (m)."""
+    dist = np.empty(x.shape[0])
+    for i in numba.prange(x.shape[0]):
+        px = origin[0] + dx * x[i, 0]
+        py = origin[1] + dx * x[i, 1]
+        pz = origin[2] + dx * x[i, 2]
+        d = distance_to_walls(px, py, pz, planes, segments, period)
+        dist[i] = d
+        if d >= cutoff:
+            continue
+        gx = (distance_to_walls(px + h, py, pz, planes, segments, period)
+              - distance_to_walls(px - h, py, pz, planes, segments, period)) / (2 * h)
+        gy = (distance_to_walls(px, py + h, pz, planes, segments, period)
+              - distance_to_walls(px, py - h, pz, planes, segments, period)) / (2 * h)
+        gz = (distance_to_walls(px, py, pz + h, planes, segments, period)
+              - distance_to_walls(px, py, pz - h, planes, segments, period)) / (2 * h)
+        r = max(d, floor)
+        mag = soft_sphere_force(r, strength, exponent, force_scale)
+        force[i, 0] += mag * gx
+        force[i, 1] += mag * gy
+        force[i, 2] += mag * gz
+    return dist.min()
 
 
 def _strength_given_once(instance, attribute, value):
@@ -57,8 +83,8 @@ class SoftSphereWall:
     def __init__(self, cfg: SoftSphereWallConfig, context):
         units = context.units
         if cfg.strength is None:
-            a = STUDY_A if cfg.strength_model is None else strength_from_model_units(cfg.strength_model,
-                                                                                     cfg.exponent, units)
+            a = STUDY_A if cfg.strength_model is None else units.strength_from_model_units(cfg.strength_model,
+                                                                                           cfg.exponent)
             cfg = attrs.evolve(cfg, strength=a, strength_model=None)
         self.cfg = cfg
         self.strength_multiple = cfg.strength / STUDY_A
@@ -111,7 +137,7 @@ class SoftSphereWall:
         if self.geometry.walls is None:
             return []
         f_unit = u.from_lattice(1.0, "force")
-        a = cfg.strength / (f_unit * u.grid_spacing ** (cfg.exponent + 1.0))     # lattice
+        law = SoftSphereLaw(u.strength_to_lattice(cfg.strength, cfg.exponent), cfg.exponent)     # lattice
         n = cfg.exponent
         cut = u.to_lattice(cfg.cutoff, "length")
         floor = u.to_lattice(cfg.min_distance, "length")
@@ -121,11 +147,11 @@ class SoftSphereWall:
         held = None
         for m in self.model.membranes:
             F = pressing_force(self.model, solver, m)
-            d = min((n * a / F) ** (1.0 / (n + 1.0)), cut) if F > 0 else cut
+            d = law.balance_distance(F, cut)
             if held is None or d < held[0]:
                 held = (d, m, F)
             d = max(d, floor)
-            k = n * (n + 1.0) * a * d ** (-n - 2.0)
+            k = law.stiffness(d)
             w = math.sqrt(k / m.mass)
             if worst is None or w > worst[0]:
                 worst = (w, m, F, d, k)
@@ -135,8 +161,7 @@ class SoftSphereWall:
         path = self.path
         d_held, m_held, F_held = held
         dt_max = u.time_step * 2.0 / w
-        f_floor = n * a * floor ** (-n - 1.0)
-        f_floor = n * a * floor ** (-n - 1.0)
+        f_floor = law.force(floor)
         ratio = f_floor / F_held if F_held > 0 else math.inf
         out.append(Limit(
             path=f"{path}.strength", value=ratio, limit=WALL_HOLD, ok=bool(ratio >= WALL_HOLD), safe=f">= {WALL_HOLD}",
@@ -177,7 +202,7 @@ def pressing_force(model, solver, m) -> float:
     S / n of m. Zero without a flow solver or driving."""
     if solver is None:
         return 0.0
-    rho = solver.units.to_lattice(solver.density, "density")
+    rho = solver.density_lattice
     f = float(np.abs(solver.body_force_lattice).max()) * rho
     length = solver.geometry.shape[0]
     return PRESSURE_CONCENTRATION * f * length * m.reference.area / m.n

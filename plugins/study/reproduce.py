@@ -110,7 +110,7 @@ def code_digest() -> str:
     defaults included (they live in the code). Computed once per process."""
     global _CODE_DIGEST
     if _CODE_DIGEST is None:
-        root = Path(__file__).resolve().parents[1]
+        root = Path(__file__).resolve().parents[2]
         h = hashlib.sha256()
         for pkg in ("core", "flowsolvers", "membranes", "plugins", "damage_models"):
             for f in sorted((root / pkg).rglob("*")):
@@ -389,7 +389,7 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
     C/C_b against time, one curve per case of the sweep."""
     import h5py
 
-    from plugins.plot import MM_S, UM, _constriction, _figure, _save, read_run, released
+    from plugins.study.plot import MM_S, UM, _constriction, _figure, _save, read_run, released
     done = {r["case"] for r in rows if r["status"] == "finished"}
     written = []
     for group, (stem, names, title) in SWEEPS.items():

@@ -1,8 +1,10 @@
 """Repulsion between the vertices of two membranes (the nucleus kept inside the cell).
 
-* ``morse`` (the study's Eq. 17, Table II): U = eps (exp(-2 alpha (r - r_min)) - 2 exp(-alpha (r - r_min)))
-  for r < r_cut; with r_cut = r_min (the default) it is purely repulsive and the force vanishes at the cut;
+* ``morse`` (the study's Eq. 17, Table II) for r < r_cut; with r_cut = r_min (the default) it is purely
+  repulsive and the force vanishes at the cut;
 * ``soft-sphere-pair``: U = a r^-n for r < r_cut (the law of Eq. 26 between vertices).
+
+The laws themselves are in laws.py.
 
 Pairs are found with a cell list (numba): the second membrane's vertices are binned in cubes of side
 r_cut, and each vertex of the first looks only at the 27 bins around it, so a step costs
@@ -20,18 +22,8 @@ from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
 from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
-
-MORSE, SOFT_SPHERE = 0, 1
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def pair_force(law, r, p0, p1, p2):
-    """-dU/dr (positive = repulsive). Morse: p0 = eps, p1 = alpha, p2 = r_min; soft sphere: a, n, -."""
-    if law == MORSE:
-        e = math.exp(-p1 * (r - p2))
-        return 2.0 * p1 * p0 * (e * e - e)
-    return p1 * p0 * r ** (-p1 - 1.0)
-
+from plugins.contacts.laws import MORSE, MorseLaw, SoftSphereLaw, pair_force
+from plugins.contacts.wall import STUDY_A
 
 MAX_BINS_PER_POINT = 64
 """A cell list has at most this many bins per point (plus MAX_BINS_FLOOR): a membrane spans a few of its
@@ -102,7 +94,7 @@ def neighbour_bins(px, py, pz, lo, dims, h, out):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
+def add_pair_repulsion(xa, xb, law, c0, c1, c2, r_cut, fa, fb):
     """Add the pair forces between the points xa and xb (within r_cut) to fa and fb.
 
     Returns (number of pairs within r_cut, smallest distance found, or r_cut if none); (-1, nan) when
@@ -129,7 +121,7 @@ def add_pair_repulsion(xa, xb, law, p0, p1, p2, r_cut, fa, fb):
                 r = math.sqrt(r2)
                 pairs += 1
                 rmin = min(rmin, r)
-                f = pair_force(law, max(r, 1e-6 * r_cut), p0, p1, p2) / max(r, 1e-12)
+                f = pair_force(law, max(r, 1e-6 * r_cut), c0, c1, c2) / max(r, 1e-12)
                 fa[i, 0] += f * dx
                 fa[i, 1] += f * dy
                 fa[i, 2] += f * dz
@@ -227,7 +219,7 @@ def _nearer(xs, tri, cen, rad, r_cut, t, px, py, pz, best, bt, ba, bb, bc):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
+def add_surface_repulsion(xs, tri, xp, law, c0, c1, c2, r_cut, fs, fp):
     """Repel each vertex p of xp from the closest point q of the surface (xs, tri) (outward-oriented
     triangles) when |p - q| < r_cut: the pair force F(|p - q|) on p, pointing to the inside of the surface,
     and its reaction on the triangle's three vertices with q's barycentric weights (Newton's third law).
@@ -277,10 +269,10 @@ def add_surface_repulsion(xs, tri, xp, law, p0, p1, p2, r_cut, fs, fp):
             ux, uy, uz = dx / r, dy / r, dz / r
         else:
             ux, uy, uz = -nx / nn, -ny / nn, -nz / nn
-        mag = pair_force(law, max(r, 1e-6 * r_cut), p0, p1, p2)
+        mag = pair_force(law, max(r, 1e-6 * r_cut), c0, c1, c2)
         if side > 0.0:                     # outside: back in, with the force at contact
             ux, uy, uz = -ux, -uy, -uz
-            mag = pair_force(law, 1e-6 * r_cut, p0, p1, p2)
+            mag = pair_force(law, 1e-6 * r_cut, c0, c1, c2)
         hits += 1
         rmin = min(rmin, r)
         fx, fy, fz = mag * ux, mag * uy, mag * uz
@@ -322,7 +314,7 @@ class MorseConfig:
 
 @attrs.frozen(kw_only=True)
 class SoftSpherePairConfig:
-    strength: float = quantity(0.0005 * 1e-9 * (1e-6) ** 2.2, None, "a of U = a r^-n (N m^(n+1))",
+    strength: float = quantity(STUDY_A, None, "a of U = a r^-n (N m^(n+1)); default Eq. 26's 3.15e-26 N m^2.2",
                                check=positive)
     exponent: float = quantity(1.2, None, "n", check=positive)
     r_cut: float = quantity(3e-7, "length", "cut-off (m)", check=positive)
@@ -332,7 +324,7 @@ class SoftSpherePairConfig:
 class PairRepulsion:
     """A contact between the vertices of two membranes (role 'forces')."""
 
-    def __init__(self, law: int, params, r_cut_si: float, between, context, name: str, surface: bool = False):
+    def __init__(self, law, r_cut_si: float, between, context, name: str, surface: bool = False):
         self.model = context.component("membrane_model")
         units = context.units
         by_name = {m.name: m for m in self.model.membranes}
@@ -343,7 +335,7 @@ class PairRepulsion:
                                  + ", ".join(by_name) + ")")
         self.a, self.b = by_name[between[0]], by_name[between[1]]
         self.law = law
-        self.params = params
+        """The force law in lattice units (laws.MorseLaw or laws.SoftSphereLaw), built once."""
         self.r_cut = units.to_lattice(r_cut_si, "length")
         self.name = name
         self.pairs = 0
@@ -354,12 +346,12 @@ class PairRepulsion:
         self.surface = surface
 
     def add_forces(self, sim=None):
-        p0, p1, p2 = self.params
+        law, (c0, c1, c2) = self.law.law, self.law.kernel_params()
         if self.surface:
-            self.pairs, rmin = add_surface_repulsion(self.a.x, self.a.triangles, self.b.x, self.law, p0, p1, p2,
+            self.pairs, rmin = add_surface_repulsion(self.a.x, self.a.triangles, self.b.x, law, c0, c1, c2,
                                                      self.r_cut, self.a.f, self.b.f)
         else:
-            self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, self.law, p0, p1, p2, self.r_cut,
+            self.pairs, rmin = add_pair_repulsion(self.a.x, self.b.x, law, c0, c1, c2, self.r_cut,
                                                   self.a.f, self.b.f)
         if self.pairs < 0:
             raise SimulationError(blown_up_message(self.a, self.b, self.units, sim), BLEW_UP)
@@ -381,19 +373,18 @@ class PairRepulsion:
     def stability_limits(self) -> list[Limit]:
         """omega dt of the pair contact at the closest expected distance (a warning).
 
-        Two vertices pressed together with the force F (``plugins.wall.pressing_force``, the larger of the
-        two membranes' areas per vertex) sit where the pair force equals F (``closest_distance``); there the
-        pair's stiffness k = -dF/dr (``pair_stiffness``) acts on the reduced mass, omega^2 = k (1/m_a + 1/m_b),
+        Two vertices pressed together with the force F (``plugins.contacts.wall.pressing_force``, the larger of the
+        two membranes' areas per vertex) sit where the pair force equals F (the law's ``balance_distance``); there the
+        pair's stiffness k = -dF/dr (the law's ``stiffness``) acts on the reduced mass, omega^2 = k (1/m_a + 1/m_b),
         and the explicit integrator needs omega dt < 2. One pair carrying the whole force is the stiffest
         case (several pairs sharing it sit farther apart, and k/F grows as the distance shrinks)."""
-        from plugins.wall import pressing_force
+        from plugins.contacts.wall import pressing_force
         u = self.units
-        p0, p1, p2 = self.params
         F = max(pressing_force(self.model, self.solver, self.a), pressing_force(self.model, self.solver, self.b))
-        r = closest_distance(self.law, F, p0, p1, p2, self.r_cut)
-        k = pair_stiffness(self.law, r, p0, p1, p2)
+        r = self.law.balance_distance(F, self.r_cut)
+        k = self.law.stiffness(r)
         w = math.sqrt(max(k, 0.0) * (1.0 / self.a.mass + 1.0 / self.b.mass))
-        field = "epsilon" if self.law == MORSE else "strength"
+        field = "epsilon" if self.law.law == MORSE else "strength"
         dt_max = u.time_step * 2.0 / w if w > 0 else math.inf
         hold = r / self.r_cut
         holds = Limit(
@@ -424,40 +415,13 @@ with the global-area force halved to OIF's convention it lets it out too, and 1e
 it in: the limit went from 0.1 to 0.4."""
 
 
-def pair_stiffness(law, r, p0, p1, p2) -> float:
-    """k = -dF/dr of the pair force at distance r (same units as pair_force). Morse, with
-    y = exp(-alpha (r - r_min)): F = 2 alpha eps (y^2 - y), k = 2 alpha^2 eps (2 y^2 - y); soft sphere
-    F = n a r^-(n+1), k = n (n + 1) a r^-(n+2)."""
-    if law == MORSE:
-        y = math.exp(-p1 * (r - p2))
-        return 2.0 * p1 * p1 * p0 * (2.0 * y * y - y)
-    return p1 * (p1 + 1.0) * p0 * r ** (-p1 - 2.0)
-
-
-def closest_distance(law, force, p0, p1, p2, r_cut) -> float:
-    """The distance at which the repulsion equals ``force`` (at most r_cut; r_cut for no force). Morse:
-    y^2 - y = F / (2 alpha eps) gives y = (1 + sqrt(1 + 2 F / (alpha eps))) / 2, r = r_min - ln(y) / alpha;
-    soft sphere: r = (n a / F)^(1 / (n + 1))."""
-    if force <= 0.0:
-        return r_cut
-    if law == MORSE:
-        y = 0.5 * (1.0 + math.sqrt(1.0 + 2.0 * force / (p1 * p0)))
-        r = p2 - math.log(y) / p1
-    else:
-        r = (p1 * p0 / force) ** (1.0 / (p1 + 1.0))
-    return max(min(r, r_cut), 1e-6 * r_cut)
-
-
 def make_morse(cfg: MorseConfig, context):
     u = context.units
     # alpha is an inverse length: alpha_lattice = alpha dx. A cut-off beyond r_min adds the attractive tail.
-    params = (u.to_lattice(cfg.epsilon, "energy"), cfg.alpha * u.grid_spacing, u.to_lattice(cfg.r_min, "length"))
-    return PairRepulsion(MORSE, params, cfg.r_cut, cfg.between, context, "morse", surface=cfg.surface)
+    law = MorseLaw(u.to_lattice(cfg.epsilon, "energy"), cfg.alpha * u.grid_spacing, u.to_lattice(cfg.r_min, "length"))
+    return PairRepulsion(law, cfg.r_cut, cfg.between, context, "morse", surface=cfg.surface)
 
 
 def make_soft_sphere_pair(cfg: SoftSpherePairConfig, context):
-    u = context.units
-    # a r^-n in lattice units: a_lat = a / (F_lat L_lat^(n+1))
-    f_lat = u.from_lattice(1.0, "force")
-    a_lat = cfg.strength / (f_lat * u.grid_spacing ** (cfg.exponent + 1.0))
-    return PairRepulsion(SOFT_SPHERE, (a_lat, cfg.exponent, 0.0), cfg.r_cut, cfg.between, context, "soft-sphere-pair")
+    law = SoftSphereLaw(context.units.strength_to_lattice(cfg.strength, cfg.exponent), cfg.exponent)
+    return PairRepulsion(law, cfg.r_cut, cfg.between, context, "soft-sphere-pair")

@@ -11,7 +11,7 @@ from core.errors import SceneError
 from core.scene import one_of, optional_positive, positive, quantity
 from core.simulation import Operation
 from core.stability import Limit, upper_limit
-from plugins import ibm_kernels as K
+from plugins.couplings import kernels as K
 
 
 @attrs.frozen(kw_only=True)
@@ -181,7 +181,7 @@ class FrictionIBM:
                          f"{self.path}.{field}, units.time_step or raise the vertex_mass")))
         tau = self.solver.tau
         nw = self.vertices_per_node()
-        rho = self.solver.units.to_lattice(self.solver.density, "density")
+        rho = self.solver.density_lattice
         beta = self.zeta * nw / rho
         beta_c = friction_beta_limit(self.stencil, tau)
         zeta_max = self.zeta_si * beta_c / beta if beta > 0 else math.inf

@@ -19,54 +19,6 @@ def _wrap(i, n):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def interpolate_trilinear(field, pos, out):
-    """out[v, d] = trilinear interpolation of field[d] at pos[v] (the study's linear interpolation)."""
-    n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
-    for v in range(pos.shape[0]):
-        px, py, pz = pos[v, 0], pos[v, 1], pos[v, 2]
-        ix, iy, iz = math.floor(px), math.floor(py), math.floor(pz)
-        fx, fy, fz = px - ix, py - iy, pz - iz
-        ax, ay, az = 0.0, 0.0, 0.0
-        for dz in range(2):
-            wz = fz if dz else 1.0 - fz
-            kz = _wrap(int(iz) + dz, n0)
-            for dy in range(2):
-                wy = fy if dy else 1.0 - fy
-                ky = _wrap(int(iy) + dy, n1)
-                for dx in range(2):
-                    w = (fx if dx else 1.0 - fx) * wy * wz
-                    kx = _wrap(int(ix) + dx, n2)
-                    ax += w * field[0, kz, ky, kx]
-                    ay += w * field[1, kz, ky, kx]
-                    az += w * field[2, kz, ky, kx]
-        out[v, 0] = ax
-        out[v, 1] = ay
-        out[v, 2] = az
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def spread_trilinear(field, pos, force, scale):
-    """field[d] += scale * force[v, d] distributed with the trilinear weights of pos[v]."""
-    n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
-    for v in range(pos.shape[0]):
-        px, py, pz = pos[v, 0], pos[v, 1], pos[v, 2]
-        ix, iy, iz = math.floor(px), math.floor(py), math.floor(pz)
-        fx, fy, fz = px - ix, py - iy, pz - iz
-        for dz in range(2):
-            wz = fz if dz else 1.0 - fz
-            kz = _wrap(int(iz) + dz, n0)
-            for dy in range(2):
-                wy = fy if dy else 1.0 - fy
-                ky = _wrap(int(iy) + dy, n1)
-                for dx in range(2):
-                    w = scale * (fx if dx else 1.0 - fx) * wy * wz
-                    kx = _wrap(int(ix) + dx, n2)
-                    field[0, kz, ky, kx] += w * force[v, 0]
-                    field[1, kz, ky, kx] += w * force[v, 1]
-                    field[2, kz, ky, kx] += w * force[v, 2]
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def peskin_phi4(r):
     """Peskin's 4-point regularised delta function (Peskin 2002, Acta Numerica, Eq. 6.27)."""
     r = abs(r)
@@ -130,16 +82,6 @@ def two_step_mean(u, previous, out):
         a = uf[i]
         of[i] = 0.5 * (a + pf[i])
         pf[i] = a
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def friction_exchange(u_vertex, v, zeta, force_vertex, force_fluid):
-    """Eq. 18: F = zeta (u - v) added to the vertex; -F stored in force_fluid (to be spread)."""
-    for i in range(v.shape[0]):
-        for d in range(3):
-            fr = zeta * (u_vertex[i, d] - v[i, d])
-            force_vertex[i, d] += fr
-            force_fluid[i, d] = -fr
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
