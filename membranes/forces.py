@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 
 import numba
+import numpy as np
 
 
 SLIVER = 0.1
@@ -266,3 +267,76 @@ def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag,
             force[i, 0] += buffers[t, i, 0]
             force[i, 1] += buffers[t, i, 1]
             force[i, 2] += buffers[t, i, 2]
+
+
+# --------------------------------------------------------------------------------------------------
+# Continuum in-plane laws on each triangle (a constant-strain finite element), instead of edge springs.
+#
+# For a triangle with reference edge vectors e1, e2 and current edge vectors a, b (from its first vertex),
+# the reference metric G = [[e1.e1, e1.e2], [e1.e2, e2.e2]] and the current one g (the same of a, b) give the
+# invariants of the in-plane right Cauchy-Green tensor C = G^-1 g: S = tr(G^-1 g) = l1^2 + l2^2 and
+# P = det g / det G = l1^2 l2^2 (l1, l2 the principal stretches). A strain energy per reference area W(S, P)
+# gives the vertex forces -A0 dW/dx exactly (no discretisation error for a homogeneous deformation):
+#   neo-Hookean  W = G_s/2 (S + 1/P - 3)                                  (Barthes-Biesel et al., JFM 460, 211, 2002)
+#   Skalak       W = G_s/4 (I1^2 + 2 I1 - 2 I2 + C I2^2), I1 = S - 2, I2 = P - 1   (Skalak et al., Biophys. J. 13, 245, 1973)
+# Their principal tensions in uniaxial tension are T1/G_s = (l1^3 - 1)/l1^1.5 (neo-Hookean) and
+# (l1/l2) [l1^2 - 1 + C l2^2 (l1^2 l2^2 - 1)] (Skalak); tests/unit/test_membrane_laws.py checks both.
+
+NEO_HOOKEAN, SKALAK = 0, 1
+"""Ids of the in-plane laws of ``add_in_plane_law``."""
+
+
+def inverse_reference_metric(x, tri) -> np.ndarray:
+    """[t, 3] (h11, h12, h22) of G^-1 for every triangle of the reference positions ``x`` (see above)."""
+    x = np.asarray(x, np.float64)
+    e1 = x[tri[:, 1]] - x[tri[:, 0]]
+    e2 = x[tri[:, 2]] - x[tri[:, 0]]
+    g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    det = g11 * g22 - g12 * g12
+    return np.ascontiguousarray(np.stack([g22 / det, -g12 / det, g11 / det], axis=1))
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def add_in_plane_law(x, tri, h, area0, gs, c, law, force):
+    """Vertex forces -A0 dW/dx of the in-plane law ``law`` (NEO_HOOKEAN or SKALAK, area-dilation parameter
+    ``c``) with shear modulus ``gs`` on every triangle; ``h`` from inverse_reference_metric, ``area0`` the
+    reference areas. Returns the strain energy."""
+    energy = 0.0
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        ax, ay, az = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
+        bx, by, bz = x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2]
+        g11 = ax * ax + ay * ay + az * az
+        g12 = ax * bx + ay * by + az * bz
+        g22 = bx * bx + by * by + bz * bz
+        h11, h12, h22 = h[t, 0], h[t, 1], h[t, 2]
+        deth = h11 * h22 - h12 * h12
+        s = h11 * g11 + 2.0 * h12 * g12 + h22 * g22
+        p = (g11 * g22 - g12 * g12) * deth
+        if law == SKALAK:
+            i1, i2 = s - 2.0, p - 1.0
+            energy += area0[t] * 0.25 * gs * (i1 * i1 + 2.0 * i1 - 2.0 * i2 + c * i2 * i2)
+            w_s = 0.5 * gs * (i1 + 1.0)
+            w_p = 0.5 * gs * (c * i2 - 1.0)
+        else:
+            energy += area0[t] * 0.5 * gs * (s + 1.0 / p - 3.0)
+            w_s = 0.5 * gs
+            w_p = -0.5 * gs / (p * p)
+        # dS/da = 2 (h11 a + h12 b), dS/db = 2 (h12 a + h22 b); dP/da = 2 det(h) (g22 a - g12 b),
+        # dP/db = 2 det(h) (g11 b - g12 a)
+        ca_a = -2.0 * area0[t] * (w_s * h11 + w_p * deth * g22)
+        ca_b = -2.0 * area0[t] * (w_s * h12 - w_p * deth * g12)
+        cb_a = -2.0 * area0[t] * (w_s * h12 - w_p * deth * g12)
+        cb_b = -2.0 * area0[t] * (w_s * h22 + w_p * deth * g11)
+        fax, fay, faz = ca_a * ax + ca_b * bx, ca_a * ay + ca_b * by, ca_a * az + ca_b * bz
+        fbx, fby, fbz = cb_a * ax + cb_b * bx, cb_a * ay + cb_b * by, cb_a * az + cb_b * bz
+        force[j, 0] += fax
+        force[j, 1] += fay
+        force[j, 2] += faz
+        force[k, 0] += fbx
+        force[k, 1] += fby
+        force[k, 2] += fbz
+        force[i, 0] -= fax + fbx
+        force[i, 1] -= fay + fby
+        force[i, 2] -= faz + fbz
+    return energy

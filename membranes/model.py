@@ -103,10 +103,32 @@ class MembraneModelConfig:
                       "about 75 ms for 1000 nucleus and 2000 cell vertices)", check=positive)
 
 
-class Membrane:
-    """Vertex state of one membrane (lattice units) and its reference geometry."""
+@attrs.frozen(kw_only=True)
+class ContinuumMembraneConfig(MembraneConfig):
+    """One membrane with a continuum in-plane law on its triangles (the Skalak model): the MembraneConfig
+    fields, the shear modulus G_s from ``shear_modulus`` or Eq. 12 (G_s = sqrt(3) k_s / 4), and C."""
 
-    def __init__(self, name: str, mesh: Mesh, config: MembraneConfig, units, to_lattice_position):
+    area_dilation: float = quantity(1.0, None, "C of the Skalak law: area-dilation modulus K = G_s (1 + 2 C) "
+                                               "(1: the value of the capsule benchmarks)", check=positive)
+
+
+@attrs.frozen(kw_only=True)
+class SkalakModelConfig(MembraneModelConfig):
+    """[membrane_model] of the Skalak model: the cell and its nucleus each take ``area_dilation`` (C)."""
+
+    cell: ContinuumMembraneConfig = attrs.field(factory=ContinuumMembraneConfig,
+                                                metadata={"doc": "the outer (cell) membrane"})
+    nucleus: ContinuumMembraneConfig | None = attrs.field(default=None, metadata={"doc": "the nucleus (optional)"})
+
+
+class Membrane:
+    """Vertex state of one membrane (lattice units) and its reference geometry.
+
+    ``law``: None for the edge springs of Eq. 7, or ``membranes.forces.NEO_HOOKEAN`` / ``SKALAK`` for a
+    continuum in-plane law on the triangles (``forces.add_in_plane_law``) in their place; the local and global
+    area, volume and bending terms (Eq. 8-11) act in either case as configured."""
+
+    def __init__(self, name: str, mesh: Mesh, config: MembraneConfig, units, to_lattice_position, law=None):
         self.name = name
         self.config = config
         self.mesh_si = mesh
@@ -125,6 +147,11 @@ class Membrane:
         self.k_b = lat(config.k_b, "energy")
         self.k_v = lat(config.volume, "pressure")
         self._buffers = None
+        self.law = law
+        if law is not None:
+            self.g_s = lat(self.shear_modulus, "surface_tension")
+            self.area_dilation = float(getattr(config, "area_dilation", 1.0))
+            self.inverse_metric = F.inverse_reference_metric(self.x, self.triangles)
 
     @property
     def vertex_mass(self) -> float:
@@ -149,15 +176,19 @@ class Membrane:
         ref = self.reference
         x, f = self.x, self.f
         threads = numba.get_num_threads()
+        k_s = self.k_s if self.law is None else 0.0      # a continuum law replaces the edge springs
+        if self.law is not None:
+            F.add_in_plane_law(x, self.triangles, self.inverse_metric, ref.triangle_area, self.g_s,
+                               self.area_dilation, self.law, f)
         if threads > 1:
             if self._buffers is None or self._buffers.shape[0] != threads:
                 self._buffers = np.zeros((threads,) + x.shape)
-            F.add_internal_forces(x, self.edges, ref.edge_length, self.k_s, neo_hookean, self.triangles,
+            F.add_internal_forces(x, self.edges, ref.edge_length, k_s, neo_hookean, self.triangles,
                                   ref.triangle_area, self.k_al, ref.area, self.k_ag, ref.volume, self.k_v,
                                   self.wings, ref.dihedral_angle, self.k_b, f, self._buffers)
             return
-        if self.k_s:
-            F.add_stretching(x, self.edges, ref.edge_length, self.k_s, neo_hookean, f)
+        if k_s:
+            F.add_stretching(x, self.edges, ref.edge_length, k_s, neo_hookean, f)
         if self.k_al or self.k_ag or self.k_v:
             F.add_area_and_volume(x, self.triangles, ref.triangle_area, self.k_al, ref.area, self.k_ag,
                                   ref.volume, self.k_v, f)
@@ -189,8 +220,11 @@ def build_mesh(cfg: MembraneConfig, center, path: str) -> Mesh:
 class SpringNetworkMembranes:
     """The OIF spring-network model (Eq. 7-11) on every membrane of the scene."""
 
-    def __init__(self, config: MembraneModelConfig, context, neo_hookean: bool = True, name="oif-neohookean"):
+    def __init__(self, config: MembraneModelConfig, context, neo_hookean: bool = True, name="oif-neohookean",
+                 law=None):
         self.config = config
+        self.law = law
+        """None (edge springs, Eq. 7) or the continuum in-plane law of every membrane (forces.SKALAK, ...)."""
         self.units = context.units
         self.neo_hookean = neo_hookean
         self.name = name
@@ -232,7 +266,7 @@ class SpringNetworkMembranes:
                     raise SceneError(f"{path}.center", cfg.center,
                                      f"puts {int(np.sum(d <= 0))} vertices of the {mname} inside a wall "
                                      f"(closest {d.min():.3g} m); move it into the fluid")
-            self.membranes.append(Membrane(mname, mesh, cfg, self.units, to_lat))
+            self.membranes.append(Membrane(mname, mesh, cfg, self.units, to_lat, law=law))
         outside = self.nucleus_vertices_outside()
         if outside:
             raise SceneError(context.path("membrane_model", "nucleus"), None,
@@ -423,6 +457,8 @@ class SpringNetworkMembranes:
 
     def derived(self):
         out = {"membrane_model": self.name}
+        if self.law is not None:
+            out["membrane_law"] = {F.SKALAK: "skalak", F.NEO_HOOKEAN: "neo-hookean"}[self.law]
         for m in self.membranes:
             out[f"{m.name}_vertices"] = m.n
             out[f"{m.name}_reference_volume"] = self.units.from_lattice(m.reference.volume, "volume")
@@ -558,3 +594,11 @@ def make_oif(config: MembraneModelConfig, context):
 
 def make_linear(config: MembraneModelConfig, context):
     return SpringNetworkMembranes(config, context, neo_hookean=False, name="oif-linear")
+
+
+def make_skalak(config: SkalakModelConfig, context):
+    return SpringNetworkMembranes(config, context, name="skalak", law=F.SKALAK)
+
+
+def make_neohookean_continuum(config: MembraneModelConfig, context):
+    return SpringNetworkMembranes(config, context, name="neohookean-continuum", law=F.NEO_HOOKEAN)

@@ -14,6 +14,16 @@ def squeezelab_components():
         ComponentSpec(kind="membrane_model", name="oif-linear", factory=model.make_linear,
                       config_cls=model.MembraneModelConfig,
                       summary="the same network with linear (Hookean) edge springs"),
+        ComponentSpec(kind="membrane_model", name="skalak", factory=model.make_skalak,
+                      config_cls=model.SkalakModelConfig,
+                      summary="Skalak strain-hardening law on each triangle (G_s, C) in place of the edge springs; "
+                              "area, bending and volume terms as configured",
+                      citation="Skalak et al., Biophys. J. 13, 245 (1973); Barthes-Biesel et al., JFM 460, 211 (2002)"),
+        ComponentSpec(kind="membrane_model", name="neohookean-continuum", factory=model.make_neohookean_continuum,
+                      config_cls=model.MembraneModelConfig,
+                      summary="neo-Hookean law on each triangle (exact continuum law, G_s) in place of the edge "
+                              "springs; area, bending and volume terms as configured",
+                      citation="Barthes-Biesel et al., JFM 460, 211 (2002)"),
     ]
 
 
