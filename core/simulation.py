@@ -167,7 +167,7 @@ class Simulation:
 
     def steps_for(self, seconds: float) -> int:
         """Number of time steps in ``seconds`` of simulated time (at least 1)."""
-        return max(1, int(round(seconds / self.units.time_step)))
+        return self.units.steps(seconds)
 
     def add_operation(self, op: Operation):
         self.operations.append(op)

@@ -113,6 +113,10 @@ class UnitSystem:
         return value * self._factor(DIMENSIONS[quantity], False)
 
 
+    def steps(self, seconds: float) -> int:
+        """Time steps in ``seconds`` of simulated time, at least 1 (an interval or a duration)."""
+        return max(1, int(round(seconds / self.time_step)))
+
     # strengths of power laws U = a r^-n: a carries [energy][length]^n, with a fractional n
     def strength_to_lattice(self, a: float, exponent: float) -> float:
         """a of U = a r^-n (SI, N m^(n+1)) in lattice units: a / (F_lattice dx^(n+1))."""

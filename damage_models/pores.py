@@ -264,7 +264,7 @@ class PoreModel:
         self.area_scale = dx * dx
         self.reference_area = float(self.membrane.reference.area) * self.area_scale
         """A0 of the whole membrane (m^2), the denominator of the porosity."""
-        self.interval = max(1, int(round(cfg.update_interval / self.units.time_step)))
+        self.interval = self.units.steps(cfg.update_interval)
         n = len(self.membrane.triangles)
         self.strain = np.zeros(n)
         self.weight = np.zeros(n)

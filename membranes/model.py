@@ -359,12 +359,12 @@ class SpringNetworkMembranes:
             raise SimulationError(f"at step {step}: " + "; ".join(t for _, t in problems), outcome)
 
     def operations(self):
-        n = max(1, int(round(self.config.check_interval / self.units.time_step)))
+        n = self.units.steps(self.config.check_interval)
         ops = [Operation("zero-forces", "clear", self.zero_forces),
                Operation("membrane-forces", "forces", self.add_forces),
                Operation("membrane-check", "check", self.check, interval=n, phase=n - 1)]
         if len(self.membranes) > 1:
-            k = max(1, int(round(self.config.containment_check_interval / self.units.time_step)))
+            k = self.units.steps(self.config.containment_check_interval)
             ops.append(Operation("nucleus-containment", "check", lambda sim: self.check(sim, containment=True),
                                  interval=k, phase=k - 1))
         return ops

@@ -70,7 +70,7 @@ class ShearDeformation:
         self.shear_rate = geo.description["shear_rate"]
         cell = self.model.membranes[0]
         self.capillary_number = solver.viscosity * abs(self.shear_rate) * cell.radius / cell.shear_modulus
-        self.interval = max(1, int(round(cfg.sample_interval / context.units.time_step)))
+        self.interval = context.units.steps(cfg.sample_interval)
         self.history: list[tuple[float, float, float]] = []
 
     def current(self):

@@ -39,7 +39,7 @@ class SqueezeObservables:
         # constriction ends in lattice x coordinates
         self.x_s = (d["constriction_start"] - ox) / dx
         self.x_e = (d["constriction_end"] - ox) / dx
-        self.interval = max(1, int(round(cfg.sample_interval / self.units.time_step)))
+        self.interval = self.units.steps(cfg.sample_interval)
         self.x_m = 0.5 * (self.x_s + self.x_e)
         self.cfg = cfg
         self.cell = self.model.membranes[0]
