@@ -16,7 +16,7 @@ import attrs
 import numpy as np
 
 from core.errors import FieldError, SceneError
-from core.scene import finite, non_negative, positive, quantity
+from core.scene import finite, non_negative, optional_positive, positive, quantity
 from flowsolvers.wall_distance import WallShape
 
 CELL_DIAMETER = 12e-6
@@ -135,11 +135,17 @@ class ChannelConfig:
                                    "edges, Fig. 4(d); > 0: gradual, Fig. 4(c))", check=non_negative)
     min_constriction_nodes: int = quantity(3, None, "fewest grid nodes across the constriction width",
                                            check=positive)
+    constriction_depth: float | None = quantity(None, "length", "Z_sq: the constriction narrowed in z as well, "
+                                                "centred (None: the whole depth, the study's slit; e.g. a square "
+                                                "constriction with constriction_width)", check=optional_positive)
 
     def __attrs_post_init__(self):
         if self.constriction_width >= self.width:
             raise FieldError("constriction_width", self.constriction_width,
                              f"must be smaller than the channel width {self.width:g} m")
+        if self.constriction_depth is not None and self.constriction_depth >= self.depth:
+            raise FieldError("constriction_depth", self.constriction_depth,
+                             f"must be smaller than the channel depth {self.depth:g} m")
         if self.constriction_length + 2 * self.taper_length >= self.length:
             raise FieldError("constriction_length", self.constriction_length,
                              f"plus twice taper_length ({self.taper_length:g} m) must be shorter than the "
@@ -178,11 +184,12 @@ def _polygon_signed_distance(px, py, poly):
     return np.where(inside, -d, d)
 
 
-def channel_polygons(c: ChannelConfig):
-    """The two constriction blocks as polygons in the x-y plane (they span the whole depth)."""
-    W, T = c.width, c.taper_length
+def channel_polygons(c: ChannelConfig, in_z: bool = False):
+    """The two constriction blocks as polygons in the x-y plane (they span the whole depth); ``in_z``: the two
+    that narrow it in z, in the x-z plane (they span the whole width)."""
+    W, T = (c.depth, c.taper_length) if in_z else (c.width, c.taper_length)
     xs, xe = c.constriction_start, c.constriction_end
-    y_up = 0.5 * (W + c.constriction_width)
+    y_up = 0.5 * (W + (c.constriction_depth if in_z else c.constriction_width))
     big = 10 * W
     upper = [(xs - T, W + big), (xs - T, W), (xs, y_up), (xe, y_up), (xe + T, W), (xe + T, W + big)]
     lower = [(x, W - y) for x, y in upper]
@@ -214,6 +221,12 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     d_blocks = np.minimum(_polygon_signed_distance(X, Y, upper), _polygon_signed_distance(X, Y, lower))
     solid2d = d_blocks < 0
     solid = np.repeat(solid2d[:, :, None], shape[2], axis=2)
+    if config.constriction_depth is not None:
+        z = origin[2] + dx * np.arange(shape[2])
+        XZ, ZZ = np.meshgrid(x, z, indexing="ij")
+        up_z, low_z = channel_polygons(config, in_z=True)
+        solid_xz = np.minimum(_polygon_signed_distance(XZ, ZZ, up_z), _polygon_signed_distance(XZ, ZZ, low_z)) < 0
+        solid |= np.repeat(solid_xz[:, None, :], shape[1], axis=1)
     solid[:, 0, :] = solid[:, -1, :] = True
     solid[:, :, 0] = solid[:, :, -1] = True
     if config.taper_length == 0.0:
@@ -227,16 +240,22 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
                              f"use at most {config.width - 2 * dx:g} m (or a 'duct' geometry for no constriction)")
         config = attrs.evolve(config, constriction_width=float(open_nodes.min()) * dx,
                               constriction_length=float(len(blocked)) * dx)
+        if config.constriction_depth is not None:
+            open_z = np.sum(~solid_xz[:, 1:-1], axis=1)
+            config = attrs.evolve(config, constriction_depth=float(open_z.min()) * dx)
+            up_z, low_z = channel_polygons(config, in_z=True)
         upper, lower = channel_polygons(config)
         assert np.array_equal(solid2d, np.minimum(_polygon_signed_distance(X, Y, upper),
                                                   _polygon_signed_distance(X, Y, lower)) < 0)
 
     W, Z = config.width, config.depth
     walls = WallShape(planes=[(1, 0.0, 1.0), (1, W, -1.0), (2, 0.0, 1.0), (2, Z, -1.0)], polygons=[upper, lower],
-                      period=config.length)
+                      period=config.length,
+                      polygons_xz=[up_z, low_z] if config.constriction_depth is not None else ())
 
-    wsq, depth = config.constriction_width, config.depth
-    ny_sq = int(np.min(np.sum(~solid[:, 1:-1, 1], axis=1)))
+    wsq = config.constriction_width
+    depth = config.constriction_depth if config.constriction_depth is not None else config.depth
+    ny_sq = int(np.min(np.sum(~solid[:, 1:-1, shape[2] // 2], axis=1)))     # across the mid-depth plane
     # (with sudden edges the signed distance above uses these effective walls)
     return LatticeGeometry(
         shape=shape, spacing=dx, origin=origin, solid=solid,
@@ -245,6 +264,7 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
         description={"geometry": "channel", "constriction_start": config.constriction_start,
                      "constriction_end": config.constriction_end,
                      "effective_constriction_width": ny_sq * dx,
+                     "effective_constriction_depth": depth,
                      "effective_length": nx * dx, "effective_width": ny * dx, "effective_depth": nz * dx})
 
 

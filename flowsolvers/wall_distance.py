@@ -1,8 +1,8 @@
 """Signed distance to the walls as numba kernels: planar walls plus polygons extruded along z.
 
 A geometry describes its walls as a ``WallShape``: planes ``(axis, offset, sign)`` with distance
-``sign * (p[axis] - offset)``, and closed polygons in the x-y plane (solid inside), periodic in x with
-``period``. The distance is the minimum over all of them, positive in the fluid (SI, m). Gradients are
+``sign * (p[axis] - offset)``, and closed polygons in the x-y plane extruded along z, or in the x-z plane
+extruded along y (solid inside), periodic in x with ``period``. The distance is the minimum over all of them, positive in the fluid (SI, m). Gradients are
 central differences of the same function (the wall contact, plugins/contacts/wall.py, takes them so), so the
 wall force points along -grad U exactly where the distance is smooth.
 """
@@ -26,7 +26,8 @@ def distance_to_walls(px, py, pz, planes, segments, period):
     if segments.shape[0] == 0:
         return d
     x = px % period if period > 0.0 else px
-    # polygons: segments (ax, ay, bx, by, polygon index), consecutive per polygon
+    # polygons: segments (ax, ay, bx, by, polygon index, plane), consecutive per polygon; plane 0: the second
+    # coordinate is y (extruded along z), 1: it is z (extruded along y)
     poly = -1.0
     dp = math.inf
     inside = False
@@ -40,16 +41,17 @@ def distance_to_walls(px, py, pz, planes, segments, period):
             dp = math.inf
             inside = False
         ax, ay, bx, by = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+        q = py if segments[s, 5] == 0.0 else pz
         ex, ey = bx - ax, by - ay
         ll = ex * ex + ey * ey
-        t = ((x - ax) * ex + (py - ay) * ey) / ll if ll > 0.0 else 0.0
+        t = ((x - ax) * ex + (q - ay) * ey) / ll if ll > 0.0 else 0.0
         t = min(1.0, max(0.0, t))
-        qx, qy = ax + t * ex - x, ay + t * ey - py
+        qx, qy = ax + t * ex - x, ay + t * ey - q
         dd = math.sqrt(qx * qx + qy * qy)
         if dd < dp:
             dp = dd
-        if (ay > py) != (by > py):
-            if x < ex * (py - ay) / (ey + 1e-300) + ax:
+        if (ay > q) != (by > q):
+            if x < ex * (q - ay) / (ey + 1e-300) + ax:
                 inside = not inside
     val = -dp if inside else dp
     if val < d:
@@ -66,15 +68,17 @@ def signed_distances(points, planes, segments, period, out):
 class WallShape:
     """The walls of a geometry for the kernels above (see the module docstring)."""
 
-    def __init__(self, planes=(), polygons=(), period: float = 0.0):
+    def __init__(self, planes=(), polygons=(), period: float = 0.0, polygons_xz=()):
+        """``polygons``: closed [(x, y), ...] extruded along z; ``polygons_xz``: closed [(x, z), ...] extruded
+        along y."""
         self.planes = np.asarray(planes, dtype=np.float64).reshape(-1, 3)
         segs = []
-        for k, poly in enumerate(polygons):
+        for k, (poly, plane) in enumerate([(p, 0.0) for p in polygons] + [(p, 1.0) for p in polygons_xz]):
             n = len(poly)
             for j in range(n):
                 (ax, ay), (bx, by) = poly[j], poly[(j + 1) % n]
-                segs.append((ax, ay, bx, by, float(k)))
-        self.segments = np.asarray(segs, dtype=np.float64).reshape(-1, 5)
+                segs.append((ax, ay, bx, by, float(k), plane))
+        self.segments = np.asarray(segs, dtype=np.float64).reshape(-1, 6)
         self.period = float(period)
 
     def signed_distance(self, points) -> np.ndarray:

@@ -63,6 +63,9 @@ class MembraneConfig:
                                              check=optional_positive)
     volume: float = quantity(900.0, "pressure", "k_v (Eq. 11), Table II: 900 N/m^2", check=non_negative)
     vertex_mass: float = quantity(1e-15, "mass", "mass of one vertex (Eq. 6); 1 [M] = 1e-15 kg", check=positive)
+    prestress: float = quantity(0.0, None, "alpha_p: the relaxed shape is the mesh shrunk about its centre by "
+                                           "1 + alpha_p, so the membrane starts inflated (0: it starts relaxed)",
+                                check=non_negative)
 
     @property
     def k_s(self) -> float:
@@ -138,7 +141,13 @@ class Membrane:
         self.triangles = mesh.triangles
         self.edges = mesh.edges
         self.wings = mesh.wings
-        self.reference = ReferenceGeometry.of(self.x, mesh)
+        relaxed = self.x                                                      # the shape without prestress
+        if config.prestress:
+            centre = self.x.mean(axis=0)
+            relaxed = centre + (self.x - centre) / (1.0 + config.prestress)
+        self.reference = ReferenceGeometry.of(relaxed, mesh)
+        self.initial_volume = self.reference.volume if relaxed is self.x else F.volume(self.x, self.triangles)
+        """The volume at the start, which volume drift is measured from (above the relaxed one with prestress)."""
         lat = units.to_lattice
         self.mass = lat(config.vertex_mass, "mass")
         self.k_s = lat(config.k_s, "surface_tension")
@@ -151,7 +160,7 @@ class Membrane:
         if law is not None:
             self.g_s = lat(self.shear_modulus, "surface_tension")
             self.area_dilation = float(getattr(config, "area_dilation", 1.0))
-            self.inverse_metric = F.inverse_reference_metric(self.x, self.triangles)
+            self.inverse_metric = F.inverse_reference_metric(relaxed, self.triangles)
 
     @property
     def vertex_mass(self) -> float:
@@ -332,7 +341,7 @@ class SpringNetworkMembranes:
                 out.append((LOST_PHYSICS, f"{n_over} edges of the {m.name} membrane are stretched beyond "
                                           f"membrane_model.max_edge_stretch = {c.max_edge_stretch:g} times their "
                                           f"rest length (largest {lam.max():.2f})"))
-            drift = m.volume() / m.reference.volume - 1.0
+            drift = m.volume() / m.initial_volume - 1.0
             if abs(drift) > c.max_volume_drift:
                 out.append((LOST_PHYSICS, f"the {m.name} volume drifted by {drift:+.1%}, beyond "
                                           f"membrane_model.max_volume_drift = {c.max_volume_drift:g}: raise its "
@@ -453,7 +462,7 @@ class SpringNetworkMembranes:
         return out
 
     def summary(self) -> list[str]:
-        return [", ".join(f"{m.name} volume drift {m.volume() / m.reference.volume - 1.0:+.2%}" for m in self.membranes)]
+        return [", ".join(f"{m.name} volume drift {m.volume() / m.initial_volume - 1.0:+.2%}" for m in self.membranes)]
 
     def derived(self):
         out = {"membrane_model": self.name}
@@ -465,7 +474,7 @@ class SpringNetworkMembranes:
             out[f"{m.name}_reference_area"] = self.units.from_lattice(m.reference.area, "area")
             mods = macroscopic_moduli(m.config.k_s, m.config.local_area, m.config.global_area)
             out[f"{m.name}_shear_modulus"] = mods["shear_modulus"]
-            out[f"{m.name}_volume_drift"] = m.volume() / m.reference.volume - 1.0
+            out[f"{m.name}_volume_drift"] = m.volume() / m.initial_volume - 1.0
         return out
 
 

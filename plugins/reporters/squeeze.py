@@ -54,6 +54,9 @@ class SqueezeObservables:
     def height(self) -> float:
         return float(np.ptp(self.cell.x[:, 1]))
 
+    def depth(self) -> float:
+        return float(np.ptp(self.cell.x[:, 2]))
+
     def min_wall_distance(self) -> float:
         """Smallest distance (m) of any membrane vertex to the walls."""
         return float(min(self.geometry.signed_distance(self.model.positions_si(m)).min() for m in self.model.membranes))
@@ -108,6 +111,7 @@ class SqueezeObservables:
                                                                    "vertices"),
             "cell_axial_length": Observable(self.axial_length, "length", "D: extent of the cell in x"),
             "cell_height": Observable(self.height, "length", "H: extent of the cell in y"),
+            "cell_depth": Observable(self.depth, "length", "extent of the cell in z"),
             "min_wall_distance": Observable(lambda: self.min_wall_distance() / dx, "length",
                                             "smallest vertex-wall distance"),
         }

@@ -79,3 +79,34 @@ def test_numba_wall_distance_equals_the_polygon_formula(registry):
         ref = np.minimum.reduce([py, W - py, pz, Z - pz, _polygon_signed_distance(px, py, upper),
                                  _polygon_signed_distance(px, py, lower)])
         np.testing.assert_allclose(g.signed_distance(p), ref, atol=1e-12)
+
+
+def test_a_square_constriction(registry):
+    """constriction_depth narrows the constriction in z too (Park & Dimitrakopoulos' square constriction): the
+    mask is square there, and the kernel's signed distance equals the exact distance to the union of the
+    duct's walls and the four blocks (x-y polygons extruded along z, x-z polygons along y)."""
+    from flowsolvers.geometry import _polygon_signed_distance
+    g = build_geometry(registry, length=48e-6, width=20e-6, depth=20e-6, constriction_length=10e-6,
+                       constriction_width=10e-6, constriction_depth=10e-6)
+    assert g.description["effective_constriction_width"] == pytest.approx(10e-6)
+    assert g.description["effective_constriction_depth"] == pytest.approx(10e-6)
+    mid = g.shape[0] // 2
+    open_yz = ~g.solid[mid, 1:-1, 1:-1]
+    assert open_yz.sum() == 10 * 10 and open_yz[5:15, 5:15].all()      # centred 10 x 10 opening
+    assert not g.solid[2, 1:-1, 1:-1].any()                             # the duct is open away from it
+    w = g.walls
+    polys = [[tuple(s[:2]) for s in w.segments if s[4] == k] for k in range(4)]
+    assert all(len(p) > 2 for p in polys) and [s[5] for s in w.segments].count(1.0) == len(polys[2]) + len(polys[3])
+    rng = np.random.default_rng(5)
+    p = rng.uniform([0, -1e-6, -1e-6], [48e-6, 21e-6, 21e-6], (3000, 3))
+    px, py, pz = np.mod(p[:, 0], w.period), p[:, 1], p[:, 2]
+    W, Z = w.planes[1, 1], w.planes[3, 1]
+    ref = np.minimum.reduce([py, W - py, pz, Z - pz, _polygon_signed_distance(px, py, polys[0]),
+                             _polygon_signed_distance(px, py, polys[1]), _polygon_signed_distance(px, pz, polys[2]),
+                             _polygon_signed_distance(px, pz, polys[3])])
+    np.testing.assert_allclose(g.signed_distance(p), ref, atol=1e-12)
+    # the nodes the fluid sees: positive distance in the fluid, negative in the blocks (away from the faces)
+    ix, iy, iz = np.meshgrid(*[np.arange(n) for n in g.shape], indexing="ij")
+    pts = np.stack([g.origin[k] + g.spacing * a for k, a in enumerate((ix, iy, iz))], -1).reshape(-1, 3)
+    d = g.signed_distance(pts).reshape(g.shape)
+    assert (d[~g.solid] > 0).all() and (d[g.solid] < 0).all()
