@@ -30,7 +30,7 @@ def rows(scenes: Path) -> list[tuple[str, str, str]]:
         ("-o a folder", "mkdir out.h5", f"run {ch} -o out.h5 {SHORT}"),
         ("-o under a file", "echo x > f", f"run {ch} -o f/out.h5 {SHORT}"),
         ("-o unwritable (/proc)", "", f"run {ch} -o /proc/out.h5 {SHORT}"),
-        ("scene is a folder", "mkdir sc", f"run sc -o out.h5"),
+        ("scene is a folder", "mkdir sc", "run sc -o out.h5"),
         ("scene not UTF-8", "printf '\\377\\376[units]' > s.toml", "run s.toml -o out.h5"),
         ("scene missing", "", "run nope.toml -o out.h5"),
         ("empty scene", ": > s.toml", "run s.toml -o out.h5"),
