@@ -39,7 +39,7 @@ def test_wheel_holds_the_packages_scenes_and_data(wheel_install):
     r = _in_wheel(wheel_install, code=(
         "import json, core, plugins\n"
         "from core.registry import default_registry\n"
-        "from plugins import reproduce as R\n"
+        "from plugins.study import reproduce as R\n"
         "reg = default_registry()\n"
         "R.case_scene('V1', quick=True)\n"          # the sweep builds its cases from the shipped scene
         "print(json.dumps({'core': core.__file__, 'scenes': reg.scenes, 'charts': reg.fidelity_charts()}))"))
