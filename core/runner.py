@@ -76,6 +76,9 @@ class Runner(Resumable):
         on, the time of each operation within a stage is the difference to the stage before."""
         self.protocol = sim.components.get("protocol")
         """The run protocol (core.protocols.RunProtocol): the stages of this run."""
+        if isinstance(self.protocol, list):
+            raise SceneError("components.protocol", list(scene.components["protocol"]),
+                             "a run has one protocol: name one, not a list")
         if self.protocol is None:
             raise SceneError("components.protocol", None, "this scene builds no run protocol and none is registered "
                              "as the default (fixed-run, plugins/protocols.py): name one in [components]")

@@ -206,8 +206,10 @@ def structure(cls, data: dict, path: str):
     unknown = sorted(set(data) - set(fields))
     if unknown:
         key = unknown[0]
+        moved = getattr(cls, "MOVED", {}).get(key)      # a key that moved to another table: say where
         raise SceneError(f"{path}.{key}" if path else key, data[key],
-                         "unknown key; allowed: " + (", ".join(sorted(fields)) or "none"))
+                         (f"moved to {moved}; " if moved else "unknown key; ")
+                         + "allowed: " + (", ".join(sorted(fields)) or "none"))
     kwargs = {}
     for name, value in data.items():
         kwargs[name] = _convert(fields[name].type, value, f"{path}.{name}" if path else name)

@@ -125,5 +125,5 @@ class UnitSystem:
     def strength_from_model_units(self, a_model: float, exponent: float) -> float:
         """a given in the model units [F][L]^(n+1) (Eq. 2's [F] = 1e-9 N, [L] = 1e-6 m by default) in SI,
         N m^(n+1): U = a r^-n is an energy [F][L], so a carries [L]^n more. The exponent is fractional (2.2
-        for n = 1.2); dropping its 0.2 would make the study's a = 0.0005 158 x too large."""
+        for n = 1.2); dropping its 0.2 would make the study's a = 0.0005 16 x too large ((1e-6)^-0.2 = 15.8)."""
         return a_model * self.force_scale * self.length_scale ** (exponent + 1.0)

@@ -24,8 +24,7 @@ def read(path):
         a = hc                                     # the capsule's radius a = H_c
         return (xc, s["cell_axial_length"][:] / (2 * a), s["cell_height"][:] / (2 * a), s["cell_depth"][:] / (2 * a),
                 dict(status=h.attrs["status"], volume_drift=float(h.attrs.get("cell_volume_drift", np.nan)),
-                     min_wall=float(h.attrs.get("min_wall_distance", np.nan)) if "min_wall_distance" in h.attrs
-                     else float(np.min(s["min_wall_distance"][:])) / hc))
+                     min_wall=float(np.min(s["min_wall_distance"][:])) / hc))
 
 
 def main():

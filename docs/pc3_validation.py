@@ -64,7 +64,7 @@ def _crossing_time(t, y, level):
 def analyse(path: str) -> dict:
     with h5py.File(path, "r") as h5:
         a = dict(h5.attrs)
-        if "scene" in h5 and "target_velocity" not in a:   # a failed run records no drive attributes
+        if "scene" in h5 and "target_velocity" not in a:   # a failed run records no protocol attributes
             import tomllib
             text = h5["scene"][()]
             text = text.decode() if isinstance(text, bytes) else str(text)

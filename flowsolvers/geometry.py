@@ -242,6 +242,11 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
                               constriction_length=float(len(blocked)) * dx)
         if config.constriction_depth is not None:
             open_z = np.sum(~solid_xz[:, 1:-1], axis=1)
+            if open_z.min() < config.min_constriction_nodes or open_z.min() >= nz:
+                raise SceneError(path("constriction_depth"), config.constriction_depth,
+                                 f"leaves {int(open_z.min())} grid nodes open across the {nz * dx:g} m deep channel "
+                                 f"at grid spacing {dx:g} m; allowed: at least {config.min_constriction_nodes} "
+                                 f"(geometry.min_constriction_nodes) and fewer than {nz}")
             config = attrs.evolve(config, constriction_depth=float(open_z.min()) * dx)
             up_z, low_z = channel_polygons(config, in_z=True)
         upper, lower = channel_polygons(config)

@@ -63,8 +63,9 @@ class MembraneConfig:
                                              check=optional_positive)
     volume: float = quantity(900.0, "pressure", "k_v (Eq. 11), Table II: 900 N/m^2", check=non_negative)
     vertex_mass: float = quantity(1e-15, "mass", "mass of one vertex (Eq. 6); 1 [M] = 1e-15 kg", check=positive)
-    prestress: float = quantity(0.0, None, "alpha_p: the relaxed shape is the mesh shrunk about its centre by "
-                                           "1 + alpha_p, so the membrane starts inflated (0: it starts relaxed)",
+    prestress: float = quantity(0.0, None, "alpha_p: the relaxed shape (edges, areas, in-plane law) is the mesh "
+                                           "shrunk about its centre by 1 + alpha_p, so the membrane starts inflated; "
+                                           "the volume term keeps the initial volume (0: it starts relaxed)",
                                 check=non_negative)
 
     @property
@@ -146,8 +147,11 @@ class Membrane:
             centre = self.x.mean(axis=0)
             relaxed = centre + (self.x - centre) / (1.0 + config.prestress)
         self.reference = ReferenceGeometry.of(relaxed, mesh)
-        self.initial_volume = self.reference.volume if relaxed is self.x else F.volume(self.x, self.triangles)
-        """The volume at the start, which volume drift is measured from (above the relaxed one with prestress)."""
+        if relaxed is not self.x:
+            # prestress: edges, areas and the in-plane law relax to the shrunk shape, but the enclosed fluid
+            # keeps the volume it starts with, so the volume term (Eq. 11), the volume drift and the loading's
+            # cell volume all refer to the initial volume
+            self.reference = attrs.evolve(self.reference, volume=float(F.volume(self.x, self.triangles)))
         lat = units.to_lattice
         self.mass = lat(config.vertex_mass, "mass")
         self.k_s = lat(config.k_s, "surface_tension")
@@ -169,7 +173,8 @@ class Membrane:
 
     @property
     def radius(self) -> float:
-        """Radius of the relaxed shape (SI, m)."""
+        """Radius of the mesh as built (SI, m): with prestress, the inflated radius (the relaxed one is
+        radius / (1 + prestress))."""
         return self.config.radius
 
     @property
@@ -341,7 +346,7 @@ class SpringNetworkMembranes:
                 out.append((LOST_PHYSICS, f"{n_over} edges of the {m.name} membrane are stretched beyond "
                                           f"membrane_model.max_edge_stretch = {c.max_edge_stretch:g} times their "
                                           f"rest length (largest {lam.max():.2f})"))
-            drift = m.volume() / m.initial_volume - 1.0
+            drift = m.volume() / m.reference.volume - 1.0
             if abs(drift) > c.max_volume_drift:
                 out.append((LOST_PHYSICS, f"the {m.name} volume drifted by {drift:+.1%}, beyond "
                                           f"membrane_model.max_volume_drift = {c.max_volume_drift:g}: raise its "
@@ -411,8 +416,12 @@ class SpringNetworkMembranes:
         cache = self.__dict__.setdefault("_stiffness", {})
         if m.name not in cache:          # before the run, the vertices sit at the reference shape
             ref = m.reference
-            cache[m.name] = network_stiffness(m.x, m.edges, m.triangles, m.wings, k_s=m.k_s, k_al=m.k_al,
-                                              k_ag=m.k_ag, k_b=m.k_b, k_v=m.k_v, area=ref.area, volume=ref.volume)
+            if m.law is None:
+                cache[m.name] = network_stiffness(m.x, m.edges, m.triangles, m.wings, k_s=m.k_s, k_al=m.k_al,
+                                                  k_ag=m.k_ag, k_b=m.k_b, k_v=m.k_v, area=ref.area,
+                                                  volume=ref.volume)
+            else:
+                cache[m.name] = continuum_stiffness(m)
         return cache[m.name]
 
     def omega_dt(self, m: Membrane) -> float:
@@ -438,7 +447,7 @@ class SpringNetworkMembranes:
         out = []
         u = self.units
         dt = u.time_step
-        alias = {"stretching": "shear_modulus", "bending": "bending_modulus"}
+        alias = {"stretching": "shear_modulus", "bending": "bending_modulus", "in_plane_law": "shear_modulus"}
         for m in self.membranes:
             k_eff, terms = self.stiffness(m)
             if not terms:
@@ -446,7 +455,10 @@ class SpringNetworkMembranes:
             w = math.sqrt(k_eff / m.mass)
             top = max(terms, key=terms.get)
             field = alias[top] if top in alias and getattr(m.config, alias[top]) is not None else top
-            modulus = {"stretching": m.config.k_s, "bending": m.config.k_b}.get(top, getattr(m.config, top, 0.0))
+            if field == "in_plane_law":            # G_s of a continuum law comes from k_s when not given
+                field = "stretching"
+            modulus = {"stretching": m.config.k_s, "bending": m.config.k_b,
+                       "in_plane_law": m.shear_modulus}.get(top, getattr(m.config, top, 0.0))
             k_si = u.from_lattice(k_eff, "surface_tension")
             dt_max = 2.0 * math.sqrt(m.config.vertex_mass / k_si) if k_si > 0 else math.inf
             parts = ", ".join(f"{k} {u.from_lattice(v, 'surface_tension'):.2g}"
@@ -462,7 +474,7 @@ class SpringNetworkMembranes:
         return out
 
     def summary(self) -> list[str]:
-        return [", ".join(f"{m.name} volume drift {m.volume() / m.initial_volume - 1.0:+.2%}" for m in self.membranes)]
+        return [", ".join(f"{m.name} volume drift {m.volume() / m.reference.volume - 1.0:+.2%}" for m in self.membranes)]
 
     def derived(self):
         out = {"membrane_model": self.name}
@@ -474,7 +486,7 @@ class SpringNetworkMembranes:
             out[f"{m.name}_reference_area"] = self.units.from_lattice(m.reference.area, "area")
             mods = macroscopic_moduli(m.config.k_s, m.config.local_area, m.config.global_area)
             out[f"{m.name}_shear_modulus"] = mods["shear_modulus"]
-            out[f"{m.name}_volume_drift"] = m.volume() / m.initial_volume - 1.0
+            out[f"{m.name}_volume_drift"] = m.volume() / m.reference.volume - 1.0
         return out
 
 
@@ -581,6 +593,46 @@ def largest_eigenvalue(B) -> float:
     op = sla.LinearOperator((B.shape[1], B.shape[1]), matvec=lambda v: B.T @ (B @ v), dtype=float)
     v0 = np.ones(B.shape[1])
     return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=v0, maxiter=20 * B.shape[1])[0][0])
+
+
+def continuum_stiffness(m: Membrane) -> tuple[float, dict[str, float]]:
+    """(k_eff, each term's own) for a membrane with a continuum in-plane law: the law's stiffness matrix is
+    not assembled but applied as the directional derivative of its forces, -(F(x + h v) - F(x - h v)) / 2h,
+    at the shape now (before the run: the start, inflated where there is prestress), added to the other
+    terms' B^T B, and its largest eigenvalue found by Lanczos (dense below 300 vertices)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as sla
+    ref = m.reference
+    rows = stiffness_rows(m.x, m.edges, m.triangles, m.wings, k_al=m.k_al, k_ag=m.k_ag, k_b=m.k_b, k_v=m.k_v,
+                          area=ref.area, volume=ref.volume)
+    x0 = np.ascontiguousarray(m.x, dtype=np.float64)
+    n3 = x0.size
+    h = 1e-6 * float(np.sqrt(np.mean(ref.triangle_area)))
+
+    def law_matvec(v):
+        d = v.reshape(x0.shape) * h
+        fp, fm = np.zeros_like(x0), np.zeros_like(x0)
+        F.add_in_plane_law(x0 + d, m.triangles, m.inverse_metric, ref.triangle_area, m.g_s, m.area_dilation, m.law, fp)
+        F.add_in_plane_law(x0 - d, m.triangles, m.inverse_metric, ref.triangle_area, m.g_s, m.area_dilation, m.law, fm)
+        return (-(fp - fm) / (2.0 * h)).reshape(-1)
+
+    others = sp.vstack(list(rows.values())).tocsr() if rows else None
+
+    def total_matvec(v):
+        out = law_matvec(v)
+        return out + others.T @ (others @ v) if others is not None else out
+
+    def largest(matvec):
+        if n3 <= 900:
+            K = np.column_stack([matvec(e) for e in np.eye(n3)])
+            return float(np.linalg.eigvalsh(0.5 * (K + K.T))[-1])
+        op = sla.LinearOperator((n3, n3), matvec=matvec, dtype=float)
+        return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=np.ones(n3), maxiter=20 * n3)[0][0])
+
+    terms = {k: largest_eigenvalue(B) for k, B in rows.items()}
+    terms["in_plane_law"] = largest(law_matvec)
+    total = largest(total_matvec) if rows else terms["in_plane_law"]
+    return total, terms
 
 
 def network_stiffness(x, edges, triangles, wings, **moduli) -> tuple[float, dict[str, float]]:

@@ -22,6 +22,10 @@ from core.simulation import Observable, Operation
 
 @attrs.frozen(kw_only=True)
 class SqueezeConfig:
+    MOVED = {k: f"[protocol] {k} (with [components] protocol = \"squeeze-passage\")"
+             for k in ("target_velocity", "velocity_tolerance", "max_iterations", "max_passage_time", "exit_margin")}
+    """Keys this table had before the passage moved to the run protocol (plugins/protocols.py)."""
+
     sample_interval: float = quantity(1e-7, "time", "time between two checks of the crossings (and of the passage's "
                                       "end)", check=positive)
 

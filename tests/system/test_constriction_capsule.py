@@ -22,7 +22,8 @@ def test_the_scene_is_the_papers_set_up(registry):
     assert d["effective_constriction_width"] == d["effective_constriction_depth"] == pytest.approx(2 * hc)
     assert d["effective_width"] == d["effective_depth"] == pytest.approx(4 * hc)    # half-height 2 H_c
     cell = sim.components["membrane_model"].membranes[0]
-    assert cell.initial_volume / cell.reference.volume == pytest.approx(1.05 ** 3, rel=1e-9)   # alpha_p = 0.05
+    assert cell.area() / cell.reference.area == pytest.approx(1.05 ** 2, rel=1e-9)      # alpha_p = 0.05
+    assert cell.volume() == pytest.approx(cell.reference.volume, rel=1e-12)   # the enclosed fluid keeps its volume
     x0 = cell.x[:, 0].mean() * g.spacing + g.origin[0]
     assert (x0 - 0.5 * (d["constriction_start"] + d["constriction_end"])) / hc == pytest.approx(-4.0, abs=0.02)
     fluid = sim.components["flow_solver"]

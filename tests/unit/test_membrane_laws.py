@@ -12,6 +12,7 @@ The spring network of the study (Eq. 7 with Eq. 12's k_s = 4 G_s / sqrt 3) is he
 moduli; its large-strain departure from the neo-Hookean law is measured by docs/membrane_laws.py
 (docs/validation.md, "Membrane laws")."""
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -177,3 +178,36 @@ def test_spring_network_has_the_moduli_of_eq_12_13(k_al, k_ag):
     G = Y * K / (4 * K - Y)
     assert G == pytest.approx(math.sqrt(3) * k_s / 4, rel=5e-3)
     assert K == pytest.approx(math.sqrt(3) * k_s / 2 + F.AREA_CONVENTION * (k_al + k_ag), rel=5e-3)
+
+
+@pytest.mark.parametrize("model, c", [("neohookean-continuum", 1.0), ("skalak", 1.0), ("skalak", 10.0)])
+def test_the_guard_sees_the_continuum_laws_stiffness(registry, model, c):
+    """The stability guard's stiffest mode of a continuum membrane (membranes.model.continuum_stiffness, matrix
+    free above 300 vertices) is the largest eigenvalue of the dense finite-difference Jacobian of its forces,
+    and it grows with the Skalak area-dilation parameter C (K = G_s (1 + 2 C)) where the springs' would not."""
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    from membranes.model import continuum_stiffness
+    sets = [f"components.membrane_model={model}", "membrane_model.cell.vertices=320",
+            "membrane_model.cell.bending=0", "membrane_model.cell.shear_modulus=1e-3"]
+    if model == "skalak":
+        sets.append(f"membrane_model.cell.area_dilation={c}")
+    scene = load_scene(Path(__file__).resolve().parents[2] / "scenes" / "shear_capsule.toml", registry, sets)
+    m = Simulation(scene, registry).components["membrane_model"].membranes[0]
+    k_eff, terms = continuum_stiffness(m)
+    x0, n3, h = m.x.copy(), m.x.size, 1e-6
+    J = np.empty((n3, n3))
+    for i in range(n3):
+        d = np.zeros(n3)
+        d[i] = h
+        fp, fm = np.zeros_like(x0), np.zeros_like(x0)
+        F.add_in_plane_law(x0 + d.reshape(x0.shape), m.triangles, m.inverse_metric, m.reference.triangle_area,
+                           m.g_s, m.area_dilation, m.law, fp)
+        F.add_in_plane_law(x0 - d.reshape(x0.shape), m.triangles, m.inverse_metric, m.reference.triangle_area,
+                           m.g_s, m.area_dilation, m.law, fm)
+        J[:, i] = -(fp - fm).reshape(-1) / (2 * h)
+    assert terms["in_plane_law"] == pytest.approx(np.linalg.eigvalsh(0.5 * (J + J.T))[-1], rel=1e-3)
+    assert k_eff >= terms["in_plane_law"] > 0
+    from membranes.model import network_stiffness
+    springs, _ = network_stiffness(m.x, m.edges, m.triangles, m.wings, k_s=4 * m.g_s / math.sqrt(3))   # Eq. 12
+    assert terms["in_plane_law"] > (3.0 if c == 10.0 else 1.1) * springs   # the old estimate was too low

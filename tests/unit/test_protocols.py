@@ -109,11 +109,14 @@ def test_nested_members_are_checked():
 class TwoStages:
     """A third party's run protocol: two fixed stages of the whole time step, nothing of ours subclassed."""
 
+    STAGES = (("first", 7), ("second", 5))
+
     def __init__(self, cfg, context):
         self.phase = "start"
+        self.first = 0          # the stage to start from (a resumed run skips those done before its checkpoint)
 
     def run(self, runner):
-        for label, n in (("first", 7), ("second", 5)):
+        for label, n in self.STAGES[self.first:]:
             self.phase = label
             runner.stage(label, steps=n)
         return {"stages_run": 2}
@@ -129,6 +132,8 @@ class TwoStages:
 
     def resume_at(self, position):
         self.phase = position["phase"]
+        labels = [label for label, _ in self.STAGES]
+        self.first = labels.index(self.phase) if self.phase in labels else 0
 
 
 class ProtocolPlugin:
@@ -151,6 +156,17 @@ def test_a_scene_runs_by_its_protocol(tmp_path):
     assert runner.execute() == 0
     assert [(label, n) for label, n, _ in runner.stages] == [("first", 7), ("second", 5)]
     assert runner.sim.step == 12 and runner.out.attrs["stages_run"] == 2
+
+    class StopInSecond(Runner):                            # Ctrl-C at step 9, in the second stage
+        def on_step(self, sim):
+            if sim.step == 9:
+                raise KeyboardInterrupt
+
+    stopped = StopInSecond(load_scene(scene, reg), reg, tmp_path / "s.h5", quiet=True)
+    assert stopped.execute() == 130
+    resumed = Runner.resume(tmp_path / "s.h5", reg, tmp_path / "r.h5", quiet=True)
+    assert resumed.execute() == 0
+    assert [label for label, *_ in resumed.stages] == ["second"] and resumed.sim.step == 12
 
 
 def test_the_squeeze_passage_needs_a_passage_reporter():
