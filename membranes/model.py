@@ -416,7 +416,7 @@ class SpringNetworkMembranes:
         cache = self.__dict__.setdefault("_stiffness", {})
         if m.name not in cache:          # before the run, the vertices sit at the reference shape
             ref = m.reference
-            if m.law is None:
+            if getattr(m, "law", None) is None:     # edge springs (or a membrane of the spring model's shape)
                 cache[m.name] = network_stiffness(m.x, m.edges, m.triangles, m.wings, k_s=m.k_s, k_al=m.k_al,
                                                   k_ag=m.k_ag, k_b=m.k_b, k_v=m.k_v, area=ref.area,
                                                   volume=ref.volume)
@@ -457,8 +457,8 @@ class SpringNetworkMembranes:
             field = alias[top] if top in alias and getattr(m.config, alias[top]) is not None else top
             if field == "in_plane_law":            # G_s of a continuum law comes from k_s when not given
                 field = "stretching"
-            modulus = {"stretching": m.config.k_s, "bending": m.config.k_b,
-                       "in_plane_law": m.shear_modulus}.get(top, getattr(m.config, top, 0.0))
+            modulus = m.shear_modulus if top == "in_plane_law" else \
+                {"stretching": m.config.k_s, "bending": m.config.k_b}.get(top, getattr(m.config, top, 0.0))
             k_si = u.from_lattice(k_eff, "surface_tension")
             dt_max = 2.0 * math.sqrt(m.config.vertex_mass / k_si) if k_si > 0 else math.inf
             parts = ", ".join(f"{k} {u.from_lattice(v, 'surface_tension'):.2g}"
