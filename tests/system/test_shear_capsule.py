@@ -28,7 +28,8 @@ def test_continuum_neo_hookean_capsule_at_large_deformation(registry, law):
     """The exact neo-Hookean law on the triangles (membranes/forces.py), 500 vertices, a = 4 dx, at
     mu gamma_dot a / E_s = 0.1 (gamma_dot t = 8; D settles by gamma_dot t = 4): D within +-0.02 of the
     published 0.385-0.393 (Ramanujan & Pozrikidis 1998; Doddi & Bagchi 2008), where the spring network gives
-    0.346 (it strain-hardens: docs/validation.md, "Membrane laws")."""
+    0.346 (it strain-hardens: docs/validation.md, "Membrane laws"). This checks the law in a flow on the coarse
+    set-up; refined (a = 8 dx) D converges to about 0.43, above the range (docs/validation.md)."""
     u = 0.3 * 1.2124                                                     # Ca = mu gamma_dot a / G_s = 0.3
     scene = load_scene(SCENE, registry, [f"components.membrane_model={law}", "run.duration=3.52e-4",
                                          f"geometry.lower_wall_velocity=[{-u}, 0.0, 0.0]",
