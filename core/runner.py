@@ -187,14 +187,13 @@ class Runner(Resumable):
         within run.warmup.max_time."""
         w = self.scene.run.warmup
         reached = {"steady": False}
-        pred = steady
 
         def until(s):
-            reached["steady"] = pred(s)
+            reached["steady"] = steady(s)
             return reached["steady"]
 
         n = self.stage(label, until=until, check_interval=self.sim.steps_for(w.check_interval), roles=roles,
-                       max_steps=self.sim.steps_for(w.max_time), eta=False, until_state=getattr(pred, "state", None))
+                       max_steps=self.sim.steps_for(w.max_time), eta=False, until_state=getattr(steady, "state", None))
         self.log(f"{label}: {'steady' if reached['steady'] else 'NOT steady'} after {n} steps "
                  f"({n * self.scene.units.time_step:.4e} s)")
         if not reached["steady"]:

@@ -582,17 +582,26 @@ def stiffness_rows(x, edges, triangles, wings, k_s=0.0, k_al=0.0, k_ag=0.0, k_b=
     return out
 
 
-def largest_eigenvalue(B) -> float:
-    """Largest eigenvalue of B^T B (B sparse [rows, 3n]): dense for small meshes, else Lanczos."""
-    if B.shape[0] == 0 or B.nnz == 0:
-        return 0.0
-    if B.shape[1] <= 900:
-        K = (B.T @ B).toarray()
+def largest_symmetric_eigenvalue(n: int, matvec, dense=None) -> float:
+    """Largest eigenvalue of a symmetric n x n operator given by ``matvec``: dense for n <= 900 (the matrix
+    ``dense()``, or its columns from ``matvec``, symmetrised), else Lanczos."""
+    if n <= 900:
+        if dense is not None:
+            K = dense()
+        else:
+            K = np.column_stack([matvec(e) for e in np.eye(n)])
+            K = 0.5 * (K + K.T)
         return float(np.linalg.eigvalsh(K)[-1])
     import scipy.sparse.linalg as sla
-    op = sla.LinearOperator((B.shape[1], B.shape[1]), matvec=lambda v: B.T @ (B @ v), dtype=float)
-    v0 = np.ones(B.shape[1])
-    return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=v0, maxiter=20 * B.shape[1])[0][0])
+    op = sla.LinearOperator((n, n), matvec=matvec, dtype=float)
+    return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=np.ones(n), maxiter=20 * n)[0][0])
+
+
+def largest_eigenvalue(B) -> float:
+    """Largest eigenvalue of B^T B (B sparse [rows, 3n])."""
+    if B.shape[0] == 0 or B.nnz == 0:
+        return 0.0
+    return largest_symmetric_eigenvalue(B.shape[1], lambda v: B.T @ (B @ v), dense=lambda: (B.T @ B).toarray())
 
 
 def continuum_stiffness(m: Membrane) -> tuple[float, dict[str, float]]:
@@ -601,7 +610,6 @@ def continuum_stiffness(m: Membrane) -> tuple[float, dict[str, float]]:
     at the shape now (before the run: the start, inflated where there is prestress), added to the other
     terms' B^T B, and its largest eigenvalue found by Lanczos (dense below 300 vertices)."""
     import scipy.sparse as sp
-    import scipy.sparse.linalg as sla
     ref = m.reference
     rows = stiffness_rows(m.x, m.edges, m.triangles, m.wings, k_al=m.k_al, k_ag=m.k_ag, k_b=m.k_b, k_v=m.k_v,
                           area=ref.area, volume=ref.volume)
@@ -622,16 +630,9 @@ def continuum_stiffness(m: Membrane) -> tuple[float, dict[str, float]]:
         out = law_matvec(v)
         return out + others.T @ (others @ v) if others is not None else out
 
-    def largest(matvec):
-        if n3 <= 900:
-            K = np.column_stack([matvec(e) for e in np.eye(n3)])
-            return float(np.linalg.eigvalsh(0.5 * (K + K.T))[-1])
-        op = sla.LinearOperator((n3, n3), matvec=matvec, dtype=float)
-        return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=np.ones(n3), maxiter=20 * n3)[0][0])
-
     terms = {k: largest_eigenvalue(B) for k, B in rows.items()}
-    terms["in_plane_law"] = largest(law_matvec)
-    total = largest(total_matvec) if rows else terms["in_plane_law"]
+    terms["in_plane_law"] = largest_symmetric_eigenvalue(n3, law_matvec)
+    total = largest_symmetric_eigenvalue(n3, total_matvec) if rows else terms["in_plane_law"]
     return total, terms
 
 
