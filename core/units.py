@@ -23,6 +23,7 @@ DIMENSIONS: dict[str, tuple[int, int, int]] = {
     "length": (1, 0, 0),
     "area": (2, 0, 0),
     "volume": (3, 0, 0),
+    "volume_rate": (3, -1, 0),
     "time": (0, 1, 0),
     "frequency": (0, -1, 0),
     "mass": (0, 0, 1),
@@ -43,7 +44,7 @@ DIMENSIONS: dict[str, tuple[int, int, int]] = {
 }
 
 SI_UNIT: dict[str, str] = {
-    "dimensionless": "1", "length": "m", "area": "m^2", "volume": "m^3", "time": "s",
+    "dimensionless": "1", "length": "m", "area": "m^2", "volume": "m^3", "volume_rate": "m^3/s", "time": "s",
     "frequency": "1/s", "mass": "kg", "velocity": "m/s", "acceleration": "m/s^2",
     "density": "kg/m^3", "dynamic_viscosity": "Pa s", "kinematic_viscosity": "m^2/s",
     "force": "N", "force_density": "N/m^3", "pressure": "Pa", "energy": "J",

@@ -59,11 +59,12 @@ def spread_trilinear(field, pos, force, scale):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def friction_exchange(u_vertex, v, zeta, force_vertex, force_fluid):
-    """Eq. 18: F = zeta (u - v) added to the vertex; -F stored in force_fluid (to be spread)."""
+def friction_exchange(u_vertex, v, exchange, force_vertex, force_fluid):
+    """Eq. 18 with the exchange's coefficients (zeta_i, g_i): F = zeta_i (u - v) - g_i F_i (F_i the force on
+    vertex i before) added to the vertex; -F stored in force_fluid (to be spread)."""
     for i in range(v.shape[0]):
         for d in range(3):
-            fr = zeta * (u_vertex[i, d] - v[i, d])
+            fr = exchange[i, 0] * (u_vertex[i, d] - v[i, d]) - exchange[i, 1] * force_vertex[i, d]
             force_vertex[i, d] += fr
             force_fluid[i, d] = -fr
 

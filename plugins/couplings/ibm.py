@@ -9,7 +9,7 @@ import numpy as np
 
 from core.errors import SceneError
 from core.scene import one_of, optional_positive, positive, quantity
-from core.simulation import Operation
+from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
 from plugins.couplings import kernels as K
 
@@ -35,6 +35,14 @@ class FrictionConfig:
         "the last two steps, centred at t - dt/2 like the vertex's half-step velocity and blind to a mode that "
         "flips sign every step; 'current', u(t) as the study's platform reads it, which lets a node-to-node "
         "mode grow in a few-node slit (fluid.max_odd_even)", check=one_of("two-step", "current"))
+    exchange: str = quantity(
+        "explicit", None, "how one step's friction impulse is taken: 'explicit', zeta (u - v) dt (Eq. 18 stepped "
+        "forward, the study's; limited by zeta dt / m and, on the fluid side, by zeta dt N_w / (rho dx^3)); "
+        "'exponential', the exact one-step solution for the vertex (with the forces on it) and the fluid mass "
+        "its stencil reads, coupled by Eq. 18 (kernels.exponential_friction): it never overshoots, and as zeta "
+        "grows vertex and fluid reach their common velocity within each step and share the vertex's forces "
+        "by their masses, i.e. a membrane the fluid cannot cross",
+        check=one_of("explicit", "exponential"))
     stencil: str = quantity("trilinear", None,
                             "'trilinear' (the study's linear interpolation, 2 nodes per axis) or 'delta4' "
                             "(Peskin's 4-point delta, smoother: see docs/validation.md)",
@@ -62,7 +70,8 @@ class FrictionIBM:
         zeta_si = cfg.scale * (cfg.friction_coefficient or friction_coefficient(cfg, cell.n, area_si, mu))
         self.zeta_si = zeta_si
         self.zeta = units.to_lattice(zeta_si, "friction")
-        for m in self.model.membranes:
+        self.exponential = cfg.exchange == "exponential"
+        for m in self.model.membranes if not self.exponential else ():
             # at zeta dt / m >= 2 the explicit friction update v <- (1 - zeta dt / m) v grows without bound
             # whatever the rest of the scene; the guard (stability_limits) refuses 0.6 and above, where the
             # membrane loses its volume, but --force may run up to 2
@@ -80,24 +89,46 @@ class FrictionIBM:
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale
         self.stencil = cfg.stencil
+        self.delta4 = cfg.stencil == "delta4"
+        self.exchange_coefficients = {m.name: np.column_stack([np.full(m.n, self.zeta), np.zeros(m.n)])
+                                      for m in self.model.membranes}
+        """Per vertex (zeta_i, g_i), what the kernels take (kernels module docstring): (zeta, 0) for the explicit
+        exchange; the exponential exchange's, refreshed every step (kernels.exponential_friction)."""
+        self._weight_sum = (np.zeros(self.field.shape[1:], dtype=np.float64) if self.exponential else None)
         self._buffers = None
+        self._exchanges = 0
+        self._flux_cache = None
         self.cfg = cfg
         self.path = context.path("fluid_coupling")
         self.units = units
 
+    def effective_friction(self):
+        """The exponential exchange's per-vertex coefficients (kernels.exponential_friction)."""
+        s = self._weight_sum
+        s[...] = 0.0
+        for m in self.model.membranes:
+            K.spread_stencil_weights(s, m.x, self.delta4)
+        rho = self.solver.density_lattice
+        for m in self.model.membranes:
+            K.exponential_friction(s, m.x, self.delta4, self.zeta, m.mass, rho, self.exchange_coefficients[m.name])
+
     def exchange(self, sim=None):
+        self._exchanges += 1
         if self.two_step:
             if self._u_previous is None:
                 self._u_previous = self.u_field.copy()
             K.two_step_mean(self.u_field, self._u_previous, self.u)
+        if self.exponential:
+            self.effective_friction()
+        zv = self.exchange_coefficients
         if self.stencil == "trilinear":
             for m in self.model.membranes:
-                K.friction_trilinear(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
+                K.friction_trilinear(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale)
             return
         threads = numba.get_num_threads()
         if threads == 1 and self.field.dtype == np.float64:
             for m in self.model.membranes:
-                K.friction_delta4(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale)
+                K.friction_delta4(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale)
             return
         # the spreading goes into float64 buffers even for a float32 field: the scattered float32 stores
         # cost more than one pass that adds the buffers into the field (the study's case, float32, kernel
@@ -107,14 +138,42 @@ class FrictionIBM:
         ms = self.model.membranes
         if len(ms) == 2:                 # cell and nucleus: one pass, the buffers cleared and summed once
             a, b = ms
-            K.friction_delta4_parallel_pair(self.u, a.x, a.v, a.f, b.x, b.v, b.f, self.zeta, self.field, self.scale,
-                                            self._buffers)
+            K.friction_delta4_parallel_pair(self.u, a.x, a.v, a.f, zv[a.name], b.x, b.v, b.f, zv[b.name], self.field,
+                                            self.scale, self._buffers)
             return
         for m in ms:
-            K.friction_delta4_parallel(self.u, m.x, m.v, self.zeta, m.f, self.field, self.scale, self._buffers)
+            K.friction_delta4_parallel(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale, self._buffers)
 
     def operations(self):
         return [Operation("friction-coupling", "coupling", self.exchange)]
+
+    # the membrane as a barrier -------------------------------------------------------------------
+    def membrane_flux(self, membrane) -> tuple[float, float]:
+        """(net, through) volume flux of fluid across ``membrane`` now (lattice units, kernels.membrane_flux):
+        the slip u - v, u the fluid velocity interpolated with the coupling's stencil, through the membrane's
+        area vectors. A membrane the fluid cannot cross has both 0; with the volume term holding the volume,
+        net stays near 0 while through measures the fluid that passes in at one side and out at the other."""
+        uv = np.empty_like(membrane.x)
+        K.interpolate(self.u_field, membrane.x, self.delta4, uv)
+        return K.membrane_flux(uv, membrane.v, membrane.x, membrane.triangles)
+
+    def _cell_flux(self) -> tuple[float, float]:
+        """membrane_flux of the cell, computed once per step for the two observables that read it."""
+        key = (self._exchanges, self.model.membranes[0].x[0, 0])
+        if self._flux_cache is None or self._flux_cache[0] != key:
+            self._flux_cache = (key, self.membrane_flux(self.model.membranes[0]))
+        return self._flux_cache[1]
+
+    def observables(self):
+        cell = self.model.membranes[0]
+        return {
+            "membrane_leak_rate": Observable(lambda: self._cell_flux()[0], "volume_rate",
+                                             f"net volume flux of fluid out of the {cell.name} through its "
+                                             "membrane: the slip u - v integrated over the surface (> 0: out)"),
+            "membrane_through_flow": Observable(lambda: self._cell_flux()[1], "volume_rate",
+                                                f"fluid crossing the {cell.name}'s membrane in each direction: "
+                                                "half the integral of |(u - v) . n| over the surface"),
+        }
 
     def snapshot(self) -> dict:
         return {"u_previous": None if self._u_previous is None else self._u_previous.copy()}
@@ -136,6 +195,19 @@ class FrictionIBM:
         guard's threshold lies below the measured ones by more than that (core/stability.py)."""
         peak = DELTA_PEAK[self.stencil]
         return float(max(m.n / m.reference.area for m in self.model.membranes)) * peak
+
+    def guard_friction(self, mass: float, nw: float, density: float) -> float:
+        """The friction coefficient per step the guard reads (lattice units): zeta for the explicit exchange;
+        for the exponential one, its effective zeta (kernels.exponential_friction) on a node with the
+        estimated N_w = ``vertices_per_node`` vertices, mu (1 - exp(-zeta / mu)), mu = m M / (m + M),
+        M = rho dx^3 / N_w. ``stability_limits`` holds it against the vertex-side limit and, on the fluid side,
+        against the range where the exponential exchange was measured (docs/validation.md, "A membrane that
+        does not leak")."""
+        if not self.exponential:
+            return self.zeta
+        fluid_mass = density / nw
+        mu = mass * fluid_mass / (mass + fluid_mass)
+        return -mu * math.expm1(-self.zeta / mu)
 
     A_MAX = 0.6
     """Largest zeta dt / m the guard accepts (measured, see ``stability_limits``)."""
@@ -161,18 +233,27 @@ class FrictionIBM:
           collapses the vertex counts), and on the study's squeeze at 10 to 100 x Eq. 19: with the 4-point
           delta beta_c = 0.22 at tau = 0.51, 0.41-0.57 at 0.53, 0.79-1.07 at 0.56, 2.25 at 0.65, about 3 from
           0.8 on; with the trilinear stencil 8 to 15 times lower (0.036 at 0.51, 0.05 at 0.53, 0.18 at 0.8).
-          The guard uses ``friction_beta_limit``, below every measured threshold."""
+          The guard uses ``friction_beta_limit``, below every measured threshold.
+        * The exponential exchange (``exchange = "exponential"``) is read with its effective zeta
+          (``guard_friction``). It cannot overshoot on either side, and a = zeta_eff dt / m < M / (m + M),
+          beta < m / (m + M). On the fluid side it was stable wherever it was run, at beta up to
+          EXPONENTIAL_BETA_MEASURED, far above the explicit thresholds, so there the guard only warns beyond
+          the measured range; the vertex-side limit above is kept (its 0.6 is the explicit exchange's
+          volume-drift measurement)."""
         out = []
         u = self.units
         dt = u.time_step
         cfg = self.cfg
         field = "friction_coefficient" if cfg.friction_coefficient else "scale"
+        nw = self.vertices_per_node()
+        rho = self.solver.density_lattice
         for m in self.model.membranes:
-            a = self.zeta / m.mass
+            a = self.guard_friction(m.mass, nw, rho) / m.mass
             w = self.model.omega_dt(m)
             lim = min(self.A_MAX, 2.0 - 0.5 * w * w)
             out.append(upper_limit(
-                f"{self.path}.{field}", a, lim, quantity=f"zeta dt / m ({m.name})",
+                f"{self.path}.{field}", a, lim,
+                quantity=f"{'effective ' if self.exponential else ''}zeta dt / m ({m.name})",
                 safe=f"zeta dt / m < min({self.A_MAX}, 2 - (omega dt)^2 / 2) = {lim:.3g}",
                 message=(f"friction {self.zeta_si:.3g} kg/s at time step {dt:.3g} s and the {m.name}'s vertex mass "
                          f"{m.vertex_mass:.3g} kg gives zeta dt / m = {a:.3g}, "
@@ -180,21 +261,19 @@ class FrictionIBM:
                          f"friction with the {m.name}'s stiffest mode at omega dt = {w:.3g}): lower "
                          f"{self.path}.{field}, units.time_step or raise the vertex_mass")))
         tau = self.solver.tau
-        nw = self.vertices_per_node()
-        rho = self.solver.density_lattice
-        beta = self.zeta * nw / rho
-        beta_c = friction_beta_limit(self.stencil, tau)
-        zeta_max = self.zeta_si * beta_c / beta if beta > 0 else math.inf
-        other = "lower units.time_step" if beta_c >= BETA_CAP[self.stencil] else "raise fluid.viscosity"
-        out.append(upper_limit(
-            f"{self.path}.{field}", beta, beta_c, quantity="zeta dt N_w / (rho dx^3)",
-            safe=f"< {beta_c:.3g} ({self.stencil}, tau = {tau:.3g})",
-            message=(f"friction {self.zeta_si:.3g} kg/s on about {nw:.2g} vertices per lattice node ({self.stencil} "
-                     f"stencil) takes beta = {beta:.3g} of a node's fluid mass per time step, "
-                     f"{'below' if beta < beta_c else 'above'} {beta_c:.3g}, "
-                     f"beyond which the fluid next to the membrane blows up (tau = {tau:.3g}): lower "
-                     f"{self.path}.{field} so that zeta < {zeta_max:.3g} kg/s, use fewer vertices"
-                     + (", use stencil = 'delta4'" if self.stencil == "trilinear" else "") + f" or {other}")))
+        beta = max(self.guard_friction(m.mass, nw, rho) for m in self.model.membranes) * nw / rho
+        if self.exponential:
+            out.append(upper_limit(
+                f"{self.path}.{field}", beta, EXPONENTIAL_BETA_MEASURED, severity="warning",
+                quantity="effective zeta dt N_w / (rho dx^3)",
+                safe=f"< {EXPONENTIAL_BETA_MEASURED} (the largest measured; < 1 by construction)",
+                message=(f"the exponential exchange takes beta = {beta:.3g} of a node's fluid mass per time step "
+                         f"(at most m / (m + M) < 1, M = rho dx^3 / N_w); it was stable wherever measured, up to "
+                         f"{EXPONENTIAL_BETA_MEASURED} (tau 0.51-0.8), and this scene is "
+                         f"{'within' if beta < EXPONENTIAL_BETA_MEASURED else 'beyond'} that: lower the vertex_mass "
+                         f"to stay within it")))
+        else:
+            out.append(self._explicit_fluid_limit(beta, tau, nw, field))
         gap = self.solver.geometry.narrowest_gap
         if gap <= SLIT_NODES and not self.two_step:
             zeta_slit = self.zeta_si * BETA_SLIT / beta if beta > 0 else math.inf
@@ -208,11 +287,38 @@ class FrictionIBM:
                          f"{self.path}.{field} so that zeta < {zeta_slit:.3g} kg/s or refine the grid")))
         return out
 
-    def derived(self):
-        return {"fluid_coupling": "friction-ibm", "coupling_stencil": self.stencil,
-                "friction_coefficient": self.zeta_si,
-                "friction_dt_over_mass": self.zeta / self.model.membranes[0].mass}
+    def _explicit_fluid_limit(self, beta: float, tau: float, nw: float, field: str) -> Limit:
+        """The explicit exchange's fluid-side limit on beta (``friction_beta_limit``)."""
+        beta_c = friction_beta_limit(self.stencil, tau)
+        zeta_max = self.zeta_si * beta_c / beta if beta > 0 else math.inf
+        other = "lower units.time_step" if beta_c >= BETA_CAP[self.stencil] else "raise fluid.viscosity"
+        return upper_limit(
+            f"{self.path}.{field}", beta, beta_c,
+            quantity="zeta dt N_w / (rho dx^3)",
+            safe=f"< {beta_c:.3g} ({self.stencil}, tau = {tau:.3g})",
+            message=(f"friction {self.zeta_si:.3g} kg/s on about {nw:.2g} vertices per lattice node ({self.stencil} "
+                     f"stencil) takes beta = {beta:.3g} of a node's fluid mass per time step, "
+                     f"{'below' if beta < beta_c else 'above'} {beta_c:.3g}, "
+                     f"beyond which the fluid next to the membrane blows up (tau = {tau:.3g}): lower "
+                     f"{self.path}.{field} so that zeta < {zeta_max:.3g} kg/s, use fewer vertices"
+                     + (", use stencil = 'delta4'" if self.stencil == "trilinear" else "") + f" or {other}"))
 
+    def derived(self):
+        cell = self.model.membranes[0]
+        out = {"fluid_coupling": "friction-ibm", "coupling_stencil": self.stencil,
+               "friction_exchange": self.cfg.exchange,
+               "friction_coefficient": self.zeta_si, "friction_dt_over_mass": self.zeta / cell.mass}
+        if self.exponential:
+            out["effective_friction_dt_over_mass"] = self.guard_friction(
+                cell.mass, self.vertices_per_node(), self.solver.density_lattice) / cell.mass
+        return out
+
+
+EXPONENTIAL_BETA_MEASURED = 0.816
+"""The largest effective beta at which the exponential exchange was run and measured stable: the study's
+squeeze at 100 to 10^4 x Eq. 19 (tau 0.53; beta 0.816 as the guard estimates it); the stability map's
+friction-exponential family (capsule in shear, tau 0.51-0.8, 10 to 10^4 x Eq. 19: all 16 stable, beta up
+to 0.556, where the explicit exchange blows up from 0.22 at tau 0.51). Beyond it the guard warns."""
 
 SLIT_NODES = 7
 """Gaps of this many fluid nodes or fewer get the slit limit (the mode was measured in 5- and 7-node slits)."""

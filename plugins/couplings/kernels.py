@@ -2,7 +2,10 @@
 
 Positions are in lattice coordinates: node (i, j, k) sits at (i, j, k) in (x, y, z); grid arrays are
 stored [component, z, y, x] and wrap periodically. Spreading uses the same weights as interpolation,
-so the two are adjoint: the force spread sums exactly to the force applied.
+so the two are adjoint: the force spread sums exactly to the force applied. The friction kernels take the
+exchange's coefficients per vertex, ``exchange[i] = (zeta_i, g_i)``: the vertex gets zeta_i (u - v) - g_i F_i,
+F_i the forces already on it, and the fluid the opposite. Eq. 18 stepped explicitly is (zeta, 0) for every
+vertex; the exponential exchange's are ``exponential_friction``'s.
 """
 from __future__ import annotations
 
@@ -85,48 +88,6 @@ def two_step_mean(u, previous, out):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def friction_trilinear(u, pos, v, zeta, force_vertex, field, scale):
-    """One pass of Eq. 18 per vertex: interpolate u (trilinear), F = zeta (u - v) onto the vertex, -F
-    spread with the same weights. Same result as interpolate_trilinear + friction_exchange +
-    spread_trilinear, without storing the intermediate arrays."""
-    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
-    wts = np.empty(8)
-    kk = np.empty((8, 3), np.int64)
-    for i in range(pos.shape[0]):
-        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
-        ix, iy, iz = math.floor(px), math.floor(py), math.floor(pz)
-        fx, fy, fz = px - ix, py - iy, pz - iz
-        m = 0
-        ax, ay, az = 0.0, 0.0, 0.0
-        for dz in range(2):
-            wz = fz if dz else 1.0 - fz
-            kz = _wrap(int(iz) + dz, n0)
-            for dy in range(2):
-                wy = (fy if dy else 1.0 - fy) * wz
-                ky = _wrap(int(iy) + dy, n1)
-                for dx in range(2):
-                    w = (fx if dx else 1.0 - fx) * wy
-                    kx = _wrap(int(ix) + dx, n2)
-                    ax += w * u[0, kz, ky, kx]
-                    ay += w * u[1, kz, ky, kx]
-                    az += w * u[2, kz, ky, kx]
-                    wts[m] = w
-                    kk[m, 0], kk[m, 1], kk[m, 2] = kz, ky, kx
-                    m += 1
-        frx = zeta * (ax - v[i, 0])
-        fry = zeta * (ay - v[i, 1])
-        frz = zeta * (az - v[i, 2])
-        force_vertex[i, 0] += frx
-        force_vertex[i, 1] += fry
-        force_vertex[i, 2] += frz
-        for q in range(8):
-            c = -scale * wts[q]
-            field[0, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frx
-            field[1, kk[q, 0], kk[q, 1], kk[q, 2]] += c * fry
-            field[2, kk[q, 0], kk[q, 1], kk[q, 2]] += c * frz
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _delta4_stencil(p, n, w, k):
     """The 4 weights (Peskin's phi4) and wrapped node indices of one axis for position p."""
     b = int(math.floor(p)) - 1
@@ -136,38 +97,27 @@ def _delta4_stencil(p, n, w, k):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, ff, scale, lo, hi):
-    """Eq. 18 with the 4-point delta for vertices lo..hi-1; uf, ff are the flat [3, nodes] fields."""
-    wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
-    kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
-    w = np.empty(64)
-    off = np.empty(64, np.int64)
+def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4):
+    """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
+    force onto the vertex, its opposite spread with the same weights. uf, ff are the flat [3, nodes] fields."""
+    axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
+    w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(lo, hi):
-        _delta4_stencil(pos[i, 0], n2, wx, kx)
-        _delta4_stencil(pos[i, 1], n1, wy, ky)
-        _delta4_stencil(pos[i, 2], n0, wz, kz)
-        m = 0
-        for a in range(4):
-            for b in range(4):
-                wab = wz[a] * wy[b]
-                base = (kz[a] * n1 + ky[b]) * n2
-                for c in range(4):
-                    w[m] = wab * wx[c]
-                    off[m] = base + kx[c]
-                    m += 1
+        m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
         ax, ay, az = 0.0, 0.0, 0.0
-        for q in range(64):
+        for q in range(m):
             o = off[q]
             ax += w[q] * uf[0, o]
             ay += w[q] * uf[1, o]
             az += w[q] * uf[2, o]
-        frx = zeta * (ax - v[i, 0])
-        fry = zeta * (ay - v[i, 1])
-        frz = zeta * (az - v[i, 2])
+        z, g = exchange[i, 0], exchange[i, 1]
+        frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
+        fry = z * (ay - v[i, 1]) - g * force_vertex[i, 1]
+        frz = z * (az - v[i, 2]) - g * force_vertex[i, 2]
         force_vertex[i, 0] += frx
         force_vertex[i, 1] += fry
         force_vertex[i, 2] += frz
-        for q in range(64):
+        for q in range(m):
             o = off[q]
             c = -scale * w[q]
             ff[0, o] += c * frx
@@ -176,14 +126,23 @@ def _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, ff, scale
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def friction_delta4(u, pos, v, zeta, force_vertex, field, scale):
+def friction_trilinear(u, pos, v, exchange, force_vertex, field, scale):
+    """One pass of Eq. 18 per vertex with the trilinear stencil (the study's linear interpolation): same
+    result as interpolate_trilinear + friction_exchange + spread_trilinear, without intermediate arrays."""
+    n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
+    _friction_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
+                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], False)
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def friction_delta4(u, pos, v, exchange, force_vertex, field, scale):
     """One pass of Eq. 18 per vertex with the 4-point delta: same result as interpolate_delta4 +
     friction_exchange + spread_delta4, with the separable weights evaluated once per axis (12 instead of
     2 x 64 evaluations of phi4), the 64 weights and flat node offsets computed once for both passes, and
     no intermediate arrays."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
-    _friction_delta4_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, zeta, force_vertex,
-                           field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0])
+    _friction_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
+                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
@@ -198,7 +157,7 @@ def _add_buffers(ff, buffers):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
-def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffers):
+def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, buffers):
     """friction_delta4 on several threads: each spreads into its own buffer [3, nodes] of ``buffers``
     [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding)."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
@@ -209,13 +168,13 @@ def friction_delta4_parallel(u, pos, v, zeta, force_vertex, field, scale, buffer
     for t in numba.prange(nt):
         buf = buffers[t]
         buf[:, :] = 0.0
-        _friction_delta4_range(uf, n0, n1, n2, pos, v, zeta, force_vertex, buf, scale, t * n // nt,
-                               (t + 1) * n // nt)
+        _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buf, scale, t * n // nt,
+                        (t + 1) * n // nt, True)
     _add_buffers(field.reshape(3, nodes), buffers)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
-def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, pos_b, v_b, f_b, zeta, field, scale, buffers):
+def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_b, exchange_b, field, scale, buffers):
     """friction_delta4_parallel for two membranes (cell and nucleus) in one pass: each thread takes its
     share of both, so the buffers are cleared and summed once per step instead of once per membrane."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
@@ -226,6 +185,138 @@ def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, pos_b, v_b, f_b, zeta, fie
     for t in numba.prange(nt):
         buf = buffers[t]
         buf[:, :] = 0.0
-        _friction_delta4_range(uf, n0, n1, n2, pos_a, v_a, zeta, f_a, buf, scale, t * na // nt, (t + 1) * na // nt)
-        _friction_delta4_range(uf, n0, n1, n2, pos_b, v_b, zeta, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt)
+        _friction_range(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt, (t + 1) * na // nt,
+                        True)
+        _friction_range(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt,
+                        True)
     _add_buffers(field.reshape(3, nodes), buffers)
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def _stencil(px, py, pz, n0, n1, n2, delta4, axis_w, axis_k, w, off):
+    """The weights ``w`` and flat node offsets ``off`` of one vertex's stencil (64 for the 4-point delta,
+    8 trilinear); returns their count. axis_w, axis_k: scratch [3, 4] for the per-axis weights and nodes."""
+    if delta4:
+        _delta4_stencil(px, n2, axis_w[0], axis_k[0])
+        _delta4_stencil(py, n1, axis_w[1], axis_k[1])
+        _delta4_stencil(pz, n0, axis_w[2], axis_k[2])
+        m = 0
+        for a in range(4):
+            for b in range(4):
+                wab = axis_w[2, a] * axis_w[1, b]
+                base = (axis_k[2, a] * n1 + axis_k[1, b]) * n2
+                for c in range(4):
+                    w[m] = wab * axis_w[0, c]
+                    off[m] = base + axis_k[0, c]
+                    m += 1
+        return 64
+    ix, iy, iz = math.floor(px), math.floor(py), math.floor(pz)
+    fx, fy, fz = px - ix, py - iy, pz - iz
+    m = 0
+    for dz in range(2):
+        wz1 = fz if dz else 1.0 - fz
+        kz1 = _wrap(int(iz) + dz, n0)
+        for dy in range(2):
+            wy1 = (fy if dy else 1.0 - fy) * wz1
+            ky1 = _wrap(int(iy) + dy, n1)
+            for dx in range(2):
+                w[m] = (fx if dx else 1.0 - fx) * wy1
+                off[m] = (kz1 * n1 + ky1) * n2 + _wrap(int(ix) + dx, n2)
+                m += 1
+    return 8
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def interpolate(field, pos, delta4, out):
+    """out[v, d] = field[d] interpolated at pos[v] with the coupling's stencil (4-point delta or trilinear)."""
+    n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
+    ff = field.reshape(3, n0 * n1 * n2)
+    axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
+    w, off = np.empty(64), np.empty(64, np.int64)
+    for i in range(pos.shape[0]):
+        m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        ax, ay, az = 0.0, 0.0, 0.0
+        for q in range(m):
+            o = off[q]
+            ax += w[q] * ff[0, o]
+            ay += w[q] * ff[1, o]
+            az += w[q] * ff[2, o]
+        out[i, 0] = ax
+        out[i, 1] = ay
+        out[i, 2] = az
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def spread_stencil_weights(weight_sum, pos, delta4):
+    """weight_sum[z, y, x] += every vertex's stencil weights: on each node, the sum S_q over the vertices
+    of their weights on it (the vertices per node that N_w of the guard estimates)."""
+    n0, n1, n2 = weight_sum.shape
+    flat = weight_sum.reshape(-1)
+    axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
+    w, off = np.empty(64), np.empty(64, np.int64)
+    for i in range(pos.shape[0]):
+        m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        for q in range(m):
+            flat[off[q]] += w[q]
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
+    """The exponential friction exchange (lattice units, dt = 1): out[i] = (zeta_i, g_i), the coefficients
+    whose explicit step gives vertex i the friction impulse zeta_i s - g_i F of the exact solution over one
+    step of two bodies coupled by Eq. 18: the vertex (mass m, the forces F already on it held constant over
+    the step) and the fluid it reads, of mass M_i = rho / N_i with N_i = sum_q w_iq S_q (its stencil's average
+    of the vertices per node, ``spread_stencil_weights``).
+
+    With mu = m M / (m + M) and lambda = zeta / mu the slip s = u - v obeys s' = -lambda s - F / m, so
+    s(t) = s_inf + (s - s_inf) exp(-lambda t), s_inf = -F mu / (m zeta), and the impulse zeta int s dt is
+    zeta_i s - g_i F with zeta_i = mu (1 - exp(-lambda)) and g_i = (mu / m) (1 - (1 - exp(-lambda)) / lambda).
+    For zeta << mu these tend to (zeta, 0), Eq. 18; for zeta -> infinity to (mu, M / (m + M)): vertex and
+    fluid reach their common velocity within the step and share F by their masses, as the classical immersed
+    boundary does in its limit of a massless vertex."""
+    n0, n1, n2 = weight_sum.shape
+    flat = weight_sum.reshape(-1)
+    axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
+    w, off = np.empty(64), np.empty(64, np.int64)
+    for i in range(pos.shape[0]):
+        m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        n = 0.0
+        for q in range(m):
+            n += w[q] * flat[off[q]]
+        fluid_mass = density / n
+        mu = mass * fluid_mass / (mass + fluid_mass)
+        lam = zeta / mu
+        decayed = -math.expm1(-lam)                    # 1 - exp(-lambda)
+        out[i, 0] = mu * decayed
+        # 1 - (1 - exp(-l)) / l, by its series where the difference cancels
+        rest = lam / 2.0 - lam * lam / 6.0 + lam * lam * lam / 24.0 if lam < 1e-3 else 1.0 - decayed / lam
+        out[i, 1] = mu / mass * rest
+
+
+@numba.njit(cache=True, error_model="numpy")
+def membrane_flux(u_vertex, v, x, tri):
+    """(net, through) flux of the slip s = u - v through a closed, outward-oriented mesh: net = sum_i s_i . N_i
+    and through = sum_i |s_i . N_i| / 2, with N_i = sum over the triangles (i, j, k) at vertex i of
+    (x_j - x_i) x (x_k - x_i) / 6, the vertex's third of their area vectors. net is exactly the flux integral
+    of s interpolated linearly over each triangle (> 0: fluid leaves the cell through the membrane); through
+    is the rate at which fluid crosses it in each direction."""
+    n = x.shape[0]
+    area_vector = np.zeros((n, 3))
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        ax, ay, az = x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2]
+        bx, by, bz = x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2]
+        cx = (ay * bz - az * by) / 6.0
+        cy = (az * bx - ax * bz) / 6.0
+        cz = (ax * by - ay * bx) / 6.0
+        for p in (i, j, k):
+            area_vector[p, 0] += cx
+            area_vector[p, 1] += cy
+            area_vector[p, 2] += cz
+    net, through = 0.0, 0.0
+    for p in range(n):
+        q = ((u_vertex[p, 0] - v[p, 0]) * area_vector[p, 0] + (u_vertex[p, 1] - v[p, 1]) * area_vector[p, 1]
+             + (u_vertex[p, 2] - v[p, 2]) * area_vector[p, 2])
+        net += q
+        through += abs(q)
+    return net, 0.5 * through

@@ -11,6 +11,8 @@ and records what happened next to what the guard predicted without running:
   the cell alone (no fluid) with a small random perturbation;
 * ``friction``: the friction coupling's zeta dt N_w / (rho dx^3) (fluid side, fluid_coupling.scale)
   against the relaxation time, a capsule in shear;
+* ``friction-exponential`` (not in ``--quick``): the same with the exponential friction exchange, up to
+  10^4 x Eq. 19 (its effective beta saturates below 1);
 * ``friction-mass``: zeta dt / m (membrane side, the vertex mass) on the same capsule;
 * ``mesh-grid``: the membrane's mean edge length against the grid spacing (vertex count at dx = 1 um),
   the same capsule with no volume modulus: a mesh coarse against the grid lets the fluid through;
@@ -192,6 +194,21 @@ def friction_family(quick: bool) -> Family:
                   x="zeta dt N_w / (rho dx^3)", y="tau - 1/2", y_from_guard=True, points=pts)
 
 
+def friction_exponential_family(quick: bool) -> Family:
+    """The exponential friction exchange (fluid_coupling.exchange) on the same capsule, up to the no-slip
+    limit: its effective zeta saturates at the reduced mass of vertex and fluid, so beta stays below
+    m / (m + M) < 1 however large zeta is."""
+    taus = (0.51, 0.53) if quick else (0.51, 0.53, 0.56, 0.8)
+    scales = (100.0, 1e4) if quick else (10.0, 100.0, 1e3, 1e4)
+    pts = [Point(family="friction-exponential", label=f"exponential, scale {s:g}, tau {tau:g}",
+                 steps=1500 if quick else 3000,
+                 scene=_capsule(tau, {"fluid_coupling.scale": s, "fluid_coupling.exchange": "exponential"}))
+           for tau in taus for s in scales]
+    return Family(name="friction-exponential",
+                  title="exponential friction exchange, fluid side: effective beta against tau (capsule, 500 v)",
+                  x="effective zeta dt N_w / (rho dx^3)", y="tau - 1/2", y_from_guard=True, points=pts)
+
+
 def friction_mass_family(quick: bool) -> Family:
     masses = (1e-15, 1e-16) if quick else (1e-15, 3e-16, 2e-16, 1.5e-16, 1.35e-16, 1.2e-16, 1e-16, 7e-17)
     pts = [Point(family="friction-mass", label=f"vertex mass {m:g} kg", steps=1500 if quick else 3000, y=m,
@@ -271,6 +288,7 @@ def odd_even_family(quick: bool) -> Family:
 
 
 FAMILIES = {"lb": lb_family, "integrator": integrator_family, "friction": friction_family,
+            "friction-exponential": friction_exponential_family,
             "friction-mass": friction_mass_family, "mesh-grid": mesh_grid_family, "contact-morse": morse_family,
             "contact-wall": wall_family, "odd-even": odd_even_family}
 QUICK_FAMILIES = ("lb", "integrator", "friction", "friction-mass", "mesh-grid")

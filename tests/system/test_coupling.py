@@ -125,13 +125,15 @@ def test_fused_friction_pass_equals_interpolate_exchange_spread(stencil):
     u = rng.standard_normal((3, 6, 7, 9))
     pos = rng.uniform(-1, 10, (50, 3))
     v = rng.standard_normal((50, 3))
-    fa, fb = np.zeros((50, 3)), np.zeros((50, 3))
+    fa = rng.standard_normal((50, 3))         # forces already on the vertices
+    fb = fa.copy()
     field_a, field_b = np.zeros_like(u), np.zeros_like(u)
     uv, ff = np.zeros((50, 3)), np.zeros((50, 3))
     interpolate(u, pos, uv)
-    R.friction_exchange(uv, v, 0.3, fa, ff)
+    exchange = np.column_stack([rng.uniform(0.1, 0.5, 50), rng.uniform(0.0, 0.8, 50)])   # (zeta_i, g_i)
+    R.friction_exchange(uv, v, exchange, fa, ff)
     spread(field_a, pos, ff, 0.9)
-    fused(u, pos, v, 0.3, fb, field_b, 0.9)
+    fused(u, pos, v, exchange, fb, field_b, 0.9)
     np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_b, field_a, rtol=1e-13, atol=1e-15)
 
@@ -160,8 +162,11 @@ def test_threaded_delta4_friction_equals_the_serial_pass():
     v = rng.standard_normal((301, 3))
     fa, fb = np.zeros((301, 3)), np.zeros((301, 3))
     field_a, field_b = np.zeros_like(u), np.zeros_like(u)
-    K.friction_delta4(u, pos, v, 0.3, fa, field_a, 0.9)
-    K.friction_delta4_parallel(u, pos, v, 0.3, fb, field_b, 0.9, np.zeros((3, 3, u[0].size)))
+    exchange = np.column_stack([np.full(301, 0.3), rng.uniform(0.0, 0.8, 301)])
+    fa[...] = rng.standard_normal((301, 3))
+    fb[...] = fa
+    K.friction_delta4(u, pos, v, exchange, fa, field_a, 0.9)
+    K.friction_delta4_parallel(u, pos, v, exchange, fb, field_b, 0.9, np.zeros((3, 3, u[0].size)))
     np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_b, field_a, rtol=1e-12, atol=1e-14)
 
@@ -171,13 +176,14 @@ def test_two_membrane_pass_equals_one_pass_per_membrane():
     u = rng.standard_normal((3, 6, 7, 9))
     pos = [rng.uniform(-1, 10, (n, 3)) for n in (211, 97)]
     v = [rng.standard_normal((n, 3)) for n in (211, 97)]
-    f_serial = [np.zeros((n, 3)) for n in (211, 97)]
-    f_pair = [np.zeros((n, 3)) for n in (211, 97)]
+    f_serial = [rng.standard_normal((n, 3)) for n in (211, 97)]      # forces already on the vertices
+    f_pair = [f.copy() for f in f_serial]
     field_serial, field_pair = np.zeros_like(u), np.zeros_like(u)
-    for p, w, f in zip(pos, v, f_serial):
-        K.friction_delta4(u, p, w, 0.3, f, field_serial, 0.9)
-    K.friction_delta4_parallel_pair(u, pos[0], v[0], f_pair[0], pos[1], v[1], f_pair[1], 0.3, field_pair, 0.9,
-                                    np.zeros((2, 3, u[0].size)))
+    zeta = [np.column_stack([rng.uniform(0.1, 0.5, n), rng.uniform(0.0, 0.8, n)]) for n in (211, 97)]
+    for p, w, f, z in zip(pos, v, f_serial, zeta):
+        K.friction_delta4(u, p, w, z, f, field_serial, 0.9)
+    K.friction_delta4_parallel_pair(u, pos[0], v[0], f_pair[0], zeta[0], pos[1], v[1], f_pair[1], zeta[1], field_pair,
+                                    0.9, np.zeros((2, 3, u[0].size)))
     for a, b in zip(f_pair, f_serial):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_pair, field_serial, rtol=1e-12, atol=1e-14)

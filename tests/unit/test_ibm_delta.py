@@ -97,8 +97,8 @@ def _pair(u, pos, zeta, fv, field):
     k = len(pos) // 3
     buf = np.zeros((numba.get_num_threads(), 3, field[0].size))
     fa, fb = np.zeros((k, 3)), np.zeros((len(pos) - k, 3))
-    K.friction_delta4_parallel_pair(u, pos[:k].copy(), np.zeros((k, 3)), fa, pos[k:].copy(),
-                                    np.zeros((len(pos) - k, 3)), fb, zeta, field, 1.0, buf)
+    K.friction_delta4_parallel_pair(u, pos[:k].copy(), np.zeros((k, 3)), fa, zeta[:k].copy(), pos[k:].copy(),
+                                    np.zeros((len(pos) - k, 3)), fb, zeta[k:].copy(), field, 1.0, buf)
     fv += np.concatenate([fa, fb])
 
 
@@ -112,11 +112,11 @@ def test_friction_delta4_kernels_interpolate_a_linear_field_exactly(name):
     a linear field; the reaction -F is spread with the same weights: its sum is -F and its first moment
     -F X (the force keeps its point of application)."""
     u, pos = linear_field(), points()
-    zeta = 0.7
+    zeta = np.random.default_rng(5).uniform(0.2, 0.9, len(pos))   # per vertex, as the kernels take it
     fv = np.zeros_like(pos)
     field = np.zeros_like(u)
-    FRICTION_KERNELS[name](u, pos, zeta, fv, field)
-    np.testing.assert_allclose(fv, zeta * exact(pos), rtol=1e-12, atol=1e-14)
+    FRICTION_KERNELS[name](u, pos, np.column_stack([zeta, np.zeros_like(zeta)]), fv, field)
+    np.testing.assert_allclose(fv, zeta[:, None] * exact(pos), rtol=1e-12, atol=1e-14)
     z, y, x = np.meshgrid(np.arange(N), np.arange(N), np.arange(N), indexing="ij")
     np.testing.assert_allclose(field.sum(axis=(1, 2, 3)), -fv.sum(axis=0), rtol=1e-12, atol=1e-14)
     for e, coord in enumerate((x, y, z)):
