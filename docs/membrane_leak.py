@@ -33,6 +33,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+_trapezoid = getattr(np, "trapezoid", None) or np.trapz     # numpy >= 2 renamed it
+
 
 def _mark(f, label: str):
     labels = [x.decode() if isinstance(x, bytes) else str(x) for x in f["meshes/label"][:]]
@@ -61,8 +63,8 @@ def leak_row(path: str) -> dict:
         if "membrane_through_flow" in s:
             th, net = s["membrane_through_flow"][:][sel], s["membrane_leak_rate"][:][sel]
             ts = t[sel]
-            row["through / V"] = float(np.trapezoid(th, ts)) / v0
-            row["net / V"] = float(np.trapezoid(net, ts)) / v0
+            row["through / V"] = float(_trapezoid(th, ts)) / v0
+            row["net / V"] = float(_trapezoid(net, ts)) / v0
             u = row["average velocity (m/s)"] if row["average velocity (m/s)"] > 0 else float(
                 np.mean(s["cell_velocity"][:][sel]))
             ts_, _ = _mark(f, "x_s")

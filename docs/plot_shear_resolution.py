@@ -53,7 +53,8 @@ def main(argv=None):
     fig, ax = plt.subplots(figsize=(6, 4))
     groups: dict = {}
     for r in rows:
-        groups.setdefault((r["box (a)"], "water, Re = 0.091 a/dx" if r["Re"] > 0.2 else f"Re {r['Re']:.2g}"), []).append(r)
+        label = "water, Re = 0.091 a/dx" if r["Re"] > 0.2 else f"Re {r['Re']:.2g}"
+        groups.setdefault((r["box (a)"], label), []).append(r)
     for (box, re), rs in groups.items():
         ax.plot([r["a/dx"] for r in rs], [r["D"] for r in rs], "o-", label=f"box {box} a, {re}")
     ca = rows[0]["Ca_E"]

@@ -34,14 +34,20 @@ class FrictionConfig:
         "two-step", None, "the fluid velocity the friction reads: 'two-step', the mean (u(t) + u(t - dt)) / 2 of "
         "the last two steps, centred at t - dt/2 like the vertex's half-step velocity and blind to a mode that "
         "flips sign every step; 'current', u(t) as the study's platform reads it, which lets a node-to-node "
-        "mode grow in a few-node slit (fluid.max_odd_even)", check=one_of("two-step", "current"))
+        "mode grow in a few-node slit (fluid.max_odd_even); 'after-force', u(t) + F(t) / (2 rho), the velocity the "
+        "fluid has once the last step's force (coupling and body force) has acted in full: the state the "
+        "exponential exchange's two-body step starts from (the half-force velocity u(t) shows half of it); "
+        "measured: with the exponential exchange at 1000 x Eq. 19 the study case blew up 100 steps after the "
+        "release (a node-to-node mode, 19 m/s), where the two-step mean ran through",
+        check=one_of("two-step", "current", "after-force"))
     exchange: str = quantity(
         "explicit", None, "how one step's friction impulse is taken: 'explicit', zeta (u - v) dt (Eq. 18 stepped "
         "forward, the study's; limited by zeta dt / m and, on the fluid side, by zeta dt N_w / (rho dx^3)); "
         "'exponential', the exact one-step solution for the vertex (with the forces on it) and the fluid mass "
-        "its stencil reads, coupled by Eq. 18 (kernels.exponential_friction): it never overshoots, and as zeta "
-        "grows vertex and fluid reach their common velocity within each step and share the vertex's forces "
-        "by their masses, i.e. a membrane the fluid cannot cross",
+        "its stencil reads, coupled by Eq. 18 (kernels.exponential_friction). In that model it never overshoots, "
+        "and as zeta grows vertex and fluid reach their common velocity within each step and share the "
+        "vertex's forces by their masses; in the LB the fluid's velocity read lags by half a step or more, "
+        "so some slip remains (docs/validation.md, 'A membrane that does not leak')",
         check=one_of("explicit", "exponential"))
     stencil: str = quantity("trilinear", None,
                             "'trilinear' (the study's linear interpolation, 2 nodes per axis) or 'delta4' "
@@ -82,9 +88,10 @@ class FrictionIBM:
                                  "raise vertex_mass or lower units.time_step")
         self.u_field = self.solver.request_velocity_field()
         self.two_step = cfg.fluid_velocity == "two-step"
+        self.after_force = cfg.fluid_velocity == "after-force"
         self._u_previous = None
         """u(t - dt) for the two-step mean (None until the first exchange)."""
-        self.u = np.empty_like(self.u_field) if self.two_step else self.u_field
+        self.u = np.empty_like(self.u_field) if self.two_step or self.after_force else self.u_field
         """The fluid velocity the friction reads (see FrictionConfig.fluid_velocity)."""
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale
@@ -118,6 +125,10 @@ class FrictionIBM:
             if self._u_previous is None:
                 self._u_previous = self.u_field.copy()
             K.two_step_mean(self.u_field, self._u_previous, self.u)
+        elif self.after_force:
+            fb = self.solver.body_force_lattice
+            K.after_force_velocity(self.u_field, self.solver.force_applied, self.solver.density_field,
+                                   self.solver.fluid_mask, fb[0], fb[1], fb[2], self.u)
         if self.exponential:
             self.effective_friction()
         zv = self.exchange_coefficients
@@ -256,22 +267,28 @@ class FrictionIBM:
                 quantity=f"{'effective ' if self.exponential else ''}zeta dt / m ({m.name})",
                 safe=f"zeta dt / m < min({self.A_MAX}, 2 - (omega dt)^2 / 2) = {lim:.3g}",
                 message=(f"friction {self.zeta_si:.3g} kg/s at time step {dt:.3g} s and the {m.name}'s vertex mass "
-                         f"{m.vertex_mass:.3g} kg gives zeta dt / m = {a:.3g}, "
-                         f"{'below' if a < lim else 'above'} {lim:.3g} (the explicit "
-                         f"friction with the {m.name}'s stiffest mode at omega dt = {w:.3g}): lower "
-                         f"{self.path}.{field}, units.time_step or raise the vertex_mass")))
+                         f"{m.vertex_mass:.3g} kg gives {'an effective ' if self.exponential else ''}"
+                         f"zeta dt / m = {a:.3g}, {'below' if a < lim else 'above'} {lim:.3g} (the explicit "
+                         f"friction with the {m.name}'s stiffest mode at omega dt = {w:.3g}"
+                         + ("; the exponential exchange keeps the explicit one's limit, unmeasured for it, and "
+                            "its a is at most M / (m + M)" if self.exponential else "")
+                         + f"): lower {self.path}.{field}, units.time_step or raise the vertex_mass")))
         tau = self.solver.tau
         beta = max(self.guard_friction(m.mass, nw, rho) for m in self.model.membranes) * nw / rho
         if self.exponential:
+            measured = exponential_beta_measured(self.stencil, tau)
             out.append(upper_limit(
-                f"{self.path}.{field}", beta, EXPONENTIAL_BETA_MEASURED, severity="warning",
+                f"{self.path}.{field}", beta, measured, severity="warning",
                 quantity="effective zeta dt N_w / (rho dx^3)",
-                safe=f"< {EXPONENTIAL_BETA_MEASURED} (the largest measured; < 1 by construction)",
+                safe=(f"< {measured:.4g}, the largest measured (delta4, tau = {tau:.3g}); < 1 by construction"
+                      if measured > 0 else "measured with the 4-point delta only"),
                 message=(f"the exponential exchange takes beta = {beta:.3g} of a node's fluid mass per time step "
-                         f"(at most m / (m + M) < 1, M = rho dx^3 / N_w); it was stable wherever measured, up to "
-                         f"{EXPONENTIAL_BETA_MEASURED} (tau 0.51-0.8), and this scene is "
-                         f"{'within' if beta < EXPONENTIAL_BETA_MEASURED else 'beyond'} that: lower the vertex_mass "
-                         f"to stay within it")))
+                         f"(at most m / (m + M) < 1, M = rho dx^3 / N_w). It was measured stable with the 4-point "
+                         f"delta only, up to 0.556 at tau 0.51-0.8 and 0.816 at tau 0.53 "
+                         f"(EXPONENTIAL_BETA_MEASURED), and this scene is "
+                         f"{'within' if beta < measured else 'outside'} that: to stay within it lower "
+                         f"{self.path}.{field} or the vertex_mass (beta <= m / (m + M))"
+                         + ("" if self.delta4 else ", or use stencil = 'delta4'"))))
         else:
             out.append(self._explicit_fluid_limit(beta, tau, nw, field))
         gap = self.solver.geometry.narrowest_gap
@@ -314,11 +331,23 @@ class FrictionIBM:
         return out
 
 
-EXPONENTIAL_BETA_MEASURED = 0.816
-"""The largest effective beta at which the exponential exchange was run and measured stable: the study's
-squeeze at 100 to 10^4 x Eq. 19 (tau 0.53; beta 0.816 as the guard estimates it); the stability map's
-friction-exponential family (capsule in shear, tau 0.51-0.8, 10 to 10^4 x Eq. 19: all 16 stable, beta up
-to 0.556, where the explicit exchange blows up from 0.22 at tau 0.51). Beyond it the guard warns."""
+EXPONENTIAL_BETA_MEASURED = 0.8161
+"""The largest effective beta at which the exponential exchange was run and measured stable, with the 4-point
+delta: the study's squeeze at 100 to 10^4 x Eq. 19 (tau 0.53; beta 0.81600 as the guard estimates it at
+10^3-10^4 x). The stability map's friction-exponential family (capsule in shear, tau 0.51-0.8, 10 to 10^4 x
+Eq. 19, the two-step fluid velocity) was stable at all 16 points, with beta up to 0.556; the explicit
+exchange blows up from 0.22 at tau 0.51."""
+EXPONENTIAL_BETA_CAPSULE = 0.5561
+"""The largest beta of the friction-exponential family (all stable), the measured range below tau 0.53."""
+
+
+def exponential_beta_measured(stencil: str, tau: float) -> float:
+    """The largest effective beta measured stable for the exponential exchange at this stencil and tau: 0 for
+    the trilinear stencil (never measured: the guard warns), EXPONENTIAL_BETA_MEASURED from tau 0.53 on,
+    EXPONENTIAL_BETA_CAPSULE below."""
+    if stencil != "delta4":
+        return 0.0
+    return EXPONENTIAL_BETA_MEASURED if tau >= 0.53 - 1e-9 else EXPONENTIAL_BETA_CAPSULE
 
 SLIT_NODES = 7
 """Gaps of this many fluid nodes or fewer get the slit limit (the mode was measured in 5- and 7-node slits)."""

@@ -96,6 +96,27 @@ def _delta4_stencil(p, n, w, k):
         k[a] = _wrap(b + a, n)
 
 
+@numba.njit(cache=True, error_model="numpy", boundscheck=False, parallel=True)
+def after_force_velocity(u, force, rho, fluid, gx, gy, gz, out):
+    """out = u + (F + rho g) / (2 rho) on fluid nodes, 0 on solid ones: the half-force velocity u of the last
+    step (Guo forcing) moved on by the other half of that step's force, i.e. the velocity of the populations
+    the step left behind (flowsolvers.kernels.fluid_moments without its -F/2). ``force`` is the coupling's
+    field of that step (normalised to rho = 1, as the kernel takes it), g the body force per mass."""
+    n0 = u.shape[1]
+    for i0 in numba.prange(n0):
+        for i1 in range(u.shape[2]):
+            for i2 in range(u.shape[3]):
+                if not fluid[i0, i1, i2]:
+                    out[0, i0, i1, i2] = 0.0
+                    out[1, i0, i1, i2] = 0.0
+                    out[2, i0, i1, i2] = 0.0
+                    continue
+                r = rho[i0, i1, i2]
+                out[0, i0, i1, i2] = u[0, i0, i1, i2] + 0.5 * (force[0, i0, i1, i2] + gx) / r
+                out[1, i0, i1, i2] = u[1, i0, i1, i2] + 0.5 * (force[1, i0, i1, i2] + gy) / r
+                out[2, i0, i1, i2] = u[2, i0, i1, i2] + 0.5 * (force[2, i0, i1, i2] + gz) / r
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4):
     """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
@@ -271,9 +292,10 @@ def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
     With mu = m M / (m + M) and lambda = zeta / mu the slip s = u - v obeys s' = -lambda s - F / m, so
     s(t) = s_inf + (s - s_inf) exp(-lambda t), s_inf = -F mu / (m zeta), and the impulse zeta int s dt is
     zeta_i s - g_i F with zeta_i = mu (1 - exp(-lambda)) and g_i = (mu / m) (1 - (1 - exp(-lambda)) / lambda).
-    For zeta << mu these tend to (zeta, 0), Eq. 18; for zeta -> infinity to (mu, M / (m + M)): vertex and
-    fluid reach their common velocity within the step and share F by their masses, as the classical immersed
-    boundary does in its limit of a massless vertex."""
+    For zeta << mu these tend to (zeta, 0), Eq. 18; for zeta -> infinity to (mu, M / (m + M)): the two bodies
+    reach their common velocity within the step and share F by their masses, as the classical immersed
+    boundary does in its limit of a massless vertex. The LB fluid is not a frozen body (its velocity read
+    shows half of the last impulse), so in a run some slip remains (docs/validation.md)."""
     n0, n1, n2 = weight_sum.shape
     flat = weight_sum.reshape(-1)
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
@@ -289,7 +311,7 @@ def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
         decayed = -math.expm1(-lam)                    # 1 - exp(-lambda)
         out[i, 0] = mu * decayed
         # 1 - (1 - exp(-l)) / l, by its series where the difference cancels
-        rest = lam / 2.0 - lam * lam / 6.0 + lam * lam * lam / 24.0 if lam < 1e-3 else 1.0 - decayed / lam
+        rest = lam * (0.5 - lam * (1.0 / 6.0 - lam * (1.0 / 24.0 - lam / 120.0))) if lam < 1e-3 else 1.0 - decayed / lam
         out[i, 1] = mu / mass * rest
 
 

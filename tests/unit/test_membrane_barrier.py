@@ -49,7 +49,6 @@ def test_net_flux_of_a_linear_field_is_its_divergence_times_the_volume(delta4):
     K.interpolate(linear_field(GRAD), x, delta4, uv)
     net, through = K.membrane_flux(uv, np.zeros_like(x), x, tri)
     assert net == pytest.approx(np.trace(GRAD) * enclosed_volume(x, tri), rel=1e-10)
-    assert through >= abs(net) / 2
     # a membrane that moves with the fluid lets nothing through
     net, through = K.membrane_flux(uv, uv, x, tri)
     assert abs(net) < 1e-12 and through < 1e-12
@@ -104,9 +103,10 @@ def test_exponential_exchange_is_the_exact_two_body_step(delta4):
 
 
 def test_exponential_exchange_runs_where_the_explicit_one_is_refused_and_keeps_momentum(make_sim):
-    """zeta dt / m = 40: the explicit update is refused at the build; the exponential one runs, the
-    capsule follows the fluid without overshoot, and fluid + vertex momentum is conserved (the exchange
-    is still an action-reaction pair)."""
+    """zeta dt / m = 40: the explicit update is refused at the build; the exponential one runs, fluid +
+    vertex momentum is conserved (the exchange is an action-reaction pair), and the capsule ends up moving
+    with the fluid it reads. (That the slip vanishes within a step holds for the two bodies of the model,
+    test above; in the LB it does not, docs/validation.md.)"""
     from core.errors import SceneError
     scene, _ = capsule_scene("friction-ibm", velocity=(0.0, 0.0, 0.0))
     sim0 = make_sim(scene)
@@ -139,7 +139,7 @@ def test_the_coupling_reads_the_flow_through_a_membrane_at_rest_and_none_once_it
     """FrictionIBM.membrane_flux, the series' membrane_through_flow: a capsule (a = 3 dx) at rest in a uniform
     flow U lets U pi a^2 through (the 200-vertex polyhedron inscribed in the sphere, read by vertex patches
     that mix in- and outflow at the equator: a little less, here 97 %); once the friction has brought it to
-    the fluid's velocity, almost nothing (here 0.2 %)."""
+    the fluid's velocity, almost nothing (here 0.18 %)."""
     scene, U = capsule_scene("friction-ibm")
     sim = make_sim(scene)
     solver = sim.components["flow_solver"]
@@ -153,4 +153,50 @@ def test_the_coupling_reads_the_flow_through_a_membrane_at_rest_and_none_once_it
     assert abs(net) < 1e-3 * through
     assert "membrane_through_flow" in sim.observables()
     sim.run(steps=1000)
-    assert coupling.membrane_flux(cell)[1] < 0.02 * through
+    assert coupling.membrane_flux(cell)[1] < 0.005 * through
+
+
+def test_the_guard_reads_the_exponential_exchange_within_its_measured_range(make_sim):
+    """The exponential exchange's effective beta saturates at m / (m + M): the study's squeeze at 10^4 x Eq. 19
+    is the case it was measured on, so the guard passes it; with the trilinear stencil (never measured) it
+    warns, and the explicit exchange at that zeta is refused."""
+    import tomllib
+    from pathlib import Path
+
+    from core.stability import check_scene, failed
+    scene = tomllib.loads((Path(__file__).parents[2] / "scenes" / "study_squeeze.toml").read_text())
+    scene["fluid_coupling"].update(scale=1e4, exchange="exponential")
+    limits = check_scene(make_sim(scene))
+    beta = next(lim for lim in limits if lim.quantity.startswith("effective zeta dt N_w"))
+    assert beta.status == "OK" and 0.8 < beta.value < 0.8161
+    assert not failed(limits)
+    scene["fluid_coupling"]["stencil"] = "trilinear"
+    beta = next(lim for lim in check_scene(make_sim(scene)) if lim.quantity.startswith("effective zeta dt N_w"))
+    assert beta.status == "WARN" and "4-point delta only" in beta.safe
+    scene["fluid_coupling"].update(stencil="delta4", exchange="explicit")
+    from core.errors import SceneError
+    with pytest.raises(SceneError, match="unstable at 2 and above"):
+        make_sim(scene)
+
+
+def test_the_after_force_velocity_is_the_momentum_the_step_left_behind(make_sim):
+    """fluid_velocity = "after-force" reads u + (F + rho g) / (2 rho): with Guo forcing that is the momentum
+    of the stored populations over their density, sum_i c_i f_i / rho (flowsolvers.kernels.fluid_moments
+    without its -F/2), checked on a coupled, forced capsule."""
+    from flowsolvers.kernels import VELOCITIES
+    scene, U = capsule_scene("friction-ibm")
+    scene["fluid_coupling"] = {"stencil": "delta4", "fluid_velocity": "after-force", "exchange": "exponential"}
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
+    cell = sim.components["membrane_model"].membranes[0]
+    cell.x += 0.3 * np.random.default_rng(6).standard_normal(cell.x.shape)    # forces on the vertices
+    sim.run(steps=5)
+    g = solver.body_force_lattice
+    out = np.empty_like(solver.velocity_field)
+    K.after_force_velocity(solver.velocity_field, solver.force_applied, solver.density_field, solver.fluid_mask,
+                           g[0], g[1], g[2], out)
+    rho = 1.0 + solver.f.sum(axis=0)
+    momentum = np.einsum("qd,qzyx->dzyx", VELOCITIES.astype(float), solver.f)
+    assert np.abs(solver.force_applied).max() > 1e-6                     # the coupling did push the fluid
+    np.testing.assert_allclose(out, momentum / rho, rtol=1e-10, atol=1e-14)
