@@ -29,7 +29,7 @@ def test_continuum_neo_hookean_capsule_at_large_deformation(registry, law):
     mu gamma_dot a / E_s = 0.1 (gamma_dot t = 8; D settles by gamma_dot t = 4): D within +-0.02 of the
     published 0.385-0.393 (Ramanujan & Pozrikidis 1998; Doddi & Bagchi 2008), where the spring network gives
     0.346 (it strain-hardens: docs/validation.md, "Membrane laws"). This checks the law in a flow on the coarse
-    set-up; refined (a = 8 dx) D converges to about 0.43, above the range (docs/validation.md)."""
+    set-up (Re = 0.36); refined at a matched Re = 0.091, D converges to 0.399 (docs/validation.md)."""
     u = 0.3 * 1.2124                                                     # Ca = mu gamma_dot a / G_s = 0.3
     scene = load_scene(SCENE, registry, [f"components.membrane_model={law}", "run.duration=3.52e-4",
                                          f"geometry.lower_wall_velocity=[{-u}, 0.0, 0.0]",
@@ -40,3 +40,29 @@ def test_continuum_neo_hookean_capsule_at_large_deformation(registry, law):
     assert d["capillary_number"] / 3 == pytest.approx(0.1, rel=1e-3)    # mu gamma_dot a / E_s, E_s = 3 G_s
     assert 0.385 - 0.02 < d["taylor_deformation"] < 0.393 + 0.02
     assert abs(d["cell_volume_drift"]) < 0.02
+
+
+def test_a_nucleated_capsule_deforms_less_than_a_simple_one(registry):
+    """The compound capsule in shear (the study's own validation of its compound cell): a concentric nucleus
+    (eta = 0.5, 5 x the cell's k_s, the Morse contact of Table II) makes the cell deform less and incline
+    more than the simple capsule at the same Ca (published trend: Luo et al.; Alizad Banaei et al.). Coarse:
+    a = 4 dx, 500 + 250 vertices, gamma_dot t = 8, mu gamma_dot a / E_s = 0.1 (here D 0.177 against 0.394;
+    docs/validation.md, at a = 6 dx: 0.183 against 0.416)."""
+    u = 0.3 * 1.2124
+    common = ["components.membrane_model=neohookean-continuum", "run.duration=3.52e-4",
+              f"geometry.lower_wall_velocity=[{-u}, 0.0, 0.0]", f"geometry.upper_wall_velocity=[{u}, 0.0, 0.0]"]
+    nucleus = ["components.contact=morse", "membrane_model.nucleus.radius=2e-6", "membrane_model.nucleus.vertices=0",
+               "membrane_model.nucleus.stretching=3.5e-3", "membrane_model.nucleus.local_area=0.0",
+               "membrane_model.nucleus.global_area=0.0", "membrane_model.nucleus.volume=0.0",
+               "membrane_model.nucleus.bending=1e-19", "membrane_model.nucleus.center=[12e-6, 16e-6, 8e-6]",
+               "contact.epsilon=1e-14", "contact.alpha=2e6", "contact.r_min=1e-6", "contact.r_cut=1e-6"]
+    out = {}
+    for name, extra in (("simple", []), ("compound", nucleus)):
+        sim = Simulation(load_scene(SCENE, registry, common + extra), registry)
+        sim.run(duration=3.52e-4)
+        out[name] = sim.derived()
+    simple, compound = out["simple"], out["compound"]
+    assert compound["taylor_deformation"] < 0.8 * simple["taylor_deformation"]
+    assert compound["inclination_angle"] > simple["inclination_angle"]
+    assert compound["inclination_angle"] < 3.141592653589793 / 4 + 0.05    # at most the 45 deg of a sphere
+    assert abs(compound["cell_volume_drift"]) < 0.02 and abs(compound["nucleus_volume_drift"]) < 0.02
