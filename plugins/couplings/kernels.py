@@ -117,6 +117,18 @@ def after_force_velocity(u, force, rho, fluid, gx, gy, gz, out):
                 out[2, i0, i1, i2] = u[2, i0, i1, i2] + 0.5 * (force[2, i0, i1, i2] + gz) / r
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")
+def _gather(uf, w, off, m):
+    """The velocity sum_q w_q u(node q) of one vertex's stencil (``_stencil``) from the flat [3, nodes] field."""
+    ax, ay, az = 0.0, 0.0, 0.0
+    for q in range(m):
+        o = off[q]
+        ax += w[q] * uf[0, o]
+        ay += w[q] * uf[1, o]
+        az += w[q] * uf[2, o]
+    return ax, ay, az
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4):
     """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
@@ -125,12 +137,7 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(lo, hi):
         m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
-        ax, ay, az = 0.0, 0.0, 0.0
-        for q in range(m):
-            o = off[q]
-            ax += w[q] * uf[0, o]
-            ay += w[q] * uf[1, o]
-            az += w[q] * uf[2, o]
+        ax, ay, az = _gather(uf, w, off, m)
         z, g = exchange[i, 0], exchange[i, 1]
         frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
         fry = z * (ay - v[i, 1]) - g * force_vertex[i, 1]
@@ -256,12 +263,7 @@ def interpolate(field, pos, delta4, out):
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(pos.shape[0]):
         m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
-        ax, ay, az = 0.0, 0.0, 0.0
-        for q in range(m):
-            o = off[q]
-            ax += w[q] * ff[0, o]
-            ay += w[q] * ff[1, o]
-            az += w[q] * ff[2, o]
+        ax, ay, az = _gather(ff, w, off, m)
         out[i, 0] = ax
         out[i, 1] = ay
         out[i, 2] = az
