@@ -98,10 +98,10 @@ def _delta4_stencil(p, n, w, k):
 
 @numba.njit(cache=True, error_model="numpy", boundscheck=False, parallel=True)
 def after_force_velocity(u, force, rho, fluid, gx, gy, gz, out):
-    """out = u + (F + rho g) / (2 rho) on fluid nodes, 0 on solid ones: the half-force velocity u of the last
+    """out = u + (F + g) / (2 rho) on fluid nodes, 0 on solid ones: the half-force velocity u of the last
     step (Guo forcing) moved on by the other half of that step's force, i.e. the velocity of the populations
     the step left behind (flowsolvers.kernels.fluid_moments without its -F/2). ``force`` is the coupling's
-    field of that step (normalised to rho = 1, as the kernel takes it), g the body force per mass."""
+    field of that step and g the body force, both normalised to rho = 1 as the LB kernel takes them."""
     n0 = u.shape[1]
     for i0 in numba.prange(n0):
         for i1 in range(u.shape[2]):
