@@ -132,11 +132,29 @@ def _gather(uf, w, off, m):
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4):
     """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
-    force onto the vertex, its opposite spread with the same weights. uf, ff are the flat [3, nodes] fields."""
+    force onto the vertex, its opposite spread with the same weights. uf, ff are the flat [3, nodes] fields.
+    The 4-point delta's weights are built here rather than through ``_stencil``: through it (a call with
+    a count the compiler cannot see) this pass took 0.82 instead of 0.64 ms on the study case."""
+    wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
+    kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(lo, hi):
-        m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        if delta4:
+            _delta4_stencil(pos[i, 0], n2, wx, kx)
+            _delta4_stencil(pos[i, 1], n1, wy, ky)
+            _delta4_stencil(pos[i, 2], n0, wz, kz)
+            m = 0
+            for a in range(4):
+                for b in range(4):
+                    wab = wz[a] * wy[b]
+                    base = (kz[a] * n1 + ky[b]) * n2
+                    for c in range(4):
+                        w[m] = wab * wx[c]
+                        off[m] = base + kx[c]
+                        m += 1
+        else:
+            m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, False, axis_w, axis_k, w, off)
         ax, ay, az = _gather(uf, w, off, m)
         z, g = exchange[i, 0], exchange[i, 1]
         frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
