@@ -209,16 +209,13 @@ class FrictionIBM:
 
     def guard_friction(self, mass: float, nw: float, density: float) -> float:
         """The friction coefficient per step the guard reads (lattice units): zeta for the explicit exchange;
-        for the exponential one, its effective zeta (kernels.exponential_friction) on a node with the
-        estimated N_w = ``vertices_per_node`` vertices, mu (1 - exp(-zeta / mu)), mu = m M / (m + M),
-        M = rho dx^3 / N_w. ``stability_limits`` holds it against the vertex-side limit and, on the fluid side,
-        against the range where the exponential exchange was measured (docs/validation.md, "A membrane that
-        does not leak")."""
+        for the exponential one, its effective zeta (kernels.two_body_exchange) on a node with the
+        estimated N_w = ``vertices_per_node`` vertices, M = rho dx^3 / N_w. ``stability_limits`` holds it
+        against the vertex-side limit and, on the fluid side, against the range where the exponential exchange
+        was measured (docs/validation.md, "A membrane that does not leak")."""
         if not self.exponential:
             return self.zeta
-        fluid_mass = density / nw
-        mu = mass * fluid_mass / (mass + fluid_mass)
-        return -mu * math.expm1(-self.zeta / mu)
+        return K.two_body_exchange(self.zeta, mass, density / nw)[0]
 
     A_MAX = 0.6
     """Largest zeta dt / m the guard accepts (measured, see ``stability_limits``)."""

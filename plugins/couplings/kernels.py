@@ -301,6 +301,22 @@ def spread_stencil_weights(weight_sum, pos, delta4):
             flat[off[q]] += w[q]
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def two_body_exchange(zeta, mass, fluid_mass):
+    """(zeta_i, g_i) of the exact one-step friction exchange between a vertex of ``mass`` and ``fluid_mass``
+    (lattice units, dt = 1; ``exponential_friction`` derives it): mu = m M / (m + M), lambda = zeta / mu,
+    zeta_i = mu (1 - exp(-lambda)), g_i = (mu / m) (1 - (1 - exp(-lambda)) / lambda)."""
+    mu = mass * fluid_mass / (mass + fluid_mass)
+    lam = zeta / mu
+    decayed = -math.expm1(-lam)                    # 1 - exp(-lambda)
+    # 1 - (1 - exp(-l)) / l, by its series where the difference cancels
+    if lam < 1e-3:
+        rest = lam * (0.5 - lam * (1.0 / 6.0 - lam * (1.0 / 24.0 - lam / 120.0)))
+    else:
+        rest = 1.0 - decayed / lam
+    return mu * decayed, mu / mass * rest
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
     """The exponential friction exchange (lattice units, dt = 1): out[i] = (zeta_i, g_i), the coefficients
@@ -325,14 +341,7 @@ def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
         n = 0.0
         for q in range(m):
             n += w[q] * flat[off[q]]
-        fluid_mass = density / n
-        mu = mass * fluid_mass / (mass + fluid_mass)
-        lam = zeta / mu
-        decayed = -math.expm1(-lam)                    # 1 - exp(-lambda)
-        out[i, 0] = mu * decayed
-        # 1 - (1 - exp(-l)) / l, by its series where the difference cancels
-        rest = lam * (0.5 - lam * (1.0 / 6.0 - lam * (1.0 / 24.0 - lam / 120.0))) if lam < 1e-3 else 1.0 - decayed / lam
-        out[i, 1] = mu / mass * rest
+        out[i, 0], out[i, 1] = two_body_exchange(zeta, mass, density / n)
 
 
 @numba.njit(cache=True, error_model="numpy")
