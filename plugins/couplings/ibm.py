@@ -53,6 +53,12 @@ class FrictionConfig:
                             "'trilinear' (the study's linear interpolation, 2 nodes per axis) or 'delta4' "
                             "(Peskin's 4-point delta, smoother: see docs/validation.md)",
                             check=one_of("trilinear", "delta4"))
+    near_walls: str = quantity(
+        "full", None, "a stencil that reaches solid nodes: 'full' (the study's) reads the velocity 0 there and "
+        "loses the force spread onto them to the wall; 'fluid-only' drops those nodes and renormalises the "
+        "weights on the fluid nodes to sum to 1, so the vertex reads a mean of the fluid next to it and the "
+        "fluid gets the whole reaction of its friction (docs/validation.md, 'The stencil next to a wall')",
+        check=one_of("full", "fluid-only"))
 
 
 def friction_coefficient(cfg: FrictionConfig, n_vertices: int, area: float, viscosity: float) -> float:
@@ -97,6 +103,9 @@ class FrictionIBM:
         self.scale = self.solver.force_field_scale
         self.stencil = cfg.stencil
         self.delta4 = cfg.stencil == "delta4"
+        self.fluid = (np.ascontiguousarray(self.solver.fluid_mask, dtype=np.float64).reshape(-1)
+                      if cfg.near_walls == "fluid-only" else None)
+        """The flat fluid mask the kernels renormalise the stencils over (None: the full stencil)."""
         self.exchange_coefficients = {m.name: np.column_stack([np.full(m.n, self.zeta), np.zeros(m.n)])
                                       for m in self.model.membranes}
         """Per vertex (zeta_i, g_i), what the kernels take (kernels module docstring): (zeta, 0) for the explicit
@@ -114,10 +123,11 @@ class FrictionIBM:
         s = self._weight_sum
         s[...] = 0.0
         for m in self.model.membranes:
-            K.spread_stencil_weights(s, m.x, self.delta4)
+            K.spread_stencil_weights(s, m.x, self.delta4, self.fluid)
         rho = self.solver.density_lattice
         for m in self.model.membranes:
-            K.exponential_friction(s, m.x, self.delta4, self.zeta, m.mass, rho, self.exchange_coefficients[m.name])
+            K.exponential_friction(s, m.x, self.delta4, self.zeta, m.mass, rho, self.exchange_coefficients[m.name],
+                                   self.fluid)
 
     def exchange(self, sim=None):
         self._exchanges += 1
@@ -134,12 +144,12 @@ class FrictionIBM:
         zv = self.exchange_coefficients
         if self.stencil == "trilinear":
             for m in self.model.membranes:
-                K.friction_trilinear(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale)
+                K.friction_trilinear(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale, self.fluid)
             return
         threads = partitions()          # the pool, not the threads running now: results never depend on those
         if threads == 1 and self.field.dtype == np.float64:
             for m in self.model.membranes:
-                K.friction_delta4(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale)
+                K.friction_delta4(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale, self.fluid)
             return
         # the spreading goes into float64 buffers even for a float32 field: the scattered float32 stores
         # cost more than one pass that adds the buffers into the field (the study's case, float32, kernel
@@ -150,10 +160,11 @@ class FrictionIBM:
         if len(ms) == 2:                 # cell and nucleus: one pass, the buffers cleared and summed once
             a, b = ms
             K.friction_delta4_parallel_pair(self.u, a.x, a.v, a.f, zv[a.name], b.x, b.v, b.f, zv[b.name], self.field,
-                                            self.scale, self._buffers)
+                                            self.scale, self._buffers, self.fluid)
             return
         for m in ms:
-            K.friction_delta4_parallel(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale, self._buffers)
+            K.friction_delta4_parallel(self.u, m.x, m.v, zv[m.name], m.f, self.field, self.scale, self._buffers,
+                                       self.fluid)
 
     def operations(self):
         return [Operation("friction-coupling", "coupling", self.exchange)]
@@ -165,7 +176,7 @@ class FrictionIBM:
         area vectors. A membrane the fluid cannot cross has both 0; with the volume term holding the volume,
         net stays near 0 while through measures the fluid that passes in at one side and out at the other."""
         uv = np.empty_like(membrane.x)
-        K.interpolate(self.u_field, membrane.x, self.delta4, uv)
+        K.interpolate(self.u_field, membrane.x, self.delta4, uv, self.fluid)
         return K.membrane_flux(uv, membrane.v, membrane.x, membrane.triangles)
 
     def _cell_flux(self) -> tuple[float, float]:
@@ -320,6 +331,7 @@ class FrictionIBM:
     def derived(self):
         cell = self.model.membranes[0]
         out = {"fluid_coupling": "friction-ibm", "coupling_stencil": self.stencil,
+               "coupling_near_walls": self.cfg.near_walls,
                "friction_exchange": self.cfg.exchange,
                "friction_coefficient": self.zeta_si, "friction_dt_over_mass": self.zeta / cell.mass}
         if self.exponential:

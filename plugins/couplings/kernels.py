@@ -6,6 +6,12 @@ so the two are adjoint: the force spread sums exactly to the force applied. The 
 exchange's coefficients per vertex, ``exchange[i] = (zeta_i, g_i)``: the vertex gets zeta_i (u - v) - g_i F_i,
 F_i the forces already on it, and the fluid the opposite. Eq. 18 stepped explicitly is (zeta, 0) for every
 vertex; the exponential exchange's are ``exponential_friction``'s.
+
+Near a wall part of a stencil lies on solid nodes. By default (the study's) those read the velocity 0 and
+the force spread onto them is lost to the wall. The kernels that take ``fluid`` (the flat fluid mask, 1 on
+fluid nodes, 0 on solid ones) instead drop those weights and renormalise the rest to sum to 1
+(``_fluid_only``): the vertex then reads a weighted mean of the fluid nodes, and the whole reaction of its
+friction goes into the fluid.
 """
 from __future__ import annotations
 
@@ -129,8 +135,24 @@ def _gather(uf, w, off, m):
     return ax, ay, az
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")
+def _fluid_only(w, off, m, fluid):
+    """Drop the stencil weights on solid nodes (fluid[off] == 0) and renormalise the rest to sum to 1 (module
+    docstring); a stencil wholly on solid nodes keeps no weight."""
+    total = 0.0
+    for q in range(m):
+        if fluid[off[q]] == 0:
+            w[q] = 0.0
+        else:
+            total += w[q]
+    if total > 0.0:
+        inv = 1.0 / total
+        for q in range(m):
+            w[q] *= inv
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4):
+def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4, fluid=None):
     """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
     force onto the vertex, its opposite spread with the same weights. uf, ff are the flat [3, nodes] fields.
     The 4-point delta's weights are built here rather than through ``_stencil``: through it (a call with
@@ -155,6 +177,8 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
                         m += 1
         else:
             m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, False, axis_w, axis_k, w, off)
+        if fluid is not None:
+            _fluid_only(w, off, m, fluid)
         ax, ay, az = _gather(uf, w, off, m)
         z, g = exchange[i, 0], exchange[i, 1]
         frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
@@ -172,23 +196,23 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def friction_trilinear(u, pos, v, exchange, force_vertex, field, scale):
+def friction_trilinear(u, pos, v, exchange, force_vertex, field, scale, fluid=None):
     """One pass of Eq. 18 per vertex with the trilinear stencil (the study's linear interpolation): same
     result as interpolate_trilinear + friction_exchange + spread_trilinear, without intermediate arrays."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
     _friction_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
-                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], False)
+                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], False, fluid)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def friction_delta4(u, pos, v, exchange, force_vertex, field, scale):
+def friction_delta4(u, pos, v, exchange, force_vertex, field, scale, fluid=None):
     """One pass of Eq. 18 per vertex with the 4-point delta: same result as interpolate_delta4 +
     friction_exchange + spread_delta4, with the separable weights evaluated once per axis (12 instead of
     2 x 64 evaluations of phi4), the 64 weights and flat node offsets computed once for both passes, and
     no intermediate arrays."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
     _friction_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
-                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True)
+                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True, fluid)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
@@ -203,7 +227,7 @@ def _add_buffers(ff, buffers):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
-def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, buffers):
+def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, buffers, fluid=None):
     """friction_delta4 on several threads: each spreads into its own buffer [3, nodes] of ``buffers``
     [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding)."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
@@ -215,12 +239,13 @@ def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, bu
         buf = buffers[t]
         buf[:, :] = 0.0
         _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buf, scale, t * n // nt,
-                        (t + 1) * n // nt, True)
+                        (t + 1) * n // nt, True, fluid)
     _add_buffers(field.reshape(3, nodes), buffers)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
-def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_b, exchange_b, field, scale, buffers):
+def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_b, exchange_b, field, scale, buffers,
+                                  fluid=None):
     """friction_delta4_parallel for two membranes (cell and nucleus) in one pass: each thread takes its
     share of both, so the buffers are cleared and summed once per step instead of once per membrane."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
@@ -232,9 +257,9 @@ def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_
         buf = buffers[t]
         buf[:, :] = 0.0
         _friction_range(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt, (t + 1) * na // nt,
-                        True)
+                        True, fluid)
         _friction_range(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt,
-                        True)
+                        True, fluid)
     _add_buffers(field.reshape(3, nodes), buffers)
 
 
@@ -273,14 +298,17 @@ def _stencil(px, py, pz, n0, n1, n2, delta4, axis_w, axis_k, w, off):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def interpolate(field, pos, delta4, out):
-    """out[v, d] = field[d] interpolated at pos[v] with the coupling's stencil (4-point delta or trilinear)."""
+def interpolate(field, pos, delta4, out, fluid=None):
+    """out[v, d] = field[d] interpolated at pos[v] with the coupling's stencil (4-point delta or trilinear);
+    with ``fluid``, over the fluid nodes only (``_fluid_only``)."""
     n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
     ff = field.reshape(3, n0 * n1 * n2)
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(pos.shape[0]):
         m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        if fluid is not None:
+            _fluid_only(w, off, m, fluid)
         ax, ay, az = _gather(ff, w, off, m)
         out[i, 0] = ax
         out[i, 1] = ay
@@ -288,7 +316,7 @@ def interpolate(field, pos, delta4, out):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def spread_stencil_weights(weight_sum, pos, delta4):
+def spread_stencil_weights(weight_sum, pos, delta4, fluid=None):
     """weight_sum[z, y, x] += every vertex's stencil weights: on each node, the sum S_q over the vertices
     of their weights on it (the vertices per node that N_w of the guard estimates)."""
     n0, n1, n2 = weight_sum.shape
@@ -297,6 +325,8 @@ def spread_stencil_weights(weight_sum, pos, delta4):
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(pos.shape[0]):
         m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        if fluid is not None:
+            _fluid_only(w, off, m, fluid)
         for q in range(m):
             flat[off[q]] += w[q]
 
@@ -318,7 +348,7 @@ def two_body_exchange(zeta, mass, fluid_mass):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
-def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
+def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out, fluid=None):
     """The exponential friction exchange (lattice units, dt = 1): out[i] = (zeta_i, g_i), the coefficients
     whose explicit step gives vertex i the friction impulse zeta_i s - g_i F of the exact solution over one
     step of two bodies coupled by Eq. 18: the vertex (mass m, the forces F already on it held constant over
@@ -338,6 +368,8 @@ def exponential_friction(weight_sum, pos, delta4, zeta, mass, density, out):
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(pos.shape[0]):
         m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        if fluid is not None:
+            _fluid_only(w, off, m, fluid)
         n = 0.0
         for q in range(m):
             n += w[q] * flat[off[q]]

@@ -135,3 +135,69 @@ def test_spread_delta4_keeps_the_force_and_its_point_of_application():
     for e, coord in enumerate((x, y, z)):
         np.testing.assert_allclose((field * coord).sum(axis=(1, 2, 3)), (force * pos[:, e:e + 1]).sum(axis=0),
                                    rtol=1e-11, atol=1e-13)
+
+
+# --------------------------------------------------------------------------------------------------
+# The stencil next to a wall (fluid_coupling.near_walls): solid nodes y < 3 of the 12, vertices within 2 nodes
+# of them, so their 4-point stencils reach the wall
+
+def _walled():
+    fluid = np.ones((N, N, N))
+    fluid[:, :3, :] = 0.0                       # [z, y, x]: solid nodes y <= 2, the halfway wall at y = 2.5
+    rng = np.random.default_rng(11)
+    # y in [2.6, 3.9]: every 4-point stencil reaches node 2, the trilinear one where y < 3
+    pos = np.column_stack([rng.uniform(4.0, 7.0, 20), rng.uniform(2.6, 3.9, 20), rng.uniform(4.0, 7.0, 20)])
+    return fluid, pos
+
+
+WALL_KERNELS = {
+    "friction_delta4": lambda u, p, z, fv, fd, fl: K.friction_delta4(u, p, np.zeros_like(p), z, fv, fd, 1.0, fl),
+    "friction_delta4_parallel": lambda u, p, z, fv, fd, fl: K.friction_delta4_parallel(
+        u, p, np.zeros_like(p), z, fv, fd, 1.0, np.zeros((numba.get_num_threads(), 3, fd[0].size)), fl),
+    "friction_trilinear": lambda u, p, z, fv, fd, fl: K.friction_trilinear(u, p, np.zeros_like(p), z, fv, fd, 1.0,
+                                                                           fl),
+}
+
+
+@pytest.mark.parametrize("name", WALL_KERNELS)
+def test_fluid_only_stencil_keeps_the_whole_reaction_in_the_fluid(name):
+    """Momentum: with near_walls = 'fluid-only' the reaction spread onto the fluid nodes sums to -F exactly (the
+    weights on the fluid nodes are renormalised to 1), and a uniform fluid velocity U is read as U exactly (the
+    solid nodes, which hold 0, are not read). The full stencil reads less than U and loses part of the reaction
+    to the wall: both measured here against the same vertices."""
+    fluid, pos = _walled()
+    U = np.array([0.02, -0.01, 0.005])
+    u = np.ascontiguousarray(np.broadcast_to(U[:, None, None, None], (3, N, N, N)) * fluid)
+    zeta = np.column_stack([np.full(len(pos), 0.3), np.zeros(len(pos))])
+    flat = fluid.reshape(-1)
+    results = {}
+    for mode, fl in (("full", None), ("fluid-only", flat)):
+        fv, field = np.zeros_like(pos), np.zeros_like(u)
+        WALL_KERNELS[name](u, pos, zeta, fv, field, fl)
+        on_fluid = (field * fluid).sum(axis=(1, 2, 3))
+        results[mode] = (fv, on_fluid)
+    fv, on_fluid = results["fluid-only"]
+    np.testing.assert_allclose(fv, 0.3 * np.broadcast_to(U, pos.shape), rtol=1e-12)
+    np.testing.assert_allclose(on_fluid, -fv.sum(axis=0), rtol=1e-12)
+    fv_full, on_fluid_full = results["full"]
+    assert np.any(fv_full[:, 0] < 0.3 * U[0] * (1 - 1e-2))                   # the wall's zeros are read
+    lost = 1 - on_fluid_full[0] / -fv_full[:, 0].sum()
+    assert lost > 1e-3                                                          # part of the reaction is lost
+
+
+def test_fluid_only_stencil_is_the_full_one_away_from_walls():
+    """Where no stencil reaches a solid node the two readings are the same to round-off."""
+    u, pos = linear_field(), points()
+    fluid = np.ones(N**3)
+    fluid[:N * N] = 0.0                          # the plane z = 0, out of every stencil (vertices in [4, 7])
+    zeta = np.column_stack([np.full(len(pos), 0.4), np.zeros(len(pos))])
+    a, b = np.zeros_like(pos), np.zeros_like(pos)
+    fa, fb = np.zeros_like(u), np.zeros_like(u)
+    K.friction_delta4(u, pos, np.zeros_like(pos), zeta, a, fa, 1.0)
+    K.friction_delta4(u, pos, np.zeros_like(pos), zeta, b, fb, 1.0, fluid)
+    np.testing.assert_allclose(b, a, rtol=1e-13, atol=1e-16)
+    np.testing.assert_allclose(fb, fa, rtol=1e-13, atol=1e-16)
+    ia, ib = np.zeros_like(pos), np.zeros_like(pos)
+    K.interpolate(u, pos, True, ia)
+    K.interpolate(u, pos, True, ib, fluid)
+    np.testing.assert_allclose(ib, ia, rtol=1e-13, atol=1e-16)
