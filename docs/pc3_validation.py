@@ -83,6 +83,8 @@ def analyse(path: str) -> dict:
     cx, D, H = s["cell_centroid_x"][keep], s["cell_axial_length"][keep], s["cell_height"][keep]
     km = mt >= t0
     mt, cell = mt[km], cell[km]
+    if nuc is not None:
+        nuc = nuc[km]             # the same snapshots as the cell's (it was left unfiltered: drawn too early)
     labels = [lab for lab, k in zip(labels, km) if k]
     front, rear = cell[:, :, 0].max(axis=1), cell[:, :, 0].min(axis=1)
 

@@ -66,3 +66,30 @@ def test_a_nucleated_capsule_deforms_less_than_a_simple_one(registry):
     assert compound["inclination_angle"] > simple["inclination_angle"]
     assert compound["inclination_angle"] < 3.141592653589793 / 4 + 0.05    # at most the 45 deg of a sphere
     assert abs(compound["cell_volume_drift"]) < 0.02 and abs(compound["nucleus_volume_drift"]) < 0.02
+
+
+def _low_re_settings():
+    """docs/shear_low_re.settings, the documented way to set Ca, a/dx and Re (docs is not a package)."""
+    import importlib.util
+    path = SCENE.parents[1] / "docs" / "shear_low_re.py"
+    spec = importlib.util.spec_from_file_location("shear_low_re", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.settings
+
+
+def test_continuum_neo_hookean_capsule_at_small_deformation(registry):
+    """mu gamma_dot a / E_s = 0.0125 at Re = 0.091 (docs/shear_low_re.py), a = 4 dx, 500 vertices, gamma_dot t = 6:
+    D within +-0.02 of Doddi & Bagchi 2008's steady 0.083 (digitised in D. Huet's Basilisk sandbox,
+    data/nh_shear_3d/bagchi_ca0.0125.csv), and above the small-deformation limit 25/4 Ca = 0.078 only by the
+    confinement and the coarse mesh (measured 0.0889 here, 0.0826 at a = 8 dx: docs/validation.md)."""
+    sets = _low_re_settings()(0.0125, 4, 0.091, strain=6.0)
+    scene = load_scene(SCENE, registry, ["components.membrane_model=neohookean-continuum"] + sets)
+    sim = Simulation(scene, registry)
+    sim.run(duration=scene.run.duration)
+    d = sim.derived()
+    assert d["capillary_number"] / 3 == pytest.approx(0.0125, rel=1e-3)
+    rho = sim.components["flow_solver"].density
+    assert rho * d["shear_rate"] * 4e-6 ** 2 / 1e-3 == pytest.approx(0.091, rel=1e-3)        # Re
+    assert 0.083 - 0.02 < d["taylor_deformation"] < 0.083 + 0.02
+    assert abs(d["cell_volume_drift"]) < 0.01
