@@ -54,8 +54,9 @@ class FrictionConfig:
                             "(Peskin's 4-point delta, smoother: see docs/validation.md)",
                             check=one_of("trilinear", "delta4"))
     near_walls: str = quantity(
-        "full", None, "a stencil that reaches solid nodes: 'full' (the study's) reads the velocity 0 there and "
-        "loses the force spread onto them to the wall; 'fluid-only' drops those nodes and renormalises the "
+        "full", None, "a stencil that reaches solid nodes: 'full' (the default; the study does not say how its "
+        "stencil met the walls) reads the velocity 0 there and loses the force spread onto them to the wall; "
+        "'fluid-only' drops those nodes and renormalises the "
         "weights on the fluid nodes to sum to 1, so the vertex reads a mean of the fluid next to it and the "
         "fluid gets the whole reaction of its friction (docs/validation.md, 'The stencil next to a wall')",
         check=one_of("full", "fluid-only"))
@@ -214,8 +215,10 @@ class FrictionIBM:
         Peskin's 4-point delta, 1 for trilinear. The densest membrane counts (for the study's nucleus,
         sigma = 8.8 per um^2: N_w = 4.4; the node sum of its initial mesh is 4.9). A second membrane within
         the stencil's reach adds to it (the cell 1 um from the nucleus: phi(1) = 1/4 of its sigma); the
-        guard's threshold lies below the measured ones by more than that (core/stability.py)."""
-        peak = DELTA_PEAK[self.stencil]
+        guard's threshold lies below the measured ones by more than that (core/stability.py). With
+        near_walls = 'fluid-only' the renormalised weights on the first fluid node next to a wall are larger
+        (FLUID_ONLY_GAIN, taken where two walls meet), and N_w with them."""
+        peak = DELTA_PEAK[self.stencil] * (FLUID_ONLY_GAIN[self.stencil] if self.fluid is not None else 1.0)
         return float(max(m.n / m.reference.area for m in self.model.membranes)) * peak
 
     def guard_friction(self, mass: float, nw: float, density: float) -> float:
@@ -378,6 +381,14 @@ only."""
 
 DELTA_PEAK = {"trilinear": 1.0, "delta4": 0.5}
 """phi(0) of the 1D stencil: the largest weight a membrane's vertices add up to on a node, per vertex/dx^2."""
+FLUID_ONLY_GAIN = {"delta4": (0.8536 / 0.5) * 1.066, "trilinear": 1.0}
+"""How much the fluid-only stencil raises the node sum N_w (against the bulk's phi(0) per vertex/dx^2) on a
+fluid node next to a wall, for a membrane lining that wall where a second wall meets it. 4-point delta: on
+the wall's normal axis a vertex on the halfway wall plane puts phi(0.5) + phi(1.5) = 0.5 on the fluid nodes,
+0.8536 of it renormalised onto the first (bulk peak phi(0) = 0.5); along the membrane, the renormalised
+weights integrated over the vertices' positions give the second fluid node from the other wall 1.066
+instead of 1 (computed with peskin_phi4). Trilinear: 1.0 on both axes (the renormalised weight on the first
+fluid node is at most 1, its bulk peak, and its integral along the membrane 1)."""
 
 
 def friction_beta_limit(stencil: str, tau: float) -> float:

@@ -7,11 +7,11 @@ exchange's coefficients per vertex, ``exchange[i] = (zeta_i, g_i)``: the vertex 
 F_i the forces already on it, and the fluid the opposite. Eq. 18 stepped explicitly is (zeta, 0) for every
 vertex; the exponential exchange's are ``exponential_friction``'s.
 
-Near a wall part of a stencil lies on solid nodes. By default (the study's) those read the velocity 0 and
+Near a wall part of a stencil lies on solid nodes. By default (the study does not say how its stencil met the walls) those read the velocity 0 and
 the force spread onto them is lost to the wall. The kernels that take ``fluid`` (the flat fluid mask, 1 on
 fluid nodes, 0 on solid ones) instead drop those weights and renormalise the rest to sum to 1
 (``_fluid_only``): the vertex then reads a weighted mean of the fluid nodes, and the whole reaction of its
-friction goes into the fluid.
+friction goes into the fluid (a stencil with no fluid node at all keeps its full weights).
 """
 from __future__ import annotations
 
@@ -138,17 +138,17 @@ def _gather(uf, w, off, m):
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")
 def _fluid_only(w, off, m, fluid):
     """Drop the stencil weights on solid nodes (fluid[off] == 0) and renormalise the rest to sum to 1 (module
-    docstring); a stencil wholly on solid nodes keeps no weight."""
+    docstring). A stencil with no fluid node (a vertex deep in a wall, which the run-time wall check
+    reports) keeps its full weights, so the exponential exchange's fluid mass stays finite."""
     total = 0.0
     for q in range(m):
-        if fluid[off[q]] == 0:
-            w[q] = 0.0
-        else:
+        if fluid[off[q]] != 0:
             total += w[q]
-    if total > 0.0:
-        inv = 1.0 / total
-        for q in range(m):
-            w[q] *= inv
+    if total <= 0.0:
+        return
+    inv = 1.0 / total
+    for q in range(m):
+        w[q] = w[q] * inv if fluid[off[q]] != 0 else 0.0
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)

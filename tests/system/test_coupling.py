@@ -105,6 +105,35 @@ def test_soft_sphere_wall_pushes_vertices_off_the_wall(make_sim):
     assert np.all(m.f[far] == 0.0)
 
 
+@pytest.mark.parametrize("stencil", ["delta4", "trilinear"])
+def test_fluid_only_stencil_keeps_the_reaction_off_the_wall(make_sim, stencil):
+    """fluid_coupling.near_walls = 'fluid-only' in a scene: a capsule touching the lower plate, kicked; one
+    friction exchange puts no force on the plate's solid nodes, and the force on the fluid is minus the force
+    on the vertices (exactly: the solver's mask reaches the kernels in the fields' layout). With the full
+    stencil part of the reaction lands on solid nodes."""
+    scene = {"units": lattice_units(0.56),
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "slab", "membrane_model": "oif-neohookean",
+                            "fluid_coupling": "friction-ibm"},
+             "geometry": {"length": 16e-6, "height": 10e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [8e-6, 3.3e-6, 8e-6]}},
+             "fluid_coupling": {"stencil": stencil}}
+    on_solid = {}
+    for mode in ("full", "fluid-only"):
+        sim = make_sim(scene, [f"fluid_coupling.near_walls={mode}"])
+        solver, coupling = sim.components["flow_solver"], sim.components["fluid_coupling"]
+        m = sim.components["membrane_model"].membranes[0]
+        m.v[:, 0] = 0.02
+        m.f[...] = 0.0
+        coupling.exchange()
+        field = coupling.field / coupling.scale                 # lattice force density, rho normalised out
+        on_solid[mode] = np.abs(field[:, solver.solid]).sum()
+        if mode == "fluid-only":
+            np.testing.assert_allclose(field[:, ~solver.solid].sum(axis=1), -m.f.sum(axis=0), rtol=1e-10,
+                                       atol=1e-14)
+    assert on_solid["fluid-only"] == 0.0
+    assert on_solid["full"] > 1e-3 * np.abs(m.f).sum()
+
+
 def test_friction_with_the_delta4_stencil_carries_the_capsule(make_sim):
     scene, U = capsule_scene("friction-ibm")
     scene["fluid_coupling"] = {"stencil": "delta4"}

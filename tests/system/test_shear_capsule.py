@@ -81,8 +81,8 @@ def _low_re_settings():
 def test_continuum_neo_hookean_capsule_at_small_deformation(registry):
     """mu gamma_dot a / E_s = 0.0125 at Re = 0.091 (docs/shear_low_re.py), a = 4 dx, 500 vertices, gamma_dot t = 6:
     D within +-0.02 of Doddi & Bagchi 2008's steady 0.083 (digitised in D. Huet's Basilisk sandbox,
-    data/nh_shear_3d/bagchi_ca0.0125.csv), and above the small-deformation limit 25/4 Ca = 0.078 only by the
-    confinement and the coarse mesh (measured 0.0889 here, 0.0826 at a = 8 dx: docs/validation.md)."""
+    data/nh_shear_3d/bagchi_ca0.0125.csv). The band is a quarter of D: it catches a wrong law, Ca convention or
+    Re, not the mesh (0.089 here, 0.0826 at a = 8 dx: docs/validation.md)."""
     sets = _low_re_settings()(0.0125, 4, 0.091, strain=6.0)
     scene = load_scene(SCENE, registry, ["components.membrane_model=neohookean-continuum"] + sets)
     sim = Simulation(scene, registry)

@@ -156,7 +156,18 @@ WALL_KERNELS = {
         u, p, np.zeros_like(p), z, fv, fd, 1.0, np.zeros((numba.get_num_threads(), 3, fd[0].size)), fl),
     "friction_trilinear": lambda u, p, z, fv, fd, fl: K.friction_trilinear(u, p, np.zeros_like(p), z, fv, fd, 1.0,
                                                                            fl),
+    "friction_delta4_parallel_pair": lambda u, p, z, fv, fd, fl: _pair_near_wall(u, p, z, fv, fd, fl),
 }
+
+
+def _pair_near_wall(u, pos, zeta, fv, field, fluid):
+    """The two-membrane kernel with the vertices split into a cell and a nucleus."""
+    k = len(pos) // 3
+    fa, fb = np.zeros((k, 3)), np.zeros((len(pos) - k, 3))
+    K.friction_delta4_parallel_pair(u, pos[:k].copy(), np.zeros((k, 3)), fa, zeta[:k].copy(), pos[k:].copy(),
+                                    np.zeros((len(pos) - k, 3)), fb, zeta[k:].copy(), field, 1.0,
+                                    np.zeros((numba.get_num_threads(), 3, field[0].size)), fluid)
+    fv += np.concatenate([fa, fb])
 
 
 @pytest.mark.parametrize("name", WALL_KERNELS)
@@ -176,9 +187,12 @@ def test_fluid_only_stencil_keeps_the_whole_reaction_in_the_fluid(name):
         WALL_KERNELS[name](u, pos, zeta, fv, field, fl)
         on_fluid = (field * fluid).sum(axis=(1, 2, 3))
         results[mode] = (fv, on_fluid)
+        results[mode + " field"] = field
     fv, on_fluid = results["fluid-only"]
     np.testing.assert_allclose(fv, 0.3 * np.broadcast_to(U, pos.shape), rtol=1e-12)
     np.testing.assert_allclose(on_fluid, -fv.sum(axis=0), rtol=1e-12)
+    field = results["fluid-only field"]
+    assert np.all(field[:, fluid == 0] == 0.0)                                  # nothing onto the wall's nodes
     fv_full, on_fluid_full = results["full"]
     assert np.any(fv_full[:, 0] < 0.3 * U[0] * (1 - 1e-2))                   # the wall's zeros are read
     lost = 1 - on_fluid_full[0] / -fv_full[:, 0].sum()
@@ -201,3 +215,23 @@ def test_fluid_only_stencil_is_the_full_one_away_from_walls():
     K.interpolate(u, pos, True, ia)
     K.interpolate(u, pos, True, ib, fluid)
     np.testing.assert_allclose(ib, ia, rtol=1e-13, atol=1e-16)
+
+
+def test_fluid_only_interpolation_and_exchange_coefficients_next_to_a_wall():
+    """interpolate reads a uniform fluid velocity exactly next to a wall with the fluid mask; the exponential
+    exchange's coefficients stay finite and positive, also for a vertex whose stencil lies wholly in the wall
+    (it keeps its full weights)."""
+    fluid, pos = _walled()
+    U = np.array([0.02, -0.01, 0.005])
+    u = np.ascontiguousarray(np.broadcast_to(U[:, None, None, None], (3, N, N, N)) * fluid)
+    flat = fluid.reshape(-1)
+    out = np.zeros_like(pos)
+    K.interpolate(u, pos, True, out, flat)
+    np.testing.assert_allclose(out, np.broadcast_to(U, pos.shape), rtol=1e-12)
+    deep = np.vstack([pos, [[5.0, 0.3, 5.0]]])              # y = 0.3: every 4-point node (-1..2) is solid
+    for fl in (None, flat):
+        weights = np.zeros((N, N, N))
+        K.spread_stencil_weights(weights, deep, True, fl)
+        coeff = np.zeros((len(deep), 2))
+        K.exponential_friction(weights, deep, True, 0.5, 1.0, 1.0, coeff, fl)
+        assert np.all(np.isfinite(coeff)) and np.all(coeff[:, 0] > 0)
