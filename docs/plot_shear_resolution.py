@@ -57,6 +57,8 @@ def main(argv=None):
     print("| " + " | ".join(keys) + " |\n|" + "---|" * len(keys))
     for r in rows:
         print("| " + " | ".join(f"{r[k]:.3g}" if isinstance(r[k], float) else str(r[k]) for k in keys) + " |")
+    if len({round(r["Ca_E"], 4) for r in rows}) > 1:
+        return by_capillary_number(rows, args.output)
     fig, ax = plt.subplots(figsize=(6, 4))
     groups: dict = {}
     for r in rows:
@@ -64,10 +66,8 @@ def main(argv=None):
         groups.setdefault((r["box (a)"], label), []).append(r)
     for (box, re), rs in groups.items():
         ax.plot([r["a/dx"] for r in rs], [r["D"] for r in rs], "o-", label=f"box {box} a, {re}")
-    if len({round(r["Ca_E"], 4) for r in rows}) > 1:
-        return by_capillary_number(rows, args.output)
     ca = rows[0]["Ca_E"]
-    ref = next((v for c, v in REFERENCE.items() if abs(c - ca) < 1e-3), None)
+    ref = reference(ca)
     if ref:
         ax.axhspan(*ref, color="0.85", label="published, Stokes flow")
     ax.set_xlabel("capsule radius a / dx")
@@ -92,9 +92,9 @@ def by_capillary_number(rows, output):
         ca = [r["Ca_E"] for r in rs]
         label = f"a = {adx:g} dx, {nv} v, box {box} a, Re {re:g}"
         top.plot(ca, [r["D"] for r in rs], "o-", ms=4, label=label)
-        mids = [_middle(r["Ca_E"]) for r in rs]
-        low.plot([c for c, m in zip(ca, mids) if m is not None],
-                 [r["D"] - m for r, m in zip(rs, mids) if m is not None], "o-", ms=4)
+        refs = [reference(r["Ca_E"]) for r in rs]
+        low.plot([c for c, ref in zip(ca, refs) if ref], [r["D"] - sum(ref) / 2 for r, ref in zip(rs, refs) if ref],
+                 "o-", ms=4)
     cs = sorted(REFERENCE)
     top.errorbar(cs, [sum(REFERENCE[c]) / 2 for c in cs], yerr=[[(REFERENCE[c][1] - REFERENCE[c][0]) / 2 + 0.002
                                                                  for c in cs]] * 2,
@@ -117,9 +117,9 @@ def by_capillary_number(rows, output):
     print(f"wrote {output}")
 
 
-def _middle(ca: float):
-    ref = next((v for c, v in REFERENCE.items() if abs(c - ca) < 1e-3), None)
-    return None if ref is None else sum(ref) / 2
+def reference(ca: float):
+    """The published (low, high) steady D at this Ca, or None."""
+    return next((v for c, v in REFERENCE.items() if abs(c - ca) < 1e-3), None)
 
 
 if __name__ == "__main__":

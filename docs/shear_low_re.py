@@ -7,8 +7,8 @@ Usage: python docs/shear_low_re.py --ca 0.1 --a-dx 8 --re 0.091 [--box 6 8 4] [-
        [--law neohookean-continuum] [extra squeezelab --set options after --]
 
 The shear rate follows from Ca and the scene's E_s = 3 G_s (G_s = k_s sqrt(3)/4, Eq. 12); the plates move at
--/+ gamma_dot H/2. Vertex counts: 500 at a = 4 dx, 2000 at 6 dx, 3500 at 8 dx, 5500 at 10 dx (mean edge 0.68 dx at 4 dx, about
-0.51 dx from 6 dx on).
+-/+ gamma_dot H/2. Vertex counts: 500 at a = 4 dx, 2000 at 6 dx, 3500 at 8 dx, 5500 at 10 dx (mean edge
+0.68 dx at 4 dx, about 0.51 dx from 6 dx on).
 The steady D the run reports is the mean over the last quarter of gamma_dot t = --strain.
 """
 from __future__ import annotations

@@ -7,8 +7,8 @@ exchange's coefficients per vertex, ``exchange[i] = (zeta_i, g_i)``: the vertex 
 F_i the forces already on it, and the fluid the opposite. Eq. 18 stepped explicitly is (zeta, 0) for every
 vertex; the exponential exchange's are ``exponential_friction``'s.
 
-Near a wall part of a stencil lies on solid nodes. By default (the study does not say how its stencil met the walls) those read the velocity 0 and
-the force spread onto them is lost to the wall. The kernels that take ``fluid`` (the flat fluid mask, 1 on
+Near a wall part of a stencil lies on solid nodes. By default (the study does not say how its stencil met
+the walls) those read the velocity 0 and the force spread onto them is lost to the wall. The kernels that take ``fluid`` (the flat fluid mask, 1 on
 fluid nodes, 0 on solid ones) instead drop those weights and renormalise the rest to sum to 1
 (``_fluid_only``): the vertex then reads a weighted mean of the fluid nodes, and the whole reaction of its
 friction goes into the fluid (a stencil with no fluid node at all keeps its full weights).

@@ -83,23 +83,27 @@ def test_interpolate_delta4_is_exact_for_a_linear_field():
     np.testing.assert_allclose(out, exact(pos), rtol=1e-12, atol=1e-14)
 
 
-def _serial(u, pos, zeta, fv, field):
-    K.friction_delta4(u, pos, np.zeros_like(pos), zeta, fv, field, 1.0)
+def _serial(u, pos, zeta, fv, field, fluid=None):
+    K.friction_delta4(u, pos, np.zeros_like(pos), zeta, fv, field, 1.0, fluid)
 
 
-def _parallel(u, pos, zeta, fv, field):
+def _parallel(u, pos, zeta, fv, field, fluid=None):
     buf = np.zeros((numba.get_num_threads(), 3, field[0].size))
-    K.friction_delta4_parallel(u, pos, np.zeros_like(pos), zeta, fv, field, 1.0, buf)
+    K.friction_delta4_parallel(u, pos, np.zeros_like(pos), zeta, fv, field, 1.0, buf, fluid)
 
 
-def _pair(u, pos, zeta, fv, field):
+def _pair(u, pos, zeta, fv, field, fluid=None):
     """The same vertices split into two membranes (cell and nucleus)."""
     k = len(pos) // 3
     buf = np.zeros((numba.get_num_threads(), 3, field[0].size))
     fa, fb = np.zeros((k, 3)), np.zeros((len(pos) - k, 3))
     K.friction_delta4_parallel_pair(u, pos[:k].copy(), np.zeros((k, 3)), fa, zeta[:k].copy(), pos[k:].copy(),
-                                    np.zeros((len(pos) - k, 3)), fb, zeta[k:].copy(), field, 1.0, buf)
+                                    np.zeros((len(pos) - k, 3)), fb, zeta[k:].copy(), field, 1.0, buf, fluid)
     fv += np.concatenate([fa, fb])
+
+
+def _trilinear(u, pos, zeta, fv, field, fluid=None):
+    K.friction_trilinear(u, pos, np.zeros_like(pos), zeta, fv, field, 1.0, fluid)
 
 
 FRICTION_KERNELS = {"friction_delta4": _serial, "friction_delta4_parallel": _parallel,
@@ -150,24 +154,7 @@ def _walled():
     return fluid, pos
 
 
-WALL_KERNELS = {
-    "friction_delta4": lambda u, p, z, fv, fd, fl: K.friction_delta4(u, p, np.zeros_like(p), z, fv, fd, 1.0, fl),
-    "friction_delta4_parallel": lambda u, p, z, fv, fd, fl: K.friction_delta4_parallel(
-        u, p, np.zeros_like(p), z, fv, fd, 1.0, np.zeros((numba.get_num_threads(), 3, fd[0].size)), fl),
-    "friction_trilinear": lambda u, p, z, fv, fd, fl: K.friction_trilinear(u, p, np.zeros_like(p), z, fv, fd, 1.0,
-                                                                           fl),
-    "friction_delta4_parallel_pair": lambda u, p, z, fv, fd, fl: _pair_near_wall(u, p, z, fv, fd, fl),
-}
-
-
-def _pair_near_wall(u, pos, zeta, fv, field, fluid):
-    """The two-membrane kernel with the vertices split into a cell and a nucleus."""
-    k = len(pos) // 3
-    fa, fb = np.zeros((k, 3)), np.zeros((len(pos) - k, 3))
-    K.friction_delta4_parallel_pair(u, pos[:k].copy(), np.zeros((k, 3)), fa, zeta[:k].copy(), pos[k:].copy(),
-                                    np.zeros((len(pos) - k, 3)), fb, zeta[k:].copy(), field, 1.0,
-                                    np.zeros((numba.get_num_threads(), 3, field[0].size)), fluid)
-    fv += np.concatenate([fa, fb])
+WALL_KERNELS = FRICTION_KERNELS | {"friction_trilinear": _trilinear}
 
 
 @pytest.mark.parametrize("name", WALL_KERNELS)
