@@ -12,6 +12,9 @@ wrap periodically inside the kernel; walls are solid nodes, handled by a halfway
 that writes the reflected populations into the solid nodes before the pull (so the kernel has no
 branches).
 
+The same generator writes the two steps of the in-place AA pattern (``PATTERNS``; run by
+``InPlaceStreamCollide``): one array instead of two, and the two-array kernel's array after every even step.
+
 Why it is shaped this way: LLVM does not vectorise a loop that reads 19 streams of one array and
 writes 19 of another, because it cannot prove they do not alias. The kernel therefore copies the 19
 pulled z-line segments into a small scratch block with a compile-time row length ``NB``, collides in
@@ -36,7 +39,7 @@ from numba.core.extending import intrinsic
 from core.threads import partitions
 from flowsolvers.lattice import OPPOSITE, PAIRS, VELOCITIES, WEIGHTS
 
-KERNEL_VERSION = "14"
+KERNEL_VERSION = "15"
 
 # Scratch rows: 0-18 populations, 19 fluid mask, 20-22 force field, 23-26 rho, ux, uy, uz.
 _ROW_MASK, _ROW_FORCE, _ROW_MACRO = 19, 20, 23
@@ -62,20 +65,50 @@ def _signed(terms):
     return s[2:] if s.startswith("+ ") else "-" + s[2:]
 
 
-def _emit_block(a, ind):
-    """Emit one z-block (z0 = blk * NB): load 19 pulled segments, collide in place, store.
+def _emit_shifted_store(a, ind):
+    """Store the block's f*_i(x) into slot opp(i) of x + c_i (the AA pattern's even step), x-wrap included."""
+    for i, (cx, cy, cz) in enumerate(VELOCITIES):
+        o = int(OPPOSITE[i])
+        a(ind + f"j0 = i0 + ({cz})")
+        a(ind + "j0 = j0 + n0 if j0 < 0 else (j0 - n0 if j0 >= n0 else j0)")
+        a(ind + f"j1 = i1 + ({cy})")
+        a(ind + "j1 = j1 + n1 if j1 < 0 else (j1 - n1 if j1 >= n1 else j1)")
+        if cx == 0:
+            a(ind + f"for k in range(cnt): dst[{o}, j0, j1, z0 + k] = s[{i}, k]")
+        elif cx == 1:
+            a(ind + f"for k in range(cnt - 1): dst[{o}, j0, j1, z0 + 1 + k] = s[{i}, k]")
+            a(ind + f"dst[{o}, j0, j1, zhi] = s[{i}, cnt - 1]")
+        else:
+            a(ind + f"dst[{o}, j0, j1, zlo] = s[{i}, 0]")
+            a(ind + f"for k in range(1, cnt): dst[{o}, j0, j1, z0 - 1 + k] = s[{i}, k]")
 
-    One code path serves short lines (one block, n2 <= NB) and long ones: the x-wrap of the c_x = +-1
-    populations is handled where the block touches the line ends.
+
+def _emit_block(a, ind, pattern="pull"):
+    """Emit one z-block (z0 = blk * NB): load 19 segments, collide in place, store.
+
+    ``pattern`` (see ``PATTERNS``): 'pull' reads the populations pulled from x - c_i and writes f*_i(x) to
+    its own slot of the other array; the in-place AA pair reads and writes one array: 'aa-shift' pulls like
+    'pull' and writes f*_i(x) to slot opp(i) of x + c_i, 'aa-local' reads f_i(x) from slot opp(i) of x and
+    writes f*_i(x) to slot i of x. The node x reads and writes the same 19 slots in both, so no node touches
+    another's and the pair runs in place in any order.
+
+    One code path serves short lines (one block, n2 <= NB) and long ones: the c_x = +-1 populations copy
+    cnt - 1 nodes in a loop and the one at the block's end on its own, from or to its neighbour block or,
+    at the line's ends, the other end (zlo, zhi: the x-wrap).
     """
     a(ind + "z0 = blk * NB")
     a(ind + "cnt = min(NB, n2 - z0)")
-    a(ind + "last = z0 + cnt == n2")
+    a(ind + "zlo = z0 - 1 if z0 > 0 else n2 - 1")
+    a(ind + "zhi = z0 + cnt if z0 + cnt < n2 else 0")
     a(ind + f"for k in range(cnt): s[{_ROW_MASK}, k] = fluid[i0, i1, z0 + k]")
     a(ind + "if force is not None:")
     for d in range(3):
         a(ind + f"    for k in range(cnt): s[{_ROW_FORCE + d}, k] = force[{d}, i0, i1, z0 + k]")
-    for i, (cx, cy, cz) in enumerate(VELOCITIES):
+    if pattern == "aa-local":
+        # in-place, odd steps: the pre-collision f_i(x) is stored in the opposite slot of x itself
+        for i in range(19):
+            a(ind + f"for k in range(cnt): s[{i}, k] = src[{int(OPPOSITE[i])}, i0, i1, z0 + k]")
+    for i, (cx, cy, cz) in enumerate(VELOCITIES if pattern != "aa-local" else ()):
         # array axes: a0 <- z, a1 <- y, a2 <- x
         a(ind + f"j0 = i0 - ({cz})")
         a(ind + "j0 = j0 + n0 if j0 < 0 else (j0 - n0 if j0 >= n0 else j0)")
@@ -84,17 +117,11 @@ def _emit_block(a, ind):
         if cx == 0:
             a(ind + f"for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 + k]")
         elif cx == 1:
-            a(ind + "if z0 == 0:")
-            a(ind + f"    s[{i}, 0] = src[{i}, j0, j1, n2 - 1]")
-            a(ind + f"    for k in range(1, cnt): s[{i}, k] = src[{i}, j0, j1, k - 1]")
-            a(ind + "else:")
-            a(ind + f"    for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 - 1 + k]")
+            a(ind + f"s[{i}, 0] = src[{i}, j0, j1, zlo]")
+            a(ind + f"for k in range(1, cnt): s[{i}, k] = src[{i}, j0, j1, z0 - 1 + k]")
         else:
-            a(ind + "if last:")
-            a(ind + f"    for k in range(cnt - 1): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
-            a(ind + f"    s[{i}, cnt - 1] = src[{i}, j0, j1, 0]")
-            a(ind + "else:")
-            a(ind + f"    for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
+            a(ind + f"for k in range(cnt - 1): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
+            a(ind + f"s[{i}, cnt - 1] = src[{i}, j0, j1, zhi]")
     # Collision, factored so that the per-pair work is a few FMAs: with base = op (rho usq - drho) + ap uF,
     #   pp = op/2 (f_i + f_j) + w base - cu (4.5 op w rho cu + 9 ap w cF)
     #   mm = om/2 (f_i - f_j) - (3 om w rho cu + 3 am w cF)
@@ -144,8 +171,13 @@ def _emit_block(a, ind):
     a(ind + "        s[24, k] = ux * fl")
     a(ind + "        s[25, k] = uy * fl")
     a(ind + "        s[26, k] = uz * fl")
-    a(ind + "for q in range(19):")
-    a(ind + "    for k in range(cnt): dst[q, i0, i1, z0 + k] = s[q, k]")
+    if pattern == "aa-shift":
+        # in-place, even steps: f*_i(x) goes to the opposite slot of x + c_i, where the next (local) step
+        # of x + c_i finds its pre-collision f_i
+        _emit_shifted_store(a, ind)
+    else:
+        a(ind + "for q in range(19):")
+        a(ind + "    for k in range(cnt): dst[q, i0, i1, z0 + k] = s[q, k]")
     a(ind + "if rho_out is not None:")
     a(ind + "    for k in range(cnt): rho_out[i0, i1, z0 + k] = s[23, k]")
     a(ind + "    for d in range(3):")
@@ -172,8 +204,14 @@ def prefer_wide_vectors(typingctx):
     return numba.types.none(), codegen
 
 
-def generate_source(precision: str, nb: int) -> str:
-    """Python source of the stream-collide kernel for one precision and block length."""
+PATTERNS = ("pull", "aa-shift", "aa-local")
+"""Streaming patterns of the generated kernel: the two-array pull and the two steps of the in-place AA
+pattern (Bailey et al. 2009), which alternate: AA's canonical state (after an even number of steps) is the
+two-array kernel's array."""
+
+
+def generate_source(precision: str, nb: int, pattern: str = "pull") -> str:
+    """Python source of the stream-collide kernel for one precision, block length and streaming pattern."""
     dt = {"f64": "np.float64", "f32": "np.float32"}[precision]
     L: list[str] = []
     a = L.append
@@ -183,6 +221,7 @@ def generate_source(precision: str, nb: int) -> str:
     a("from flowsolvers.kernels import prefer_wide_vectors")
     a(f"DT = {dt}")
     a(f"NB = {nb}")
+    a(f"PATTERN = {pattern!r}")
     for name, val in [("ZERO", 0.0), ("ONE", 1.0), ("HALF", 0.5), ("ONEHALF", 1.5), ("THREE", 3.0),
                       ("FOURHALF", 4.5), ("NINE", 9.0)]:
         a(f"{name} = DT({val!r})")
@@ -202,7 +241,7 @@ def generate_source(precision: str, nb: int) -> str:
     a("    hop = HALF * omega_plus")
     a("    hom = HALF * omega_minus")
     body: list[str] = []
-    wclasses, wname = _emit_block(body.append, "                ")
+    wclasses, wname = _emit_block(body.append, "                ", pattern)
     for w in wclasses:
         c = wname[w]
         wi = int(np.flatnonzero(WEIGHTS == w)[0])
@@ -233,17 +272,19 @@ def cache_dir() -> Path:
     return cache_root() / "kernels"
 
 
-_LOADED: dict[tuple[str, int], object] = {}
+_LOADED: dict[tuple[str, int, str], object] = {}
 
 
-def stream_collide_kernel(precision: str, nb: int):
-    """The compiled stream-collide kernel for ``precision`` ('f64'|'f32') and block length ``nb``."""
-    key = (precision, nb)
+def stream_collide_kernel(precision: str, nb: int, pattern: str = "pull"):
+    """The compiled stream-collide kernel for ``precision`` ('f64'|'f32'), block length ``nb`` and streaming
+    ``pattern`` (``PATTERNS``)."""
+    key = (precision, nb, pattern)
     if key in _LOADED:
         return _LOADED[key]
-    source = generate_source(precision, nb)
+    source = generate_source(precision, nb, pattern)
     digest = hashlib.sha1((KERNEL_VERSION + numba.__version__ + source).encode()).hexdigest()[:10]
-    name = f"_squeezelab_lbm_{precision}_nb{nb}_{digest}"
+    tag = "" if pattern == "pull" else "_" + pattern.replace("-", "_")
+    name = f"_squeezelab_lbm_{precision}_nb{nb}{tag}_{digest}"
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.py"
@@ -266,14 +307,51 @@ class StreamCollide:
     outlined parallel region LLVM vectorises the collision loop, which it does not in a plain njit one.)
     """
 
-    def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None):
+    def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None,
+                 pattern: str = "pull"):
         n0, n1, n2 = shape
-        self.kernel = stream_collide_kernel(precision, block_length(n2))
+        self.kernel = stream_collide_kernel(precision, block_length(n2), pattern)
         self.threads = max(1, min(threads or partitions(), n0 * n1))
 
     def __call__(self, src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force=None, rho_out=None,
                  u_out=None):
         self.kernel(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, self.threads)
+
+
+class InPlaceStreamCollide:
+    """The AA pattern: one population array, an 'aa-shift' step and an 'aa-local' step in turn.
+
+    ``parity`` 0: the array holds the post-collision populations f*_i(x) in slot i of x, exactly the
+    two-array kernel's array (the canonical state); parity 1: f*_i(x) is in slot opp(i) of x + c_i
+    (``canonical`` gathers it back). Bounce-back runs before each step on the links of the state it finds.
+    """
+
+    def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None):
+        self.shift = StreamCollide(precision, shape, threads, "aa-shift")
+        self.local = StreamCollide(precision, shape, threads, "aa-local")
+        self.threads = self.shift.threads
+
+    def __call__(self, f, parity, fluid, omega_plus, omega_minus, fbx, fby, fbz, force=None, rho_out=None,
+                 u_out=None):
+        """One step in place on ``f`` from ``parity``; returns the new parity."""
+        step = self.shift if parity == 0 else self.local
+        step(f, f, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out)
+        return 1 - parity
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def aa_canonical(f, out):
+    """The canonical populations (slot i of x holds f*_i(x)) of an AA array at parity 1, where f*_i(x) is
+    in slot opp(i) of x + c_i."""
+    _, n0, n1, n2 = f.shape
+    for i0 in numba.prange(n0):
+        for q in range(19):
+            j0 = (i0 + VELOCITIES[q, 2]) % n0
+            o = OPPOSITE[q]
+            for i1 in range(n1):
+                j1 = (i1 + VELOCITIES[q, 1]) % n1
+                for i2 in range(n2):
+                    out[q, i0, i1, i2] = f[o, j0, j1, (i2 + VELOCITIES[q, 0]) % n2]
 
 
 @numba.njit(cache=True, error_model="numpy", boundscheck=False)
@@ -340,8 +418,9 @@ def boundary_links(solid, wall_velocity):
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True, fastmath=False)
-def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out):
-    """Density and velocity of the stored (post-collision) populations.
+def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out, aa_parity=0):
+    """Density and velocity of the stored (post-collision) populations (of an AA array at ``aa_parity`` 1,
+    f*_i(x) read from slot opp(i) of x + c_i).
 
     With Guo forcing the collision adds the force F to the momentum, so the physical velocity of the
     step is rho u = sum_i c_i f*_i - F/2: the same value the stream-collide kernel computed from the
@@ -366,7 +445,11 @@ def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out):
                     jy -= 0.5 * force[1, i0, i1, i2]
                     jz -= 0.5 * force[2, i0, i1, i2]
                 for q in range(19):
-                    v = f[q, i0, i1, i2]
+                    if aa_parity:
+                        v = f[OPPOSITE[q], (i0 + VELOCITIES[q, 2]) % n0, (i1 + VELOCITIES[q, 1]) % n1,
+                              (i2 + VELOCITIES[q, 0]) % n2]
+                    else:
+                        v = f[q, i0, i1, i2]
                     r += v
                     jx += VELOCITIES[q, 0] * v
                     jy += VELOCITIES[q, 1] * v

@@ -51,6 +51,10 @@ class LBMConfig:
     density: float = quantity(1000.0, "density", "fluid density rho", check=positive)
     viscosity: float = quantity(1e-3, "dynamic_viscosity", "dynamic viscosity mu", check=positive)
     precision: str = quantity("f64", None, "'f64' or 'f32' populations", check=one_of("f64", "f32"))
+    streaming: str = quantity(
+        "two-array", None, "'two-array' (pull from one population array into a second) or 'aa' (the in-place AA "
+                           "pattern: one array, half the memory, the same numbers bit for bit)",
+        check=one_of("two-array", "aa"))
     max_mach: float = quantity(0.35, None, "stop the run when |u|/c_s exceeds this (lattice Mach number)",
                                check=in_range(0.0, 1.0, lo_open=True), mid_run=True)
     stability_check_interval: int = quantity(100, None, "steps between two blow-up checks", check=positive)
@@ -105,8 +109,16 @@ class LatticeBoltzmannSolver:
         self.links = (dst, src, term.astype(self.dtype))
         shape = (19,) + solid.shape
         self.f = np.zeros(shape, self.dtype)
-        self.f_next = np.zeros(shape, self.dtype)
-        self.kernel = kernels.StreamCollide(config.precision, solid.shape)
+        """The population storage: the two-array kernel's current array, or the AA array (``populations``
+        gives the canonical populations in either case)."""
+        self.parity = 0
+        """AA pattern: 0 when ``f`` is canonical (after an even number of steps), 1 between."""
+        if config.streaming == "aa":
+            self.f_next = None
+            self.kernel = kernels.InPlaceStreamCollide(config.precision, solid.shape)
+        else:
+            self.f_next = np.zeros(shape, self.dtype)
+            self.kernel = kernels.StreamCollide(config.precision, solid.shape)
         self.force_field = None
         """Per-node force density the couplings add into for the next step (lattice units)."""
         self.force_applied = None
@@ -165,11 +177,28 @@ class LatticeBoltzmannSolver:
             cu = VELOCITIES[q, 0] * u[0] + VELOCITIES[q, 1] * u[1] + VELOCITIES[q, 2] * u[2]
             feq = WEIGHTS[q] * ((rho - 1.0) + rho * (3.0 * cu + 4.5 * cu * cu - 1.5 * usq))
             self.f[q] = np.where(self.solid, 0.0, feq)
+        self.parity = 0
         self._moments_step = -1
+
+    def populations(self) -> np.ndarray:
+        """The post-collision populations f*_i - w_i [q, z, y, x] (lattice units) in slot i of each node,
+        whatever the streaming pattern: the storage itself where it is canonical (do not write to it), else a
+        gathered copy."""
+        if self.parity == 0:
+            return self.f
+        out = np.empty_like(self.f)
+        kernels.aa_canonical(self.f, out)
+        return out
+
+    @property
+    def population_bytes(self) -> int:
+        """Memory of the population arrays (bytes): 19 per node in one array (AA) or two."""
+        return self.f.nbytes * (1 if self.f_next is None else 2)
 
     def snapshot(self) -> dict:
         """A copy of the solver's state (for keeping the last good state of a run, and checkpoints)."""
-        snap = {"f": self.f.copy(), "steps": self.steps, "body_force": self.body_force_lattice.copy(),
+        f = self.populations()
+        snap = {"f": f.copy() if f is self.f else f, "steps": self.steps, "body_force": self.body_force_lattice.copy(),
                 "max_mach_seen": self.max_mach_seen, "max_odd_even_seen": self.max_odd_even_seen,
                 "odd_even_recent": list(self.odd_even_recent)}
         for name in _COUPLING_FIELDS:
@@ -180,6 +209,7 @@ class LatticeBoltzmannSolver:
 
     def restore(self, snap: dict):
         self.f[...] = snap["f"]
+        self.parity = 0
         self.steps = snap["steps"]
         self.body_force_lattice = snap["body_force"].copy()
         # the largest Mach number is over the whole run: a rewind does not lower it, a resumed run gets it back
@@ -226,14 +256,24 @@ class LatticeBoltzmannSolver:
 
     # ------------------------------------------------------------------------------------------
     def step(self, sim=None):
-        """One LB step: bounce-back pre-pass, fused stream-collide, swap."""
+        """One LB step: bounce-back pre-pass, fused stream-collide, swap (two-array) or parity flip (AA).
+
+        AA at parity 1 holds f*_opp(i)(x) in slot i of the solid node s = x - c_i and the local step reads
+        f_i(x) from slot opp(i) of x: the same links run with source and destination exchanged."""
         dst, src, term = self.links
-        kernels.apply_bounce_back(self.f, dst, src, term)
         fb = self.body_force_lattice.astype(self.dtype)
-        self.kernel(self.f, self.f_next, self.fluid_mask, self.dtype(self.omega_plus),
-                    self.dtype(self.omega_minus), fb[0], fb[1], fb[2], self.force_field, self.density_field,
-                    self.velocity_field)
-        self.f, self.f_next = self.f_next, self.f
+        args = (self.fluid_mask, self.dtype(self.omega_plus), self.dtype(self.omega_minus), fb[0], fb[1], fb[2],
+                self.force_field, self.density_field, self.velocity_field)
+        if self.f_next is None:
+            if self.parity == 0:
+                kernels.apply_bounce_back(self.f, dst, src, term)
+            else:
+                kernels.apply_bounce_back(self.f, src, dst, term)
+            self.parity = self.kernel(self.f, self.parity, *args)
+        else:
+            kernels.apply_bounce_back(self.f, dst, src, term)
+            self.kernel(self.f, self.f_next, *args)
+            self.f, self.f_next = self.f_next, self.f
         if self.force_field is not None:
             # keep the force of this step for the velocity moments; the field (a stable array that
             # couplings hold on to) accumulates the next step's force from zero
@@ -246,7 +286,7 @@ class LatticeBoltzmannSolver:
         if self._moments_step != self.steps:
             fb = self.body_force_lattice
             kernels.fluid_moments(self.f, ~self.solid, fb[0], fb[1], fb[2], self.force_applied, self._rho,
-                                  self._u)
+                                  self._u, self.parity)
             self._moments_step = self.steps
             self._odd_even = None
         return self._rho, self._u
@@ -406,6 +446,8 @@ class LatticeBoltzmannSolver:
             "time_step": self.units.time_step,
             "fluid_nodes": self.n_fluid,
             "precision": self.config.precision,
+            "streaming": self.config.streaming,
+            "population_memory": self.population_bytes,
             "body_force": self.body_force,
             "mean_velocity": self.units.from_lattice(self.mean_velocity_lattice(), "velocity"),
         }

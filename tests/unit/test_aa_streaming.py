@@ -1,0 +1,118 @@
+"""The in-place AA streaming pattern (fluid.streaming = 'aa') against the two-array pull kernel, bit for bit.
+
+Both apply the same collision to the same pre-collision populations; only where the populations are stored
+differs. So after every step the canonical populations, the density and velocity the kernel writes, and the
+moments must be *equal*, not close: walls (halfway bounce-back), moving walls (Ladd's term), a per-node
+force field, TRT and BGK, both precisions, lines of one block and of several (x-wrap at block ends).
+"""
+import numpy as np
+import pytest
+
+from tests.conftest import lattice_units
+
+DX = 1e-6
+NU = 1e-6
+
+
+def slab(shape, collision, precision, streaming, wall_speed=0.01):
+    """A slab between plates moving in x and z (Ladd's term on two velocity components), forced along x."""
+    nx, ny, nz = shape
+    return {"units": lattice_units(0.8, DX, NU),
+            "components": {"flow_solver": "lbm-d3q19", "collision": collision, "geometry": "slab"},
+            "fluid": {"density": 1000.0, "viscosity": 1000.0 * NU, "precision": precision, "streaming": streaming,
+                      "driving": {"mode": "body_force", "body_force": [2e7, 0.0, 0.0]}},
+            "geometry": {"length": nx * DX, "height": ny * DX, "depth": nz * DX,
+                         "lower_wall_velocity": [-wall_speed, 0.0, 0.5 * wall_speed],
+                         "upper_wall_velocity": [wall_speed, 0.0, -0.25 * wall_speed]}}
+
+
+def channel(precision, streaming):
+    """The study's constriction channel (81 x 18 x 18 nodes), here narrowed in z as well: corners and steps give
+    links in every direction."""
+    return {"units": {"grid_spacing": 1e-6, "time_step": 1e-8},
+            "components": {"flow_solver": "lbm-d3q19", "collision": "trt", "geometry": "channel"},
+            "fluid": {"density": 1000.0, "viscosity": 1e-3, "precision": precision, "streaming": streaming,
+                      "driving": {"mode": "body_force", "body_force": [5e8, 0.0, 0.0]}},
+            "geometry": {"constriction_depth": 10e-6}}
+
+
+def pair(make_sim, scene_of, seed=1):
+    """The two-array and the AA solver from the same random start (velocity and density fields)."""
+    solvers = []
+    for streaming in ("two-array", "aa"):
+        sim = make_sim(scene_of(streaming))
+        solver = sim.components["flow_solver"]
+        rng = np.random.default_rng(seed)
+        nx, ny, nz = solver.geometry.shape
+        u = 0.02 * rng.standard_normal((nx, ny, nz, 3)) * solver.units.grid_spacing / solver.units.time_step
+        rho = 1000.0 * (1.0 + 0.01 * rng.standard_normal((nx, ny, nz)))
+        solver.initialize(velocity=u, density=rho)
+        solver.request_force_field()
+        solver.request_velocity_field()
+        solvers.append(solver)
+    return solvers
+
+
+def step_both(solvers, steps, seed=2):
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        force = 1e-4 * rng.standard_normal(solvers[0].force_field.shape)
+        for s in solvers:
+            s.force_field[...] = force
+            s.step()
+
+
+def assert_identical(ref, aa):
+    assert np.array_equal(ref.populations(), aa.populations())
+    assert np.array_equal(ref.velocity_field, aa.velocity_field)
+    assert np.array_equal(ref.density_field, aa.density_field)
+    r1, u1 = ref.moments()
+    r2, u2 = aa.moments()
+    assert np.array_equal(r1, r2) and np.array_equal(u1, u2)
+
+
+@pytest.mark.parametrize("shape, collision", [((81, 6, 3), "bgk"), ((170, 6, 4), "trt")])
+def test_aa_equals_the_two_array_kernel_on_a_slab_with_moving_walls(make_sim, shape, collision):
+    """Lines of 81 nodes are one block of 88 (flowsolvers.kernels.block_length; the study case's block, so no
+    extra compile), 170 nodes two blocks of 88 and 82: the x-wrap at the line's ends and the hand-over
+    between blocks of both AA steps. Compared after odd and even step counts."""
+    ref, aa = pair(make_sim, lambda s: slab(shape, collision, "f64", s))
+    assert aa.f_next is None and aa.population_bytes * 2 == ref.population_bytes
+    for steps in (1, 1, 4, 3):
+        step_both((ref, aa), steps)
+        assert_identical(ref, aa)
+    assert aa.parity == 1 and np.abs(ref.populations()).max() > 0
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+def test_aa_equals_the_two_array_kernel_in_the_constriction_channel(make_sim, precision):
+    ref, aa = pair(make_sim, lambda s: channel(precision, s))
+    for steps in (3, 2):
+        step_both((ref, aa), steps)
+        assert_identical(ref, aa)
+
+
+def test_an_aa_snapshot_at_odd_parity_restores_into_either_pattern(make_sim):
+    """A snapshot holds the canonical populations: taken from AA between two steps (parity 1), it continues
+    in a two-array solver and an AA solver exactly as the two-array run it left."""
+    scene = lambda s: slab((81, 6, 5), "trt", "f64", s)  # noqa: E731
+    ref, aa = pair(make_sim, scene)
+    step_both((ref, aa), 3)
+    assert aa.parity == 1
+    snap = aa.snapshot()
+    ref2, aa2 = pair(make_sim, scene, seed=9)
+    for s in (ref2, aa2):
+        s.restore(snap)
+    step_both((ref, ref2, aa2), 3, seed=5)
+    assert_identical(ref, ref2)
+    assert_identical(ref, aa2)
+
+
+def test_scale_flow_and_moments_at_odd_parity(make_sim):
+    """scale_flow multiplies the storage; the moments at parity 1 are read through the AA shift."""
+    ref, aa = pair(make_sim, lambda s: slab((81, 5, 4), "bgk", "f64", s))
+    step_both((ref, aa), 1)
+    for s in (ref, aa):
+        s.scale_flow(0.5)
+    assert_identical(ref, aa)
+    assert aa.mean_velocity_lattice() == ref.mean_velocity_lattice()
