@@ -624,7 +624,9 @@ def stiffness_rows(x, edges, triangles, wings, k_s=0.0, k_al=0.0, k_ag=0.0, k_b=
 
 def largest_symmetric_eigenvalue(n: int, matvec, dense=None) -> float:
     """Largest eigenvalue of a symmetric n x n operator given by ``matvec``: dense for n <= 900 (the matrix
-    ``dense()``, or its columns from ``matvec``, symmetrised), else Lanczos."""
+    ``dense()``, or its columns from ``matvec``, symmetrised), else Lanczos. Lanczos starts from a fixed
+    random vector: a uniform one is a rigid translation, which every in-plane law maps to zero (ARPACK then
+    stops with 'starting vector is zero')."""
     if n <= 900:
         if dense is not None:
             K = dense()
@@ -634,7 +636,8 @@ def largest_symmetric_eigenvalue(n: int, matvec, dense=None) -> float:
         return float(np.linalg.eigvalsh(K)[-1])
     import scipy.sparse.linalg as sla
     op = sla.LinearOperator((n, n), matvec=matvec, dtype=float)
-    return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=np.ones(n), maxiter=20 * n)[0][0])
+    v0 = np.random.default_rng(12345).standard_normal(n)
+    return float(sla.eigsh(op, k=1, which="LA", tol=1e-4, v0=v0, maxiter=20 * n)[0][0])
 
 
 def largest_eigenvalue(B) -> float:

@@ -211,3 +211,14 @@ def test_the_guard_sees_the_continuum_laws_stiffness(registry, model, c):
     from membranes.model import network_stiffness
     springs, _ = network_stiffness(m.x, m.edges, m.triangles, m.wings, k_s=4 * m.g_s / math.sqrt(3))   # Eq. 12
     assert terms["in_plane_law"] > (3.0 if c == 10.0 else 1.1) * springs   # the old estimate was too low
+
+
+def test_lanczos_finds_the_top_of_an_operator_that_annihilates_translations():
+    """largest_symmetric_eigenvalue above its dense limit, on the Laplacian of a ring of 1000 nodes: it maps the
+    uniform vector to zero, as every in-plane law and the bending term map a rigid translation (a uniform start
+    vector made ARPACK stop with 'starting vector is zero' for a 500-vertex continuum capsule with friction).
+    Its largest eigenvalue is 2 - 2 cos(pi) = 4 (even ring, analytic)."""
+    from membranes.model import largest_symmetric_eigenvalue
+    lap = lambda v: 2.0 * v - np.roll(v, 1) - np.roll(v, -1)  # noqa: E731
+    assert np.all(lap(np.ones(1000)) == 0.0)
+    assert largest_symmetric_eigenvalue(1000, lap) == pytest.approx(4.0, rel=1e-4)
