@@ -59,6 +59,16 @@ class LatticeGeometry:
 BYTES_PER_NODE = 480
 """What one lattice node costs in float64 (two population arrays 2 x 19 x 8 B, the coupling and moment
 fields, the solid mask and the wall velocity): the estimate checked before anything is allocated."""
+_POPULATIONS_F64_TWO_ARRAYS = 2 * 19 * 8
+
+
+def bytes_per_node(context) -> int:
+    """BYTES_PER_NODE for the scene's fluid: the population arrays at its precision, one of them with
+    fluid.streaming = 'aa' (the other fields are counted as in float64)."""
+    fluid = getattr(getattr(context, "scene", None), "configs", {}).get("flow_solver")
+    arrays = 1 if getattr(fluid, "streaming", "two-array") == "aa" else 2
+    itemsize = 4 if getattr(fluid, "precision", "f64") == "f32" else 8
+    return BYTES_PER_NODE - _POPULATIONS_F64_TWO_ARRAYS + arrays * 19 * itemsize
 
 
 def available_memory() -> float:
@@ -82,16 +92,17 @@ def available_memory() -> float:
     return math.inf
 
 
-def lattice_nodes(dx: float, *axes) -> tuple[int, ...]:
+def lattice_nodes(dx: float, *axes, per_node: int = BYTES_PER_NODE) -> tuple[int, ...]:
     """Node counts of the axes (length, TOML path, minimum) at grid spacing dx, refused (SceneError naming
-    the axis with the most nodes) when the lattice's estimated memory exceeds ``available_memory()``."""
+    the axis with the most nodes) when the lattice's estimated memory (``per_node`` bytes a node, see
+    ``bytes_per_node``) exceeds ``available_memory()``."""
     counts = []
     for length, path, minimum in axes:
         n = length / dx
         if not math.isfinite(n) or n > 1e12:
             raise SceneError(path, length, f"is {n:.3g} grid spacings of {dx:g} m: check the units (SI, metres)")
         counts.append(n)
-    need = math.prod(max(n, 1.0) for n in counts) * BYTES_PER_NODE
+    need = math.prod(max(n, 1.0) for n in counts) * per_node
     limit = available_memory()
     if need > limit:
         i = max(range(len(axes)), key=lambda k: counts[k])
@@ -209,7 +220,7 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
         raise SceneError(path("constriction_length"), config.constriction_length,
                          f"is shorter than one grid spacing ({dx:g} m)")
     nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 4), (config.width, path("width"), 3),
-                               (config.depth, path("depth"), 3))
+                               (config.depth, path("depth"), 3), per_node=bytes_per_node(context))
     # The grid fixes the periodic length and the channel cross-section; the constriction is centred in it.
     config = attrs.evolve(config, length=nx * dx, width=ny * dx, depth=nz * dx)
     shape = (nx, ny + 2, nz + 2)
@@ -295,7 +306,7 @@ def make_slab(config: SlabConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
     nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 1), (config.height, path("height"), 2),
-                               (config.depth, path("depth"), 1))
+                               (config.depth, path("depth"), 1), per_node=bytes_per_node(context))
     shape = (nx, ny + 2, nz)
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True
@@ -326,7 +337,7 @@ def make_duct(config: DuctConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
     nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 1), (config.width, path("width"), 2),
-                               (config.depth, path("depth"), 2))
+                               (config.depth, path("depth"), 2), per_node=bytes_per_node(context))
     shape = (nx, ny + 2, nz + 2)
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True
@@ -350,7 +361,7 @@ class BoxConfig:
 def make_box(config: BoxConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     shape = lattice_nodes(dx, *((getattr(config, f), context.path("geometry", f), 1)
-                                for f in ("length", "width", "depth")))
+                                for f in ("length", "width", "depth")), per_node=bytes_per_node(context))
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx,) * 3, solid=np.zeros(shape, bool),
                            wall_velocity=np.zeros((3,) + shape),
                            signed_distance=lambda p: np.full(np.atleast_2d(p).shape[0], math.inf),

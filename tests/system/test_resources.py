@@ -36,3 +36,21 @@ def test_the_memory_limit_is_the_estimate_against_what_is_available(monkeypatch)
     monkeypatch.setenv("SQUEEZELAB_MEMORY_LIMIT", "lots")
     with pytest.raises(SceneError, match="SQUEEZELAB_MEMORY_LIMIT"):
         lattice_nodes(1e-6, *axes)
+
+
+def test_the_memory_estimate_follows_the_populations_precision_and_streaming(monkeypatch):
+    """One AA array instead of two saves 19 x 8 B a node in float64; float32 halves the populations: a limit
+    between the two-array and the AA estimate refuses the one and lets the other through."""
+    from core.errors import SceneError
+    from flowsolvers.geometry import BYTES_PER_NODE, bytes_per_node, lattice_nodes
+    ctx = lambda **fluid: type("C", (), {"scene": type("S", (), {"configs": {  # noqa: E731
+        "flow_solver": type("F", (), fluid)()}})()})()
+    assert bytes_per_node(ctx(precision="f64", streaming="two-array")) == BYTES_PER_NODE
+    assert bytes_per_node(ctx(precision="f64", streaming="aa")) == BYTES_PER_NODE - 152
+    assert bytes_per_node(ctx(precision="f32", streaming="two-array")) == BYTES_PER_NODE - 152
+    assert bytes_per_node(ctx(precision="f32", streaming="aa")) == BYTES_PER_NODE - 228
+    axes = ((64.8e-6, "geometry.length", 4), (15e-6, "geometry.width", 3), (15e-6, "geometry.depth", 3))
+    monkeypatch.setenv("SQUEEZELAB_MEMORY_LIMIT", str(64.8 * 15 * 15 * (BYTES_PER_NODE - 76)))
+    with pytest.raises(SceneError, match="geometry.length"):
+        lattice_nodes(1e-6, *axes, per_node=bytes_per_node(ctx(precision="f64", streaming="two-array")))
+    assert lattice_nodes(1e-6, *axes, per_node=bytes_per_node(ctx(precision="f64", streaming="aa"))) == (65, 15, 15)

@@ -101,6 +101,8 @@ def test_an_aa_snapshot_at_odd_parity_restores_into_either_pattern(make_sim):
     assert aa.parity == 1
     snap = aa.snapshot()
     ref2, aa2 = pair(make_sim, scene, seed=9)
+    step_both((ref2, aa2), 1, seed=7)              # restore must reset the parity it finds
+    assert aa2.parity == 1
     for s in (ref2, aa2):
         s.restore(snap)
     step_both((ref, ref2, aa2), 3, seed=5)
@@ -116,3 +118,41 @@ def test_scale_flow_and_moments_at_odd_parity(make_sim):
         s.scale_flow(0.5)
     assert_identical(ref, aa)
     assert aa.mean_velocity_lattice() == ref.mean_velocity_lattice()
+
+
+def test_initialize_at_odd_parity_starts_canonical(make_sim):
+    ref, aa = pair(make_sim, lambda s: slab((81, 5, 4), "trt", "f64", s))
+    step_both((ref, aa), 1)
+    assert aa.parity == 1
+    for s in (ref, aa):
+        s.initialize()
+    step_both((ref, aa), 3)
+    assert_identical(ref, aa)
+
+
+@pytest.mark.parametrize("nx", [81, 170])
+def test_aa_streams_like_a_shift_of_the_array(make_sim, nx):
+    """Streaming alone, against numpy (independent of the kernel generator): with omega+ = omega- = 0, no
+    force and no wall, a step is f_i(x) <- f_i(x - c_i); after n steps the canonical populations are the
+    start rolled by n c_i, at both parities (the two-array kernel is held to the same)."""
+    from flowsolvers import kernels
+    from flowsolvers.lattice import VELOCITIES
+    shape = (4, 3, nx)                                     # [z, y, x]
+    rng = np.random.default_rng(3)
+    f0 = rng.standard_normal((19,) + shape)
+    mask = np.ones(shape)
+    pull = kernels.StreamCollide("f64", shape, 1)
+    aa = kernels.InPlaceStreamCollide("f64", shape, 1)
+    # the coupled runs' signature (force and moment fields given), so no kernel is compiled for this test alone
+    fields = (np.zeros((3,) + shape), np.empty(shape), np.empty((3,) + shape))
+    a, b, g, parity = f0.copy(), np.empty_like(f0), f0.copy(), 0
+    for n in range(1, 4):
+        pull(a, b, mask, 0.0, 0.0, 0.0, 0.0, 0.0, *fields)
+        a, b = b, a
+        parity = aa(g, parity, mask, 0.0, 0.0, 0.0, 0.0, 0.0, *fields)
+        canon = g.copy() if parity == 0 else np.empty_like(g)
+        if parity:
+            kernels.aa_canonical(g, canon)
+        want = np.stack([np.roll(f0[q], n * VELOCITIES[q, ::-1], axis=(0, 1, 2)) for q in range(19)])
+        assert np.array_equal(a, want)
+        assert np.array_equal(canon, want)
