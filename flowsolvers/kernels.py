@@ -39,7 +39,7 @@ from numba.core.extending import intrinsic
 from core.threads import partitions
 from flowsolvers.lattice import OPPOSITE, PAIRS, VELOCITIES, WEIGHTS
 
-KERNEL_VERSION = "15"
+KERNEL_VERSION = "17"
 
 # Scratch rows: 0-18 populations, 19 fluid mask, 20-22 force field, 23-26 rho, ux, uy, uz.
 _ROW_MASK, _ROW_FORCE, _ROW_MACRO = 19, 20, 23
@@ -65,25 +65,44 @@ def _signed(terms):
     return s[2:] if s.startswith("+ ") else "-" + s[2:]
 
 
-def _emit_shifted_store(a, ind):
-    """Store the block's f*_i(x) into slot opp(i) of x + c_i (the AA pattern's even step), x-wrap included."""
-    for i, (cx, cy, cz) in enumerate(VELOCITIES):
-        o = int(OPPOSITE[i])
-        a(ind + f"j0 = i0 + ({cz})")
-        a(ind + "j0 = j0 + n0 if j0 < 0 else (j0 - n0 if j0 >= n0 else j0)")
-        a(ind + f"j1 = i1 + ({cy})")
-        a(ind + "j1 = j1 + n1 if j1 < 0 else (j1 - n1 if j1 >= n1 else j1)")
-        if cx == 0:
-            a(ind + f"for k in range(cnt): dst[{o}, j0, j1, z0 + k] = s[{i}, k]")
-        elif cx == 1:
-            a(ind + f"for k in range(cnt - 1): dst[{o}, j0, j1, z0 + 1 + k] = s[{i}, k]")
-            a(ind + f"dst[{o}, j0, j1, zhi] = s[{i}, cnt - 1]")
-        else:
-            a(ind + f"dst[{o}, j0, j1, zlo] = s[{i}, 0]")
-            a(ind + f"for k in range(1, cnt): dst[{o}, j0, j1, z0 - 1 + k] = s[{i}, k]")
+_WRAP = ("j0 = j0 + n0 if j0 < 0 else (j0 - n0 if j0 >= n0 else j0)",
+         "j1 = j1 + n1 if j1 < 0 else (j1 - n1 if j1 >= n1 else j1)")
+_PULL_LOAD = {   # s[q] <- slot q of x - c_q, by c_x (the x-wrap: zlo, zhi)
+    0: ["for k in range(cnt): s[{q}, k] = src[{q}, j0, j1, z0 + k]"],
+    1: ["s[{q}, 0] = src[{q}, j0, j1, zlo]", "for k in range(1, cnt): s[{q}, k] = src[{q}, j0, j1, z0 - 1 + k]"],
+    -1: ["for k in range(cnt - 1): s[{q}, k] = src[{q}, j0, j1, z0 + 1 + k]", "s[{q}, cnt - 1] = src[{q}, j0, j1, zhi]"],
+}
+_SHIFTED_STORE = {   # slot opp(q) of x + c_q <- s[q] (the AA pattern's even step)
+    0: ["for k in range(cnt): dst[{o}, j0, j1, z0 + k] = s[{q}, k]"],
+    1: ["for k in range(cnt - 1): dst[{o}, j0, j1, z0 + 1 + k] = s[{q}, k]", "dst[{o}, j0, j1, zhi] = s[{q}, cnt - 1]"],
+    -1: ["dst[{o}, j0, j1, zlo] = s[{q}, 0]", "for k in range(1, cnt): dst[{o}, j0, j1, z0 - 1 + k] = s[{q}, k]"],
+}
 
 
-def _emit_block(a, ind, pattern="pull"):
+def _emit_per_direction(a, ind, sign, cases, unroll):
+    """Copy the 19 populations between the scratch block and the lattice node x + sign c_q (``cases``: the
+    lines for each c_x). Unrolled, each direction is its own loop with literal offsets; rolled, one loop over
+    q reads them from the tables CX, CY, CZ, OPP. LLVM vectorises each of the unrolled loops on its own: the
+    kernel then runs 5-20 % faster but takes about 24 s instead of 4 to compile (``UNROLL_NODES``)."""
+    op = "+" if sign > 0 else "-"
+    head = [f"j0 = i0 {op} ({{cz}})", _WRAP[0], f"j1 = i1 {op} ({{cy}})", _WRAP[1]]
+    if unroll:
+        for q, (cx, cy, cz) in enumerate(VELOCITIES):
+            fmt = dict(q=q, o=int(OPPOSITE[q]), cy=int(cy), cz=int(cz))
+            for line in head + cases[int(cx)]:
+                a(ind + line.format(**fmt))
+        return
+    fmt = dict(q="q", o="OPP[q]", cy="CY[q]", cz="CZ[q]")
+    a(ind + "for q in range(19):")
+    for line in head:
+        a(ind + "    " + line.format(**fmt))
+    for n, (test, cx) in enumerate((("if CX[q] == 0:", 0), ("elif CX[q] == 1:", 1), ("else:", -1))):
+        a(ind + "    " + test)
+        for line in cases[cx]:
+            a(ind + "        " + line.format(**fmt))
+
+
+def _emit_block(a, ind, pattern="pull", unroll=True):
     """Emit one z-block (z0 = blk * NB): load 19 segments, collide in place, store.
 
     ``pattern`` (see ``PATTERNS``): 'pull' reads the populations pulled from x - c_i and writes f*_i(x) to
@@ -106,22 +125,14 @@ def _emit_block(a, ind, pattern="pull"):
         a(ind + f"    for k in range(cnt): s[{_ROW_FORCE + d}, k] = force[{d}, i0, i1, z0 + k]")
     if pattern == "aa-local":
         # in-place, odd steps: the pre-collision f_i(x) is stored in the opposite slot of x itself
-        for i in range(19):
-            a(ind + f"for k in range(cnt): s[{i}, k] = src[{int(OPPOSITE[i])}, i0, i1, z0 + k]")
-    for i, (cx, cy, cz) in enumerate(VELOCITIES if pattern != "aa-local" else ()):
-        # array axes: a0 <- z, a1 <- y, a2 <- x
-        a(ind + f"j0 = i0 - ({cz})")
-        a(ind + "j0 = j0 + n0 if j0 < 0 else (j0 - n0 if j0 >= n0 else j0)")
-        a(ind + f"j1 = i1 - ({cy})")
-        a(ind + "j1 = j1 + n1 if j1 < 0 else (j1 - n1 if j1 >= n1 else j1)")
-        if cx == 0:
-            a(ind + f"for k in range(cnt): s[{i}, k] = src[{i}, j0, j1, z0 + k]")
-        elif cx == 1:
-            a(ind + f"s[{i}, 0] = src[{i}, j0, j1, zlo]")
-            a(ind + f"for k in range(1, cnt): s[{i}, k] = src[{i}, j0, j1, z0 - 1 + k]")
+        if unroll:
+            for q in range(19):
+                a(ind + f"for k in range(cnt): s[{q}, k] = src[{int(OPPOSITE[q])}, i0, i1, z0 + k]")
         else:
-            a(ind + f"for k in range(cnt - 1): s[{i}, k] = src[{i}, j0, j1, z0 + 1 + k]")
-            a(ind + f"s[{i}, cnt - 1] = src[{i}, j0, j1, zhi]")
+            a(ind + "for q in range(19):")
+            a(ind + "    for k in range(cnt): s[q, k] = src[OPP[q], i0, i1, z0 + k]")
+    else:
+        _emit_per_direction(a, ind, -1, _PULL_LOAD, unroll)
     # Collision, factored so that the per-pair work is a few FMAs: with base = op (rho usq - drho) + ap uF,
     #   pp = op/2 (f_i + f_j) + w base - cu (4.5 op w rho cu + 9 ap w cF)
     #   mm = om/2 (f_i - f_j) - (3 om w rho cu + 3 am w cF)
@@ -174,7 +185,7 @@ def _emit_block(a, ind, pattern="pull"):
     if pattern == "aa-shift":
         # in-place, even steps: f*_i(x) goes to the opposite slot of x + c_i, where the next (local) step
         # of x + c_i finds its pre-collision f_i
-        _emit_shifted_store(a, ind)
+        _emit_per_direction(a, ind, +1, _SHIFTED_STORE, unroll)
     else:
         a(ind + "for q in range(19):")
         a(ind + "    for k in range(cnt): dst[q, i0, i1, z0 + k] = s[q, k]")
@@ -210,8 +221,9 @@ pattern (Bailey et al. 2009), which alternate: AA's canonical state (after an ev
 two-array kernel's array."""
 
 
-def generate_source(precision: str, nb: int, pattern: str = "pull") -> str:
-    """Python source of the stream-collide kernel for one precision, block length and streaming pattern."""
+def generate_source(precision: str, nb: int, pattern: str = "pull", unroll: bool = False) -> str:
+    """Python source of the stream-collide kernel for one precision, block length, streaming pattern and
+    copy form (``_emit_per_direction``)."""
     dt = {"f64": "np.float64", "f32": "np.float32"}[precision]
     L: list[str] = []
     a = L.append
@@ -222,6 +234,9 @@ def generate_source(precision: str, nb: int, pattern: str = "pull") -> str:
     a(f"DT = {dt}")
     a(f"NB = {nb}")
     a(f"PATTERN = {pattern!r}")
+    for name, values in (("CX", VELOCITIES[:, 0]), ("CY", VELOCITIES[:, 1]), ("CZ", VELOCITIES[:, 2]),
+                         ("OPP", OPPOSITE)):
+        a(f"{name} = np.array({[int(v) for v in values]!r}, dtype=np.int64)")
     for name, val in [("ZERO", 0.0), ("ONE", 1.0), ("HALF", 0.5), ("ONEHALF", 1.5), ("THREE", 3.0),
                       ("FOURHALF", 4.5), ("NINE", 9.0)]:
         a(f"{name} = DT({val!r})")
@@ -241,7 +256,7 @@ def generate_source(precision: str, nb: int, pattern: str = "pull") -> str:
     a("    hop = HALF * omega_plus")
     a("    hom = HALF * omega_minus")
     body: list[str] = []
-    wclasses, wname = _emit_block(body.append, "                ", pattern)
+    wclasses, wname = _emit_block(body.append, "                ", pattern, unroll)
     for w in wclasses:
         c = wname[w]
         wi = int(np.flatnonzero(WEIGHTS == w)[0])
@@ -272,18 +287,24 @@ def cache_dir() -> Path:
     return cache_root() / "kernels"
 
 
-_LOADED: dict[tuple[str, int, str], object] = {}
+_LOADED: dict[tuple[str, int, str, bool], object] = {}
+
+UNROLL_NODES = 100_000
+"""Lattices of at least this many nodes get the unrolled copies (``_emit_per_direction``): 5-20 % faster
+steps (f64, one thread, 17 December 2026) for about 20 s more compiling, which pays from some 50 000 steps
+of a 100 000-node lattice on. The study's 1 um channel (18 785 nodes) gets the rolled ones; both give the
+same numbers (the copies only move values)."""
 
 
-def stream_collide_kernel(precision: str, nb: int, pattern: str = "pull"):
-    """The compiled stream-collide kernel for ``precision`` ('f64'|'f32'), block length ``nb`` and streaming
-    ``pattern`` (``PATTERNS``)."""
-    key = (precision, nb, pattern)
+def stream_collide_kernel(precision: str, nb: int, pattern: str = "pull", unroll: bool = False):
+    """The compiled stream-collide kernel for ``precision`` ('f64'|'f32'), block length ``nb``, streaming
+    ``pattern`` (``PATTERNS``) and copy form."""
+    key = (precision, nb, pattern, unroll)
     if key in _LOADED:
         return _LOADED[key]
-    source = generate_source(precision, nb, pattern)
+    source = generate_source(precision, nb, pattern, unroll)
     digest = hashlib.sha1((KERNEL_VERSION + numba.__version__ + source).encode()).hexdigest()[:10]
-    tag = "" if pattern == "pull" else "_" + pattern.replace("-", "_")
+    tag = ("" if pattern == "pull" else "_" + pattern.replace("-", "_")) + ("_unrolled" if unroll else "")
     name = f"_squeezelab_lbm_{precision}_nb{nb}{tag}_{digest}"
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
@@ -308,9 +329,10 @@ class StreamCollide:
     """
 
     def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None,
-                 pattern: str = "pull"):
+                 pattern: str = "pull", unroll: bool | None = None):
         n0, n1, n2 = shape
-        self.kernel = stream_collide_kernel(precision, block_length(n2), pattern)
+        self.unroll = n0 * n1 * n2 >= UNROLL_NODES if unroll is None else unroll
+        self.kernel = stream_collide_kernel(precision, block_length(n2), pattern, self.unroll)
         self.threads = max(1, min(threads or partitions(), n0 * n1))
 
     def __call__(self, src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force=None, rho_out=None,
@@ -326,9 +348,11 @@ class InPlaceStreamCollide:
     (``canonical`` gathers it back). Bounce-back runs before each step on the links of the state it finds.
     """
 
-    def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None):
-        self.shift = StreamCollide(precision, shape, threads, "aa-shift")
-        self.local = StreamCollide(precision, shape, threads, "aa-local")
+    def __init__(self, precision: str, shape: tuple[int, int, int], threads: int | None = None,
+                 unroll: bool | None = None):
+        self.shift = StreamCollide(precision, shape, threads, "aa-shift", unroll)
+        self.local = StreamCollide(precision, shape, threads, "aa-local", unroll)
+        self.unroll = self.shift.unroll
         self.threads = self.shift.threads
 
     def __call__(self, f, parity, fluid, omega_plus, omega_minus, fbx, fby, fbz, force=None, rho_out=None,

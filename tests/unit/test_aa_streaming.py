@@ -156,3 +156,45 @@ def test_aa_streams_like_a_shift_of_the_array(make_sim, nx):
         want = np.stack([np.roll(f0[q], n * VELOCITIES[q, ::-1], axis=(0, 1, 2)) for q in range(19)])
         assert np.array_equal(a, want)
         assert np.array_equal(canon, want)
+
+
+def python_kernel(nb, pattern, unroll):
+    """The generated kernel's source run as plain Python (numba's decorator and intrinsics stubbed): cheap
+    enough to test every copy form on a tiny lattice, including the unrolled one only large lattices compile."""
+    from flowsolvers import kernels
+    src = kernels.generate_source("f64", nb, pattern, unroll)
+    src = src.replace("from numba import njit, prange", "").replace(
+        "from flowsolvers.kernels import prefer_wide_vectors", "")
+    ns = {"njit": lambda **kw: (lambda f: f), "prange": range, "prefer_wide_vectors": lambda: None}
+    exec(compile(src, f"<{pattern} unroll={unroll}>", "exec"), ns)
+    return ns["stream_collide"]
+
+
+@pytest.mark.parametrize("unroll", [False, True])
+def test_every_copy_form_of_the_generator_streams_like_numpy_and_collides_alike(unroll):
+    """Lines of 10 nodes in blocks of 8 (a full block and a short one). With omega = 0 and no force, two
+    steps of pull and of the AA pair are the start rolled by 2 c_i (numpy, independent); with collisions
+    and a force field, the rolled and unrolled copies give the same populations."""
+    from flowsolvers.lattice import VELOCITIES
+    shape, nb = (3, 4, 10), 8
+    rng = np.random.default_rng(4)
+    f0 = 1e-2 * rng.standard_normal((19,) + shape)
+    mask = np.ones(shape)
+    fields = (1e-4 * rng.standard_normal((3,) + shape), np.empty(shape), np.empty((3,) + shape))
+    pull, shift, local = (python_kernel(nb, p, unroll) for p in ("pull", "aa-shift", "aa-local"))
+    a, b, g = f0.copy(), np.empty_like(f0), f0.copy()
+    for k in (pull, pull):
+        k(a, b, mask, 0.0, 0.0, 0.0, 0.0, 0.0, None, None, None, 1)
+        a, b = b, a
+    shift(g, g, mask, 0.0, 0.0, 0.0, 0.0, 0.0, None, None, None, 1)
+    local(g, g, mask, 0.0, 0.0, 0.0, 0.0, 0.0, None, None, None, 1)
+    want = np.stack([np.roll(f0[q], 2 * VELOCITIES[q, ::-1], axis=(0, 1, 2)) for q in range(19)])
+    assert np.array_equal(a, want) and np.array_equal(g, want)
+    if unroll:
+        outs = []
+        for u in (False, True):
+            k = python_kernel(nb, "aa-shift", u)
+            h = f0.copy()
+            k(h, h, mask, 1.3, 1.7, 1e-5, 0.0, 0.0, *fields, 1)
+            outs.append(h)
+        assert np.array_equal(*outs) and not np.array_equal(outs[0], f0)
