@@ -12,14 +12,14 @@ def add_arguments(p):
     p.add_argument("--shape", default="64,64,64", help="NX,NY,NZ lattice nodes (default 64,64,64)")
     p.add_argument("--collision", default="bgk", choices=["bgk", "trt"])
     p.add_argument("--precision", default="f64", choices=["f64", "f32"])
-    p.add_argument("--streaming", default="two-array", choices=["two-array", "aa"],
+    p.add_argument("--streaming", default="aa", choices=["two-array", "aa"],
                    help="two population arrays (pull) or the in-place AA pattern (one array)")
     p.add_argument("--steps", type=int, default=0, help="steps per repeat (default: about 0.3 s worth)")
     p.add_argument("--repeats", type=int, default=7)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def measure(shape, collision="bgk", precision="f64", steps=0, repeats=7, streaming="two-array"):
+def measure(shape, collision="bgk", precision="f64", steps=0, repeats=7, streaming="aa"):
     """Median MLUPS over ``repeats`` after JIT warm-up, on a periodic box of ``shape`` (x, y, z); with
     ``streaming`` 'aa' the in-place pair of steps (an even number of steps per repeat)."""
     from flowsolvers import kernels

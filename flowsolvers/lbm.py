@@ -52,9 +52,9 @@ class LBMConfig:
     viscosity: float = quantity(1e-3, "dynamic_viscosity", "dynamic viscosity mu", check=positive)
     precision: str = quantity("f64", None, "'f64' or 'f32' populations", check=one_of("f64", "f32"))
     streaming: str = quantity(
-        "two-array", None, "'two-array' (pull from one population array into a second) or 'aa' (the in-place AA "
-                           "pattern: one array, half the population memory, the same numbers bit for bit (tested, "
-                           "tests/unit/test_aa_streaming.py))",
+        "aa", None, "'aa' (the in-place AA pattern: one population array, half the memory of 'two-array', the same "
+                    "numbers bit for bit (tested, tests/unit/test_aa_streaming.py), 10-15 % faster in the study "
+                    "case) or 'two-array' (pull from one array into a second)",
         check=one_of("two-array", "aa"))
     max_mach: float = quantity(0.35, None, "stop the run when |u|/c_s exceeds this (lattice Mach number)",
                                check=in_range(0.0, 1.0, lo_open=True), mid_run=True)

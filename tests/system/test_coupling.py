@@ -177,11 +177,11 @@ def test_restoring_a_snapshot_replays_the_run_bit_for_bit(make_sim):
     sim.run(steps=20)
     snap = sim.snapshot()
     sim.run(steps=30)
-    x1, f1 = m.x.copy(), solver.f.copy()
+    x1, f1 = m.x.copy(), solver.populations().copy()
     sim.restore(snap)
     assert sim.step == 20
     sim.run(steps=30)
-    assert np.array_equal(m.x, x1) and np.array_equal(solver.f, f1)
+    assert np.array_equal(m.x, x1) and np.array_equal(solver.populations(), f1)
 
 
 def test_threaded_delta4_friction_equals_the_serial_pass():

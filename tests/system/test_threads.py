@@ -33,7 +33,7 @@ def test_changing_the_active_threads_mid_run_changes_no_bit(make_sim, monkeypatc
             sim.run(steps=25)
         numba.set_num_threads(partitions())
         cell = sim.components["membrane_model"].membranes[0]
-        states.append((cell.x.copy(), cell.v.copy(), sim.components["flow_solver"].f.copy()))
+        states.append((cell.x.copy(), cell.v.copy(), sim.components["flow_solver"].populations().copy()))
     for a, b in zip(*states):
         assert np.array_equal(a, b)
     assert np.abs(states[0][1]).max() > 0                             # the cell moved

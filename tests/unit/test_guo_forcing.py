@@ -49,14 +49,14 @@ def test_one_forced_collision_keeps_the_mass_and_adds_F_dt_to_the_momentum(make_
     rho = 1.2
     shape = solver.geometry.shape
     solver.initialize(density=np.full(shape, rho * RHO0))
-    mass0 = 1.0 + solver.f.sum(axis=0)                    # populations are stored as f_i - w_i
+    mass0 = 1.0 + solver.populations().sum(axis=0)                    # populations are stored as f_i - w_i
     solver.step()
-    np.testing.assert_allclose(1.0 + solver.f.sum(axis=0), mass0, rtol=1e-14)
-    j = momentum(solver.f)
+    np.testing.assert_allclose(1.0 + solver.populations().sum(axis=0), mass0, rtol=1e-14)
+    j = momentum(solver.populations())
     np.testing.assert_allclose(j[0], F_LATTICE, rtol=1e-10)
     np.testing.assert_allclose(j[1:], 0.0, atol=1e-12 * F_LATTICE)
     solver.step()                                        # momentum balance: d(rho u)/dt = F
-    np.testing.assert_allclose(momentum(solver.f)[0], 2 * F_LATTICE, rtol=1e-10)
+    np.testing.assert_allclose(momentum(solver.populations())[0], 2 * F_LATTICE, rtol=1e-10)
 
 
 @pytest.mark.parametrize("collision, tau", CASES)
@@ -90,5 +90,5 @@ def test_point_force_of_a_coupling_adds_its_momentum_and_no_mass(make_sim, colli
     F = np.array([2e-4, -1e-4, 3e-5])
     field[:, 1, 2, 3] = F                                 # internal axes [component, z, y, x]
     solver.step()
-    np.testing.assert_allclose(solver.f.sum(axis=0).sum(), 0.0, atol=1e-15)
-    np.testing.assert_allclose(momentum(solver.f).sum(axis=(1, 2, 3)), F, rtol=1e-10, atol=1e-12 * F_LATTICE)
+    np.testing.assert_allclose(solver.populations().sum(axis=0).sum(), 0.0, atol=1e-15)
+    np.testing.assert_allclose(momentum(solver.populations()).sum(axis=(1, 2, 3)), F, rtol=1e-10, atol=1e-12 * F_LATTICE)

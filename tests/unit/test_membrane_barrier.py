@@ -196,7 +196,7 @@ def test_the_after_force_velocity_is_the_momentum_the_step_left_behind(make_sim)
     out = np.empty_like(solver.velocity_field)
     K.after_force_velocity(solver.velocity_field, solver.force_applied, solver.density_field, solver.fluid_mask,
                            g[0], g[1], g[2], out)
-    rho = 1.0 + solver.f.sum(axis=0)
-    momentum = np.einsum("qd,qzyx->dzyx", VELOCITIES.astype(float), solver.f)
+    rho = 1.0 + solver.populations().sum(axis=0)
+    momentum = np.einsum("qd,qzyx->dzyx", VELOCITIES.astype(float), solver.populations())
     assert np.abs(solver.force_applied).max() > 1e-6                     # the coupling did push the fluid
     np.testing.assert_allclose(out, momentum / rho, rtol=1e-10, atol=1e-14)
