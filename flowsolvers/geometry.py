@@ -63,11 +63,14 @@ _POPULATIONS_F64_TWO_ARRAYS = 2 * 19 * 8
 
 
 def bytes_per_node(context) -> int:
-    """BYTES_PER_NODE for the scene's fluid: the population arrays at its precision, one of them with
-    fluid.streaming = 'aa' (the other fields are counted as in float64)."""
+    """What one node costs for the scene's fluid: BYTES_PER_NODE with the population arrays at its precision,
+    one of them with fluid.streaming = 'aa' (the other fields are counted as in float64). A scene without an
+    LB fluid table is counted at the solver's defaults."""
+    from flowsolvers.lbm import LBMConfig
     fluid = getattr(getattr(context, "scene", None), "configs", {}).get("flow_solver")
-    arrays = 1 if getattr(fluid, "streaming", "two-array") == "aa" else 2
-    itemsize = 4 if getattr(fluid, "precision", "f64") == "f32" else 8
+    default = LBMConfig()
+    arrays = 1 if getattr(fluid, "streaming", default.streaming) == "aa" else 2
+    itemsize = 4 if getattr(fluid, "precision", default.precision) == "f32" else 8
     return BYTES_PER_NODE - _POPULATIONS_F64_TWO_ARRAYS + arrays * 19 * itemsize
 
 

@@ -83,7 +83,7 @@ def _emit_per_direction(a, ind, sign, cases, unroll):
     """Copy the 19 populations between the scratch block and the lattice node x + sign c_q (``cases``: the
     lines for each c_x). Unrolled, each direction is its own loop with literal offsets; rolled, one loop over
     q reads them from the tables CX, CY, CZ, OPP. LLVM vectorises each of the unrolled loops on its own: the
-    kernel then runs 5-20 % faster but takes about 24 s instead of 4 to compile (``UNROLL_NODES``)."""
+    kernel then runs 5-27 % faster but takes about 24 s instead of 4 to compile (``UNROLL_NODES``)."""
     op = "+" if sign > 0 else "-"
     head = [f"j0 = i0 {op} ({{cz}})", _WRAP[0], f"j1 = i1 {op} ({{cy}})", _WRAP[1]]
     if unroll:
@@ -290,7 +290,7 @@ def cache_dir() -> Path:
 _LOADED: dict[tuple[str, int, str, bool], object] = {}
 
 UNROLL_NODES = 100_000
-"""Lattices of at least this many nodes get the unrolled copies (``_emit_per_direction``): 5-20 % faster
+"""Lattices of at least this many nodes get the unrolled copies (``_emit_per_direction``): 5-27 % faster
 steps (f64, one thread, 17 December 2026) for about 20 s more compiling, which pays from some 50 000 steps
 of a 100 000-node lattice on. The study's 1 um channel (18 785 nodes) gets the rolled ones; both give the
 same numbers (the copies only move values)."""

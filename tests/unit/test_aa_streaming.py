@@ -173,8 +173,9 @@ def python_kernel(nb, pattern, unroll):
 @pytest.mark.parametrize("unroll", [False, True])
 def test_every_copy_form_of_the_generator_streams_like_numpy_and_collides_alike(unroll):
     """Lines of 10 nodes in blocks of 8 (a full block and a short one). With omega = 0 and no force, two
-    steps of pull and of the AA pair are the start rolled by 2 c_i (numpy, independent); with collisions
-    and a force field, the rolled and unrolled copies give the same populations."""
+    steps of pull and of the AA pair are the start rolled by 2 c_i (numpy, independent); with collisions,
+    a force field and solid nodes, the rolled and unrolled copies of each pattern give the same populations,
+    density and velocity."""
     from flowsolvers.lattice import VELOCITIES
     shape, nb = (3, 4, 10), 8
     rng = np.random.default_rng(4)
@@ -191,10 +192,16 @@ def test_every_copy_form_of_the_generator_streams_like_numpy_and_collides_alike(
     want = np.stack([np.roll(f0[q], 2 * VELOCITIES[q, ::-1], axis=(0, 1, 2)) for q in range(19)])
     assert np.array_equal(a, want) and np.array_equal(g, want)
     if unroll:
-        outs = []
-        for u in (False, True):
-            k = python_kernel(nb, "aa-shift", u)
-            h = f0.copy()
-            k(h, h, mask, 1.3, 1.7, 1e-5, 0.0, 0.0, *fields, 1)
-            outs.append(h)
-        assert np.array_equal(*outs) and not np.array_equal(outs[0], f0)
+        solid = np.ones(shape)
+        solid[:, 0, :3] = 0.0                           # some solid nodes (the kernel multiplies by the mask)
+        for pattern in ("pull", "aa-shift", "aa-local"):
+            outs = []
+            for u in (False, True):
+                k = python_kernel(nb, pattern, u)
+                h, d = f0.copy(), np.empty_like(f0)
+                moments = (fields[0], np.empty(shape), np.empty((3,) + shape))
+                k(h, h if pattern != "pull" else d, solid, 1.3, 1.7, 1e-5, 0.0, 0.0, *moments, 1)
+                outs.append((h if pattern != "pull" else d, moments[1], moments[2]))
+            for x, y in zip(*outs):
+                assert np.array_equal(x, y)
+            assert not np.array_equal(outs[0][0], f0)
