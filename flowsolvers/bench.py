@@ -65,7 +65,8 @@ def measure(shape, collision="bgk", precision="f64", steps=0, repeats=7, streami
     return {"mlups": float(np.median(rates)), "mlups_min": float(np.min(rates)), "mlups_max": float(np.max(rates)),
             "shape": [nx, ny, nz], "collision": collision, "precision": precision, "threads": threads,
             "steps_per_repeat": n, "repeats": repeats, "block_length": kernels.block_length(nx),
-            "streaming": streaming, "unrolled_copies": bool(kern.unroll), "bytes_per_node": (1 if g is None else 2) * 19 * np.dtype(dtype).itemsize,
+            "streaming": streaming, "unrolled_copies": bool(kern.unroll),
+            "bytes_per_node": (1 if g is None else 2) * 19 * np.dtype(dtype).itemsize,
             "numba_num_threads_env": os.environ.get("NUMBA_NUM_THREADS")}
 
 

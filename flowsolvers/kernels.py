@@ -96,13 +96,13 @@ def _emit_per_direction(a, ind, sign, cases, unroll):
     a(ind + "for q in range(19):")
     for line in head:
         a(ind + "    " + line.format(**fmt))
-    for n, (test, cx) in enumerate((("if CX[q] == 0:", 0), ("elif CX[q] == 1:", 1), ("else:", -1))):
+    for test, cx in (("if CX[q] == 0:", 0), ("elif CX[q] == 1:", 1), ("else:", -1)):
         a(ind + "    " + test)
         for line in cases[cx]:
             a(ind + "        " + line.format(**fmt))
 
 
-def _emit_block(a, ind, pattern="pull", unroll=True):
+def _emit_block(a, ind, pattern, unroll):
     """Emit one z-block (z0 = blk * NB): load 19 segments, collide in place, store.
 
     ``pattern`` (see ``PATTERNS``): 'pull' reads the populations pulled from x - c_i and writes f*_i(x) to

@@ -262,17 +262,15 @@ class LatticeBoltzmannSolver:
         AA at parity 1 holds f*_opp(i)(x) in slot i of the solid node s = x - c_i and the local step reads
         f_i(x) from slot opp(i) of x: the same links run with source and destination exchanged."""
         dst, src, term = self.links
+        if self.parity:                       # only AA is ever at parity 1
+            dst, src = src, dst
+        kernels.apply_bounce_back(self.f, dst, src, term)
         fb = self.body_force_lattice.astype(self.dtype)
         args = (self.fluid_mask, self.dtype(self.omega_plus), self.dtype(self.omega_minus), fb[0], fb[1], fb[2],
                 self.force_field, self.density_field, self.velocity_field)
         if self.f_next is None:
-            if self.parity == 0:
-                kernels.apply_bounce_back(self.f, dst, src, term)
-            else:
-                kernels.apply_bounce_back(self.f, src, dst, term)
             self.parity = self.kernel(self.f, self.parity, *args)
         else:
-            kernels.apply_bounce_back(self.f, dst, src, term)
             self.kernel(self.f, self.f_next, *args)
             self.f, self.f_next = self.f_next, self.f
         if self.force_field is not None:
