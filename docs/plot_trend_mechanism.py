@@ -23,7 +23,7 @@ from plugins.study.reproduce import case_files
 
 PAIRS = (("V2-L2-W2", "simple", "compound / simple (study 1.75)"),
          ("V3", "V2-L2-W2", "V3 / V2 (study 1.6)"),
-         ("W1", "W2-fine", "W1 / W2, dx 0.6 um (study 2.0)"))
+         ("W1", "W2-fine", "W1 / W2 at W1's grid (study 2.0)"))
 NEAR = 1e-6                                   # m, Table II's Morse r_cut
 
 

@@ -49,10 +49,10 @@ CASES = {
            "set": {"protocol.target_velocity": 0.7, "fluid.driving.body_force": [2.1e8, 0.0, 0.0]}},
     # W1 = 3.6 um is 3 nodes at 1 um (voxelised to 3 um, and the cell jams at the entrance): the width
     # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly; tau 0.6), beside W2 at the same grid
-    "W1": {"groups": ("width",), "label": "W1 = 0.3 D (dx 0.6 um)",
+    "W1": {"groups": ("width",), "label": "W1 = 0.3 D",
            "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0],
                    "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
-    "W2-fine": {"groups": ("width",), "label": "W2 = 0.4 D (dx 0.6 um)",
+    "W2-fine": {"groups": ("width",), "label": "W2 = 0.4 D",
                 "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
     "W3": {"groups": ("width",), "label": "W3 = 0.5 D",
            "set": {"geometry.constriction_width": 0.5 * D, "fluid.driving.body_force": [1.0e8, 0.0, 0.0]}},
@@ -75,22 +75,40 @@ SWEEPS = {  # figure of the study, the cases in order, the label of each
 TRENDS = (
     ("loading rises with velocity (V2 -> V3)", "V3", "V2-L2-W2", 1.6, "ratio > 1"),
     ("loading rises with velocity (V1 -> V2)", "V2-L2-W2", "V1", None, "ratio > 1"),
-    ("narrower constriction loads more (W2 -> W1, dx 0.6 um)", "W1", "W2-fine", 2.0, "ratio > 1"),
+    ("narrower constriction loads more (W2 -> W1, at W1's grid)", "W1", "W2-fine", 2.0, "ratio > 1"),
     ("narrower constriction loads more (W3 -> W2)", "V2-L2-W2", "W3", None, "ratio > 1"),
     ("longer constriction loads more (L2 -> L3)", "L3", "V2-L2-W2", None, "ratio > 1"),
     ("longer constriction loads more (L1 -> L2)", "V2-L2-W2", "L1", None, "ratio > 1"),
     ("compound cell loads more than simple", "V2-L2-W2", "simple", 1.75, "ratio > 1"),
 )
+FIRST_GUESSES = {
+    # setting (plugins/study/chart.py SETTINGS) -> case -> the body force (N/m^3) velocity targeting starts
+    # from. These are the forces the targeting converged to in the sweep at that setting (17 December 2026,
+    # docs: README "The sweep at 0.5 um with 3000 vertices"); a guess only saves passages: the velocity is
+    # still measured and the force iterated until it is within protocol.velocity_tolerance.
+    "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8, "W1": 188294736.8421053,
+                    "W3": 87789473.68421051, "L1": 102240000.00000003, "L3": 146758620.68965518,
+                    "simple": 113936842.10526316},
+}
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
 
 
 # ------------------------------------------------------------------------------------------------ scenes
-def case_scene(name: str, quick: bool = False, base: Path | str = SCENE) -> dict:
+def case_scene(name: str, quick: bool = False, base: Path | str = SCENE, setting: str | None = None) -> dict:
     """The scene dict of one case (the study scene with the case's changes; coarser with ``quick``). ``base``:
-    a scene file or a bundle name (BUNDLES)."""
+    a scene file or a bundle name (BUNDLES). ``setting``: a setting of the speed-accuracy chart
+    (plugins/study/chart.py SETTINGS) applied to every case after the case's own changes (so its grid
+    replaces W1's and W2-fine's 0.6 um), with the first guess of the body force measured at that setting
+    (FIRST_GUESSES) where there is one."""
     scene = tomllib.loads(Path(BUNDLES.get(base, base)).read_text())
     changes = dict(CASES[name]["set"])
+    if setting:
+        from plugins.study.chart import SETTINGS
+        changes.update(SETTINGS[setting][1])
+        guess = FIRST_GUESSES.get(setting, {}).get(name)
+        if guess is not None:
+            changes["fluid.driving.body_force"] = [guess, 0.0, 0.0]
     x0 = changes.pop("cell_x0", None)
     for path, value in changes.items():
         set_path(scene, path, copy.deepcopy(value))
@@ -107,6 +125,17 @@ def case_scene(name: str, quick: bool = False, base: Path | str = SCENE) -> dict
         for path, value in QUICK.items():
             set_path(scene, path, value)
     return scene
+
+
+def case_label(name: str, scene: dict) -> str:
+    """The case's label, with its grid spacing where it differs from the V2-L2-W2 case's of the same sweep
+    (W1 and W2-fine at the study's setting run at 0.6 um)."""
+    label = CASES[name]["label"] if name in CASES else name
+    dx = scene.get("units", {}).get("grid_spacing")
+    ref = CASES.get(name, {}).get("set", {}).get("units.grid_spacing")
+    if ref is not None and dx is not None and math.isclose(dx, ref, rel_tol=1e-9):
+        label += f" (dx {dx * 1e6:g} um)"
+    return label
 
 
 def code_digest() -> str:
@@ -147,8 +176,9 @@ def case_files(out_dir) -> dict:
     return {re.sub(r"-[0-9a-f]{12,}$", "", f.stem): f for f in files}
 
 
-def case_path(out_dir, name: str, quick: bool = False, overrides=(), bundle: str = "validated") -> Path:
-    return Path(out_dir) / "cases" / f"{name}-{scene_hash(case_scene(name, quick, bundle), overrides)}.h5"
+def case_path(out_dir, name: str, quick: bool = False, overrides=(), bundle: str = "validated",
+              setting: str | None = None) -> Path:
+    return Path(out_dir) / "cases" / f"{name}-{scene_hash(case_scene(name, quick, bundle, setting), overrides)}.h5"
 
 
 # ------------------------------------------------------------------------------------------------- runs
@@ -281,19 +311,26 @@ def _finished(path) -> bool:
 
 
 def run_sweep(out_dir, cases=tuple(CASES), quick=False, jobs=1, scheduler=None, overrides=(),
-              log=print, bundle: str = "validated") -> list[dict]:
+              log=print, bundle: str = "validated", setting: str | None = None) -> list[dict]:
     """Run (or reuse) every case of the study's sweep; returns the summary rows in the order of ``cases``."""
-    return run_cases(out_dir, {name: case_scene(name, quick, bundle) for name in cases}, jobs, scheduler, overrides,
-                     log)
+    return run_cases(out_dir, {name: case_scene(name, quick, bundle, setting) for name in cases}, jobs, scheduler,
+                     overrides, log)
 
 
 def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=print) -> list[dict]:
     """Run (or reuse from ``out_dir/cases``) the scene of every named case; rows in the order of ``scenes``."""
     out_dir = Path(out_dir)
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
-    todo, rows = [], {}
+    todo, rows, same, first = [], {}, {}, {}
     for name, scene in scenes.items():
-        path = Path(out_dir) / "cases" / f"{name}-{scene_hash(scene, overrides)}.h5"
+        digest = scene_hash(scene, overrides)
+        path = Path(out_dir) / "cases" / f"{name}-{digest}.h5"
+        if digest in first and not _finished(path):
+            # the same scene as an earlier case (W2-fine is V2-L2-W2 once a setting sets both grids alike):
+            # run once, the result filed under both names
+            same[name] = (first[digest], path)
+            continue
+        first.setdefault(digest, (name, path))
         if _finished(path):
             rows[name] = summarize(name, path) | {"wall_time_s": _attr(path, "run_wall_time"), "exit_code": 0,
                                                   "cached": True}
@@ -322,9 +359,31 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
         # Ctrl-C (or SIGTERM) in a case stops the sweep, not just that case
         run_tasks(_case_task, [(n, s, p, list(overrides)) for n, s, p in todo], jobs, on_result=done,
                   stop=lambda r: r["exit_code"] in INTERRUPTED)
+    for name, ((orig, orig_path), path) in same.items():
+        if orig in rows and _finished(orig_path):
+            _file_as(orig_path, path)
+            rows[name] = summarize(name, path) | {"wall_time_s": 0.0, "exit_code": 0, "cached": True,
+                                                  "same_as": orig}
+            log(f"[{name}] the same scene as {orig}: its result")
+        elif orig in rows:              # the original failed: so did this one
+            rows[name] = dict(rows[orig], case=name, same_as=orig)
     for r in rows.values():
         r.setdefault("cached", False)
     return [rows[n] for n in scenes]
+
+
+def _file_as(src: Path, dst: Path):
+    """``dst`` holds what ``src`` holds: a hard link where the file system allows one, else a copy (the copy
+    first under a temporary name, so a half-written file is never taken for a finished case)."""
+    if dst.exists():
+        return
+    try:
+        os.link(src, dst)
+    except OSError:
+        import shutil
+        tmp = dst.with_name(dst.name + ".tmp")
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dst)
 
 
 def _attr(path, key):
@@ -486,6 +545,7 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
 
     from plugins.study.plot import MM_S, UM, _constriction, _figure, _save, read_run, released
     done = {r["case"] for r in rows if r["status"] == "finished"}
+    labels = {r["case"]: r.get("label") or CASES[r["case"]]["label"] for r in rows}
     written = []
     for group, (stem, names, title) in SWEEPS.items():
         names = [n for n in names if n in done]
@@ -506,7 +566,7 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
             keep = t >= s["time"][0]
             for ax, key, scale in ((axes[0], "cell_velocity", MM_S), (axes[1], "cell_axial_length", UM),
                                    (axes[2], "cell_height", UM)):
-                ax.plot(x, s[key] * scale, color=colour, label=CASES[name]["label"])
+                ax.plot(x, s[key] * scale, color=colour, label=labels[name])
             if por is not None:
                 axes[3].plot(x, por[keep][: len(x)], color=colour)
             if lt is not None:
@@ -537,6 +597,11 @@ def add_arguments(p):
     p.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of: " + ", ".join(CASES))
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
                    help="override a scene value in every case, e.g. --set membrane_model.cell.vertices=1000")
+    p.add_argument("--setting", default=None, metavar="NAME",
+                   help="a setting of the speed-accuracy chart applied to every case (squeezelab chart's names, e.g. "
+                        "'v3000-dx0.5': the 0.5 um grid and a 3000-vertex cell, the porosity's recommended fidelity); "
+                        "W1 and W2-fine then run on its grid too, and velocity targeting starts from the forces "
+                        "measured at that setting where they are known")
     p.add_argument("--bundle", default="validated", choices=sorted(BUNDLES),
                    help="the scene the cases are built from: 'validated' (default, scenes/study_squeeze.toml) or "
                         "'study-literal' (Table II, Eq. 19, Eq. 26 taken literally, scenes/study_literal.toml)")
@@ -546,6 +611,13 @@ def run(args) -> int:
     from core.cli import jobs_option, names_option
     cases = list(names_option("--cases", args.cases, CASES, CASES))
     jobs_option(args.jobs)
+    if args.setting is not None:
+        from plugins.study.chart import SETTINGS
+        setting = names_option("--setting", args.setting, SETTINGS, SETTINGS)
+        if len(setting) != 1:
+            from core.errors import SceneError
+            raise SceneError("--setting", args.setting, "takes one setting name: " + ", ".join(SETTINGS))
+        args.setting = setting[0]
     out_dir = Path(args.output)
     log = console.info
     t0 = time.perf_counter()
@@ -553,18 +625,20 @@ def run(args) -> int:
     from core.scene import load_scene
     reg = default_registry()
     for n in cases:          # bad input is reported before anything runs
-        load_scene(case_scene(n, args.quick, args.bundle), reg, list(args.set))
+        load_scene(case_scene(n, args.quick, args.bundle, args.setting), reg, list(args.set))
     try:
-        rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log, args.bundle)
+        rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log, args.bundle,
+                         args.setting)
     except KeyboardInterrupt:
         print(f"interrupted: the finished cases in {out_dir / 'cases'} are kept, and an interrupted case goes on "
               "from its checkpoint when the same command is run again", file=sys.stderr)
         return 130
-    paths = {n: case_path(out_dir, n, args.quick, args.set, args.bundle) for n in cases}
+    paths = {n: case_path(out_dir, n, args.quick, args.set, args.bundle, args.setting) for n in cases}
     from core.scene import apply_overrides
     for r in rows:          # how far each number is from the chart's finest setting
-        r["fidelity"] = case_fidelity(apply_overrides(case_scene(r["case"], args.quick, args.bundle), list(args.set)),
-                                      args.bundle)
+        scene = apply_overrides(case_scene(r["case"], args.quick, args.bundle, args.setting), list(args.set))
+        r["fidelity"] = case_fidelity(scene, args.bundle)
+        r["label"] = case_label(r["case"], scene)
     csv_path, md_path = write_tables(rows, out_dir)
     trends = trend_report(rows)
     trends_path = write_trends(trends, out_dir, rows)

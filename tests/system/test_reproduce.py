@@ -35,7 +35,7 @@ def test_trend_report_compares_loading_ratios():
     assert v["ours"] == pytest.approx(1.5) and v["study"] == 1.6 and v["verdict"] == "PASS"   # excess 0.5 / 0.6
     c = t["compound cell loads more than simple"]
     assert c["ours"] == pytest.approx(0.8) and c["verdict"] == "FAIL"
-    assert t["narrower constriction loads more (W2 -> W1, dx 0.6 um)"]["verdict"] == "n/a"   # W1 failed
+    assert t["narrower constriction loads more (W2 -> W1, at W1's grid)"]["verdict"] == "n/a"   # W1 failed
     assert not any("V1" in x["cases"] for x in t.values())                          # V1 not run
 
 
@@ -169,3 +169,36 @@ def test_worker_processes_run_several_cases_each(tmp_path, capsys, monkeypatch):
     assert code == 0, capsys.readouterr().err
     rows = (tmp_path / "summary.csv").read_text().splitlines()
     assert len(rows) == 4 and all(",finished," in r for r in rows[1:])
+
+
+def test_a_chart_setting_applies_to_every_case_and_a_repeated_scene_runs_once(tmp_path):
+    """--setting v3000-dx0.5 puts every case on the 0.5 um grid, W1 and W2-fine included (so W2-fine is the
+    V2-L2-W2 scene and one hash), starts targeting from the forces measured there, and labels a case with its
+    own grid only where it differs from the sweep's; two cases of one scene run once, filed under both names."""
+    fine = {n: R.case_scene(n, setting="v3000-dx0.5") for n in R.CASES}
+    for n, scene in fine.items():
+        assert scene["units"]["grid_spacing"] == 5e-7 and scene["units"]["time_step"] == 2.5e-9, n
+        assert scene["membrane_model"]["cell"]["vertices"] == 3000, n
+    assert fine["V1"]["fluid"]["driving"]["body_force"][0] == R.FIRST_GUESSES["v3000-dx0.5"]["V1"]
+    assert R.case_scene("V1")["fluid"]["driving"]["body_force"][0] == 0.6e8      # the study's setting: its own
+    assert fine["W1"]["geometry"]["constriction_width"] == pytest.approx(3.6e-6)
+    assert R.scene_hash(fine["W2-fine"]) == R.scene_hash(fine["V2-L2-W2"])
+    assert len({R.scene_hash(s) for s in fine.values()}) == 8
+    assert R.case_label("W1", R.case_scene("W1")) == "W1 = 0.3 D (dx 0.6 um)"
+    assert R.case_label("W1", fine["W1"]) == "W1 = 0.3 D"
+    scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"},
+             "run": {"steps": 200, "warmup": {"enabled": False}}, "output": {"fields": False}}
+    log = []
+    rows = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
+    assert [r["status"] for r in rows] == ["finished", "finished"]
+    assert rows[1]["same_as"] == "one" and rows[1]["wall_time_s"] == 0.0
+    assert len(list((tmp_path / "cases").glob("*.h5"))) == 2
+    assert any("[two] the same scene as one" in m for m in log)
+    again = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
+    assert [r["cached"] for r in again] == [True, True]
+
+
+def test_an_unknown_setting_is_refused_before_anything_runs(tmp_path, capsys):
+    assert main(["reproduce", "--setting", "dx0.1", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "--setting" in err and "v3000-dx0.5" in err
