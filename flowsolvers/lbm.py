@@ -123,10 +123,14 @@ class LatticeBoltzmannSolver:
         self.force_field = None
         """Per-node force density the couplings add into for the next step (lattice units)."""
         self.force_applied = None
-        """Force field of the last step (lattice units), for the half-force velocity correction."""
+        """Force field of the last step (lattice units), kept only for a coupling that asks for it
+        (``request_applied_force``); the moments read the kernel's own velocity instead."""
         self.velocity_field = None
         self.density_field = None
         self.steps = 0
+        self._fields_step = -1
+        """The step whose moments the kernel wrote into velocity_field and density_field (-1: none, or
+        stale after initialize or scale_flow)."""
         self._moments_step = -1
         self._odd_even = None
         """(step, odd_even()) measured on the moments of that step; dropped when they are recomputed."""
@@ -180,6 +184,7 @@ class LatticeBoltzmannSolver:
             self.f[q] = np.where(self.solid, 0.0, feq)
         self.parity = 0
         self._moments_step = -1
+        self._fields_step = -1
 
     def populations(self) -> np.ndarray:
         """The post-collision populations f*_i - w_i [q, z, y, x] (lattice units) in slot i of each node,
@@ -201,7 +206,8 @@ class LatticeBoltzmannSolver:
         f = self.populations()
         snap = {"f": f.copy() if f is self.f else f, "steps": self.steps, "body_force": self.body_force_lattice.copy(),
                 "max_mach_seen": self.max_mach_seen, "max_odd_even_seen": self.max_odd_even_seen,
-                "odd_even_recent": list(self.odd_even_recent)}
+                "odd_even_recent": list(self.odd_even_recent),
+                "fields_current": int(self._fields_step == self.steps)}
         for name in _COUPLING_FIELDS:
             arr = getattr(self, name)
             if arr is not None:
@@ -218,8 +224,10 @@ class LatticeBoltzmannSolver:
         self.max_odd_even_seen = max(self.max_odd_even_seen, snap.get("max_odd_even_seen", 0.0))
         self.odd_even_recent = list(snap.get("odd_even_recent", []))
         for name in _COUPLING_FIELDS:
-            if name in snap:
+            if name in snap and getattr(self, name) is not None:
                 getattr(self, name)[...] = snap[name]
+        current = int(snap.get("fields_current", 0)) and "velocity_field" in snap and self.velocity_field is not None
+        self._fields_step = self.steps if current else -1
         self._moments_step = -1
 
     @property
@@ -241,6 +249,7 @@ class LatticeBoltzmannSolver:
             rho, u = self.moments()
             self.velocity_field[...] = u
             self.density_field[...] = rho
+            self._fields_step = self.steps
         return self.velocity_field
 
     @property
@@ -252,8 +261,14 @@ class LatticeBoltzmannSolver:
         """Per-node force density [3, z, y, x] (lattice units) that couplings add into; zeroed after each step."""
         if self.force_field is None:
             self.force_field = np.zeros((3,) + self.solid.shape, self.dtype)
-            self.force_applied = np.zeros_like(self.force_field)
         return self.force_field
+
+    def request_applied_force(self) -> np.ndarray:
+        """The force field of the last step [3, z, y, x] (lattice units), kept from then on (a copy per step)."""
+        self.request_force_field()
+        if self.force_applied is None:
+            self.force_applied = np.zeros_like(self.force_field)
+        return self.force_applied
 
     # ------------------------------------------------------------------------------------------
     def step(self, sim=None):
@@ -274,18 +289,30 @@ class LatticeBoltzmannSolver:
             self.kernel(self.f, self.f_next, *args)
             self.f, self.f_next = self.f_next, self.f
         if self.force_field is not None:
-            # keep the force of this step for the velocity moments; the field (a stable array that
-            # couplings hold on to) accumulates the next step's force from zero
-            np.copyto(self.force_applied, self.force_field)
+            # the field (a stable array that couplings hold on to) accumulates the next step's force from
+            # zero; the force of this step is kept only where a coupling asked for it
+            if self.force_applied is not None:
+                np.copyto(self.force_applied, self.force_field)
             self.force_field[...] = 0.0
         self.steps += 1
+        if self.velocity_field is not None:
+            self._fields_step = self.steps
 
     def moments(self):
-        """(rho, u) in lattice units, internal axes; computed on demand from the stored populations."""
+        """(rho, u) in lattice units, internal axes, float64: the kernel's own of the last step where it wrote
+        them (a coupling asked for the velocity field; the same values up to rounding, flowsolvers.kernels.
+        fluid_moments), else computed from the stored populations. On demand, once per step."""
         if self._moments_step != self.steps:
-            fb = self.body_force_lattice
-            kernels.fluid_moments(self.f, ~self.solid, fb[0], fb[1], fb[2], self.force_applied, self._rho,
-                                  self._u, self.parity)
+            if self._fields_step == self.steps:
+                np.copyto(self._rho, self.density_field)
+                np.copyto(self._u, self.velocity_field)
+            else:
+                # no force of the last step here unless one is kept: this is the state before any coupled
+                # step, or just after initialize or scale_flow, where the last step's force is not that of
+                # these populations
+                fb = self.body_force_lattice
+                kernels.fluid_moments(self.f, ~self.solid, fb[0], fb[1], fb[2], self.force_applied, self._rho,
+                                      self._u, self.parity)
             self._moments_step = self.steps
             self._odd_even = None
         return self._rho, self._u
@@ -365,7 +392,8 @@ class LatticeBoltzmannSolver:
         the result is the steady flow of the scaled force, so a re-warm-up after a force change is short."""
         self.body_force_lattice = self.body_force_lattice * factor
         self.f *= self.f.dtype.type(factor)
-        self._moments_step = -1          # the moments (and what is measured on them) of this step changed
+        self._moments_step = -1
+        self._fields_step = -1          # the moments (and what is measured on them) of this step changed
 
     def steady_state(self, tolerance: float):
         """A predicate for Simulation.run: true when the mean velocity has stopped changing.

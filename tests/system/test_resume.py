@@ -54,7 +54,7 @@ class Interrupting(Runner):
 
 def differences(a, b) -> list:
     """Everything that differs between two output files, bit for bit: datasets (with their attributes)
-    and root attributes, except the wall-clock ones."""
+    and root attributes, except the wall-clock and machine-load ones."""
     out = []
     with h5py.File(a) as A, h5py.File(b) as B:
         names = {}
@@ -74,7 +74,8 @@ def differences(a, b) -> list:
             if dict(A[n].attrs) != dict(B[n].attrs):
                 out.append(f"attributes of {n}")
         for k in sorted(set(A.attrs) | set(B.attrs)):
-            if k in ("wall_time", "run_wall_time"):
+            if k in ("wall_time", "run_wall_time", "threads_fewest_active", "threads_changes"):
+                # the clock's and the machine's load (core.threads): what another process on the machine did
                 continue
             x, y = A.attrs.get(k), B.attrs.get(k)
             if x is None or y is None or np.asarray(x).tobytes() != np.asarray(y).tobytes():
@@ -259,12 +260,14 @@ def test_cli_refuses_what_cannot_be_resumed(channel, interrupted, tmp_path, caps
 
 
 def test_another_thread_count_is_warned_about(interrupted, registry, capsys):
-    import numba
+    """The checkpoint records the pool the work is split by (core.threads.partitions), not the threads that
+    happen to run now (which the governor lowers while another process holds a core)."""
+    from core.threads import partitions
     with h5py.File(interrupted, "r+") as h5:
-        h5["checkpoint"].attrs["numba_threads"] = numba.get_num_threads() + 3
+        h5["checkpoint"].attrs["numba_threads"] = partitions() + 3
     Runner.resume(interrupted, registry, quiet=True)
     err = capsys.readouterr().err
-    assert "warning" in err and f"NUMBA_NUM_THREADS={numba.get_num_threads() + 3}" in err
+    assert "warning" in err and f"NUMBA_NUM_THREADS={partitions() + 3}" in err
 
 
 def test_resume_refuses_a_scene_edited_after_the_checkpoint(registry, tmp_path):

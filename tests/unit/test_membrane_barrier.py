@@ -200,3 +200,35 @@ def test_the_after_force_velocity_is_the_momentum_the_step_left_behind(make_sim)
     momentum = np.einsum("qd,qzyx->dzyx", VELOCITIES.astype(float), solver.populations())
     assert np.abs(solver.force_applied).max() > 1e-6                     # the coupling did push the fluid
     np.testing.assert_allclose(out, momentum / rho, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("streaming", ["aa", "two-array"])
+def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_sim, streaming):
+    """With a coupling the solver's moments are the kernel's own (u from the pre-collision populations + F/2);
+    they equal rho u = sum_i c_i f*_i - F/2 of the stored post-collision populations (kernels.fluid_moments)
+    with the step's force, to rounding, after odd and even step counts; after scale_flow the kernel's are
+    stale and the populations are read."""
+    from flowsolvers import kernels
+    scene, U = capsule_scene("friction-ibm")
+    scene["fluid_coupling"] = {"stencil": "delta4"}
+    scene.setdefault("fluid", {})["streaming"] = streaming
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    kept = solver.request_applied_force()          # only for the check: the step's force
+    solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
+    cell = sim.components["membrane_model"].membranes[0]
+    cell.x += 0.3 * np.random.default_rng(7).standard_normal(cell.x.shape)
+    g = solver.body_force_lattice
+    for steps in (3, 4):
+        sim.run(steps=steps)
+        rho, u = solver.moments()
+        assert np.abs(kept).max() > 1e-6                                     # the coupling did push
+        rho_p, u_p = np.empty_like(rho), np.empty_like(u)
+        kernels.fluid_moments(solver.f, ~solver.solid, g[0], g[1], g[2], kept, rho_p, u_p, solver.parity)
+        np.testing.assert_allclose(u, u_p, rtol=1e-10, atol=1e-15)
+        np.testing.assert_allclose(rho, rho_p, rtol=1e-13)
+    solver.scale_flow(2.0)
+    rho, u = solver.moments()
+    g = solver.body_force_lattice
+    kernels.fluid_moments(solver.f, ~solver.solid, g[0], g[1], g[2], kept, rho_p, u_p, solver.parity)
+    np.testing.assert_array_equal(u, u_p)
