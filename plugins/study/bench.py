@@ -44,7 +44,7 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
         t0 = time.perf_counter()
         code = runner.execute()
         wall = time.perf_counter() - t0
-        attrs = dict(runner.out.attrs)
+        attrs = {**runner.sim.derived(), **runner.out.attrs}    # the passages' forces are the protocol's derived
     sim = runner.sim
     stages = [{"stage": label, "steps": n, "seconds": sec} for label, n, sec in runner.stages]
     coupled_steps = sum(s["steps"] for s in stages if s["stage"].startswith("passage"))

@@ -213,3 +213,15 @@ def test_a_long_first_step_is_said_to_be_compiling(monkeypatch):
     time.sleep(0.6)
     prog.close(sim, 1)
     assert "compiling" not in quick.getvalue()
+
+
+def test_bench_squeeze_reports_the_passages_and_splits_the_coupled_step():
+    """`squeezelab bench squeeze` on a small version of the study case: the passage's body force (the
+    protocol's, in the output's derived attributes) and a split of the coupled step whose parts add up."""
+    from plugins.study.bench import measure
+    res = measure(overrides=["membrane_model.cell.vertices=500", "protocol.target_velocity=0",
+                             "run.warmup.tolerance=1e-3", "output.mesh_interval=0"])
+    assert res["exit_code"] == 0
+    assert res["passage_body_forces"] == [1.2e8] and len(res["passage_average_velocities"]) == 1
+    assert res["coupled_steps"] > 0 and res["coupled_step_ms"] > 0
+    assert sum(res["coupled_step_split_ms"].values()) == pytest.approx(res["coupled_step_ms"], rel=1e-6)
