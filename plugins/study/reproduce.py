@@ -373,17 +373,19 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
 
 
 def _file_as(src: Path, dst: Path):
-    """``dst`` holds what ``src`` holds: a hard link where the file system allows one, else a copy (the copy
-    first under a temporary name, so a half-written file is never taken for a finished case)."""
-    if dst.exists():
+    """``dst`` holds what ``src`` holds: a hard link where the file system allows one, else a copy. Either is
+    made under a temporary name and then renamed, so a half-written file is never taken for a finished case; an
+    unfinished ``dst`` of the same scene (a failed earlier try, which the sweep would rerun anyway) is replaced."""
+    if dst.exists() and os.path.samefile(src, dst):
         return
+    tmp = dst.with_name(dst.name + ".tmp")
+    tmp.unlink(missing_ok=True)
     try:
-        os.link(src, dst)
+        os.link(src, tmp)
     except OSError:
         import shutil
-        tmp = dst.with_name(dst.name + ".tmp")
         shutil.copyfile(src, tmp)
-        os.replace(tmp, dst)
+    os.replace(tmp, dst)
 
 
 def _attr(path, key):

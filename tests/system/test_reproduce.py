@@ -189,10 +189,17 @@ def test_a_chart_setting_applies_to_every_case_and_a_repeated_scene_runs_once(tm
     scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"},
              "run": {"steps": 200, "warmup": {"enabled": False}}, "output": {"fields": False}}
     log = []
+    import h5py
+    stale = tmp_path / "cases" / f"two-{R.scene_hash(scene)}.h5"       # a failed earlier try of the same scene
+    stale.parent.mkdir(parents=True)
+    with h5py.File(stale, "w") as h5:
+        h5.attrs["status"] = "failed"
     rows = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
     assert [r["status"] for r in rows] == ["finished", "finished"]
     assert rows[1]["same_as"] == "one" and rows[1]["wall_time_s"] == 0.0
     assert len(list((tmp_path / "cases").glob("*.h5"))) == 2
+    import os
+    assert os.path.samefile(stale, next((tmp_path / "cases").glob("one-*.h5")))
     assert any("[two] the same scene as one" in m for m in log)
     again = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
     assert [r["cached"] for r in again] == [True, True]
