@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from core import console
-from core.errors import SceneError
+from core.errors import SceneError, WorkerLostError
 
 
 def names_option(flag: str, text: str | None, default, known) -> tuple:
@@ -273,6 +273,9 @@ def main(argv=None) -> int:
     except SceneError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except WorkerLostError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:             # outside a run's own handling (building a scene, a mesh, the kernels)
         print("interrupted" + (" before the run started: nothing was written" if argv_command(argv) == "run"
                                else ""), file=sys.stderr)

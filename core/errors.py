@@ -45,3 +45,8 @@ class FieldError(ValueError):
     def __init__(self, field: str, value, allowed: str):
         self.field, self.value, self.allowed = field, value, allowed
         super().__init__(f"{field} = {value!r}: {allowed}")
+
+
+class WorkerLostError(RuntimeError):
+    """A worker process of a sweep stopped abruptly (killed by a signal, or by the system for lack of memory)
+    while it ran a task; what had finished is kept."""
