@@ -47,8 +47,9 @@ def run_tasks(fn: Callable, tasks: Sequence, jobs: int = 1, on_result: Callable 
         done = sum(r is not None for r in results)
         raise WorkerLostError(
             f"a worker process stopped abruptly while it ran a task (killed by a signal, or by the system for lack "
-            f"of memory: `dmesg` tells which); {done} of {len(tasks)} tasks had finished and their results are "
-            "kept; run the same command again to go on (with fewer --jobs if memory ran short)") from None
+            f"of memory: `dmesg` tells which), and the others were stopped; {done} of {len(tasks)} tasks had "
+            "reported. Where the command keeps finished runs (reproduce and chart: DIR/cases) the same command "
+            "goes on from there; use fewer --jobs if memory ran short") from None
     except BaseException:                 # Ctrl-C here, a stop, a failed task: queued tasks do not start
         pool.shutdown(wait=True, cancel_futures=True)
         raise

@@ -226,7 +226,8 @@ class LatticeBoltzmannSolver:
         for name in _COUPLING_FIELDS:
             if name in snap and getattr(self, name) is not None:
                 getattr(self, name)[...] = snap[name]
-        current = int(snap.get("fields_current", 0)) and "velocity_field" in snap and self.velocity_field is not None
+        # a snapshot of the code before fields_current holds the kernel's fields of its step (written every step)
+        current = int(snap.get("fields_current", 1)) and "velocity_field" in snap and self.velocity_field is not None
         self._fields_step = self.steps if current else -1
         self._moments_step = -1
 

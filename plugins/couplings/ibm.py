@@ -99,9 +99,9 @@ class FrictionIBM:
         self._u_previous = None
         """u(t - dt) for the two-step mean (None until the first exchange)."""
         self.u = np.empty_like(self.u_field) if self.two_step or self.after_force else self.u_field
+        """The fluid velocity the friction reads (see FrictionConfig.fluid_velocity)."""
         if self.after_force:
             self.solver.request_applied_force()
-        """The fluid velocity the friction reads (see FrictionConfig.fluid_velocity)."""
         self.field = self.solver.request_force_field()
         self.scale = self.solver.force_field_scale
         self.stencil = cfg.stencil

@@ -86,7 +86,7 @@ FIRST_GUESSES = {
     # from. These are the forces the targeting converged to in the sweep at that setting (17 December 2026,
     # docs: README "The sweep at 0.5 um with 3000 vertices"); a guess only saves passages: the velocity is
     # still measured and the force iterated until it is within protocol.velocity_tolerance.
-    "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8, "W1": 188294736.8421053,
+    "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "W2-fine": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8, "W1": 188294736.8421053,
                     "W3": 87789473.68421051, "L1": 102240000.00000003, "L3": 146758620.68965518,
                     "simple": 113936842.10526316},
 }
@@ -128,8 +128,8 @@ def case_scene(name: str, quick: bool = False, base: Path | str = SCENE, setting
 
 
 def case_label(name: str, scene: dict) -> str:
-    """The case's label, with its grid spacing where it differs from the V2-L2-W2 case's of the same sweep
-    (W1 and W2-fine at the study's setting run at 0.6 um)."""
+    """The case's label, with its grid spacing where the case's own grid is in effect (W1 and W2-fine run at
+    0.6 um unless a setting or --set puts every case on one grid, which then replaces it)."""
     label = CASES[name]["label"] if name in CASES else name
     dx = scene.get("units", {}).get("grid_spacing")
     ref = CASES.get(name, {}).get("set", {}).get("units.grid_spacing")
@@ -640,6 +640,13 @@ def run(args) -> int:
     for r in rows:          # how far each number is from the chart's finest setting
         scene = apply_overrides(case_scene(r["case"], args.quick, args.bundle, args.setting), list(args.set))
         r["fidelity"] = case_fidelity(scene, args.bundle)
+        if args.setting:
+            from plugins.study.chart import SETTINGS
+            other = sorted(set(SETTINGS[args.setting][1]) - {"units.grid_spacing", "units.time_step",
+                                                             "membrane_model.cell.vertices"})
+            if other:           # case_fidelity reads only the grid and the mesh
+                r["fidelity"] = (f"setting {args.setting!r} ({', '.join(other)} changed): the chart's row of that "
+                                 "setting, for V2/L2/W2 (`squeezelab chart`)")
         r["label"] = case_label(r["case"], scene)
     csv_path, md_path = write_tables(rows, out_dir)
     trends = trend_report(rows)

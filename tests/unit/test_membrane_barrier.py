@@ -222,6 +222,7 @@ def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_s
     for steps in (3, 4):
         sim.run(steps=steps)
         rho, u = solver.moments()
+        np.testing.assert_array_equal(u, solver.velocity_field)             # the kernel's own, copied
         assert np.abs(kept).max() > 1e-6                                     # the coupling did push
         rho_p, u_p = np.empty_like(rho), np.empty_like(u)
         kernels.fluid_moments(solver.f, ~solver.solid, g[0], g[1], g[2], kept, rho_p, u_p, solver.parity)

@@ -14,11 +14,18 @@ def test_a_worker_that_dies_is_reported_with_what_had_finished():
         run_tasks(os._exit, [7], jobs=2)
 
 
-def test_the_command_line_says_so_and_exits_3(monkeypatch, capsys):
+def test_the_command_line_says_so_and_exits_3(monkeypatch, capsys, tmp_path):
+    """The registered `reproduce` command replaced by one whose pool lost a worker (the parser takes the
+    command from the registry, so the registry's entry is the one replaced; --cases names no real case, so
+    nothing would run if the replacement did not take)."""
+    import attrs
+
+    from core.registry import default_registry
+
     def lost(args):
         raise WorkerLostError("a worker process stopped abruptly")
-    from plugins.study import reproduce
-    monkeypatch.setattr(reproduce, "run", lost)
-    assert main(["reproduce", "-o", "x"]) == 3
+    commands = default_registry().commands
+    monkeypatch.setitem(commands, "reproduce", attrs.evolve(commands["reproduce"], run=lost))
+    assert main(["reproduce", "-o", str(tmp_path), "--cases", "none"]) == 3
     err = capsys.readouterr().err
     assert err.startswith("error: a worker process stopped abruptly") and "Traceback" not in err
