@@ -27,7 +27,10 @@ def main():
     a = p.parse_args()
     runs = {}
     for item in a.sweeps:
-        label, _, d = item.partition("=")
+        label, _, d = item.rpartition("=")        # a label may hold "=", a folder rarely does
+        if not label or not (Path(d) / "cases").is_dir():
+            p.error(f"{item!r}: give LABEL=SWEEP_DIR, SWEEP_DIR the output of a `squeezelab reproduce -o` "
+                    "(a folder with cases/)")
         runs[label] = sweep_rows(Path(d))
     labels = list(runs)
     base = runs[labels[0]]
