@@ -123,8 +123,10 @@ class LatticeBoltzmannSolver:
         self.force_field = None
         """Per-node force density the couplings add into for the next step (lattice units)."""
         self.force_applied = None
-        """Force field of the last step (lattice units), kept only for a coupling that asks for it
-        (``request_applied_force``); the moments read the kernel's own velocity instead."""
+        """Force field of the last step (lattice units), for the moments' half-force correction where the
+        kernel does not write the velocity (no coupling asked for it) and for a coupling that asks for it
+        (``request_applied_force``); otherwise the moments are the kernel's own and it is not kept."""
+        self._keep_applied = False
         self.velocity_field = None
         self.density_field = None
         self.steps = 0
@@ -267,6 +269,7 @@ class LatticeBoltzmannSolver:
     def request_applied_force(self) -> np.ndarray:
         """The force field of the last step [3, z, y, x] (lattice units), kept from then on (a copy per step)."""
         self.request_force_field()
+        self._keep_applied = True
         if self.force_applied is None:
             self.force_applied = np.zeros_like(self.force_field)
         return self.force_applied
@@ -291,9 +294,14 @@ class LatticeBoltzmannSolver:
             self.f, self.f_next = self.f_next, self.f
         if self.force_field is not None:
             # the field (a stable array that couplings hold on to) accumulates the next step's force from
-            # zero; the force of this step is kept only where a coupling asked for it
-            if self.force_applied is not None:
+            # zero; the force of this step is kept where a coupling asked for it, or where the moments need
+            # it because the kernel does not write the velocity
+            if self._keep_applied or self.velocity_field is None:
+                if self.force_applied is None:
+                    self.force_applied = np.zeros_like(self.force_field)
                 np.copyto(self.force_applied, self.force_field)
+            else:
+                self.force_applied = None         # not this step's: the moments use the kernel's
             self.force_field[...] = 0.0
         self.steps += 1
         if self.velocity_field is not None:
