@@ -86,9 +86,9 @@ FIRST_GUESSES = {
     # from. These are the forces the targeting converged to in the sweep at that setting (17 December 2026,
     # docs: README "The sweep at 0.5 um with 3000 vertices"); a guess only saves passages: the velocity is
     # still measured and the force iterated until it is within protocol.velocity_tolerance.
-    "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "W2-fine": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8, "W1": 188294736.8421053,
-                    "W3": 87789473.68421051, "L1": 102240000.00000003, "L3": 146758620.68965518,
-                    "simple": 113936842.10526316},
+    "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "W2-fine": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8,
+                    "W1": 188294736.8421053, "W3": 87789473.68421051, "L1": 102240000.00000003,
+                    "L3": 146758620.68965518, "simple": 113936842.10526316},
 }
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
@@ -454,17 +454,24 @@ def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     return csv_path, md_path
 
 
-def case_fidelity(scene: dict, bundle: str = "validated") -> str:
+def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = None) -> str:
     """The fidelity of a case's numbers from the shipped speed-accuracy chart (plugins/data/study_chart.csv,
     V2/L2/W2): the chart row with the case's grid spacing and vertex count, its errors against the chart's
-    reference (dx 0.5 um, 3000 vertices; itself not shown converged); 'not charted' where no row matches."""
+    reference (dx 0.5 um, 3000 vertices; itself not shown converged); 'not charted' where no row matches.
+    A ``setting`` (reproduce --setting) that changes more than those is referred to its own chart row."""
     from core.fidelity import read_chart
     from plugins.plugin import squeezelab_fidelity_charts
     if bundle != "validated":
         return f"not charted (the chart is the validated bundle's, not {bundle!r}'s)"
+    keys = ("units.grid_spacing", "units.time_step", "membrane_model.cell.vertices")
+    if setting:
+        from plugins.study.chart import SETTINGS
+        other = sorted(set(SETTINGS[setting][1]) - set(keys))
+        if other:
+            return (f"setting {setting!r} ({', '.join(other)} changed): the chart's row of that setting, for "
+                    "V2/L2/W2 (`squeezelab chart`)")
     rows = read_chart(squeezelab_fidelity_charts()["study"])
     base = tomllib.loads(SCENE.read_text())
-    keys = ("units.grid_spacing", "units.time_step", "membrane_model.cell.vertices")
 
     def get(d, path):
         for k in path.split("."):
@@ -615,11 +622,9 @@ def run(args) -> int:
     jobs_option(args.jobs)
     if args.setting is not None:
         from plugins.study.chart import SETTINGS
-        setting = names_option("--setting", args.setting, SETTINGS, SETTINGS)
-        if len(setting) != 1:
+        if args.setting not in SETTINGS:
             from core.errors import SceneError
-            raise SceneError("--setting", args.setting, "takes one setting name: " + ", ".join(SETTINGS))
-        args.setting = setting[0]
+            raise SceneError("--setting", args.setting, "must be one of: " + ", ".join(SETTINGS))
     out_dir = Path(args.output)
     log = console.info
     t0 = time.perf_counter()
@@ -639,14 +644,7 @@ def run(args) -> int:
     from core.scene import apply_overrides
     for r in rows:          # how far each number is from the chart's finest setting
         scene = apply_overrides(case_scene(r["case"], args.quick, args.bundle, args.setting), list(args.set))
-        r["fidelity"] = case_fidelity(scene, args.bundle)
-        if args.setting:
-            from plugins.study.chart import SETTINGS
-            other = sorted(set(SETTINGS[args.setting][1]) - {"units.grid_spacing", "units.time_step",
-                                                             "membrane_model.cell.vertices"})
-            if other:           # case_fidelity reads only the grid and the mesh
-                r["fidelity"] = (f"setting {args.setting!r} ({', '.join(other)} changed): the chart's row of that "
-                                 "setting, for V2/L2/W2 (`squeezelab chart`)")
+        r["fidelity"] = case_fidelity(scene, args.bundle, args.setting)
         r["label"] = case_label(r["case"], scene)
     csv_path, md_path = write_tables(rows, out_dir)
     trends = trend_report(rows)

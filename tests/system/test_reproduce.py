@@ -209,3 +209,13 @@ def test_an_unknown_setting_is_refused_before_anything_runs(tmp_path, capsys):
     assert main(["reproduce", "--setting", "dx0.1", "-o", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "--setting" in err and "v3000-dx0.5" in err
+
+
+def test_a_setting_beyond_the_grid_and_mesh_is_referred_to_its_chart_row():
+    """case_fidelity matches only the grid and the mesh: a setting that changes the precision or the coupling
+    must not be reported with the study setting's errors."""
+    scene = R.case_scene("V2-L2-W2", setting="peskin")
+    assert "the study's choice" in R.case_fidelity(scene)                 # what the grid and mesh alone match
+    text = R.case_fidelity(scene, setting="peskin")
+    assert "'peskin'" in text and "components.fluid_coupling" in text
+    assert "reference" in R.case_fidelity(R.case_scene("V3", setting="v3000-dx0.5"), setting="v3000-dx0.5")
