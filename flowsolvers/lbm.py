@@ -132,7 +132,7 @@ class LatticeBoltzmannSolver:
         self.steps = 0
         self._fields_step = -1
         """The step whose moments the kernel wrote into velocity_field and density_field (-1: none, or
-        stale after initialize or scale_flow)."""
+        the fields were set from the populations by initialize or scale_flow)."""
         self._moments_step = -1
         self._odd_even = None
         """(step, odd_even()) measured on the moments of that step; dropped when they are recomputed."""
@@ -185,8 +185,20 @@ class LatticeBoltzmannSolver:
             feq = WEIGHTS[q] * ((rho - 1.0) + rho * (3.0 * cu + 4.5 * cu * cu - 1.5 * usq))
             self.f[q] = np.where(self.solid, 0.0, feq)
         self.parity = 0
+        if self.force_applied is not None:
+            self.force_applied[...] = 0.0     # an equilibrium set by hand: no step's force in its moments
+        self._refresh_fields()
+
+    def _refresh_fields(self):
+        """The populations changed outside a step (initialize, scale_flow): the moments are read from them
+        again, and the fields a coupling interpolates from are set to those moments at once (not only by the
+        next step's kernel), so nothing reads the flow from before the change."""
         self._moments_step = -1
         self._fields_step = -1
+        if self.velocity_field is not None:
+            rho, u = self.moments()
+            self.velocity_field[...] = u
+            self.density_field[...] = rho
 
     def populations(self) -> np.ndarray:
         """The post-collision populations f*_i - w_i [q, z, y, x] (lattice units) in slot i of each node,
@@ -401,8 +413,7 @@ class LatticeBoltzmannSolver:
         the result is the steady flow of the scaled force, so a re-warm-up after a force change is short."""
         self.body_force_lattice = self.body_force_lattice * factor
         self.f *= self.f.dtype.type(factor)
-        self._moments_step = -1
-        self._fields_step = -1          # the moments (and what is measured on them) of this step changed
+        self._refresh_fields()          # the moments (and what is measured on them) of this step changed
 
     def steady_state(self, tolerance: float):
         """A predicate for Simulation.run: true when the mean velocity has stopped changing.

@@ -103,10 +103,14 @@ def case_scene(name: str, quick: bool = False, base: Path | str = SCENE, setting
     (FIRST_GUESSES) where there is one."""
     scene = tomllib.loads(Path(BUNDLES.get(base, base)).read_text())
     changes = dict(CASES[name]["set"])
+    fixed = {}
     if setting:
         from plugins.study.chart import SETTINGS
-        changes.update(SETTINGS[setting][1])
-        guess = FIRST_GUESSES.get(setting, {}).get(name)
+        fixed = SETTINGS[setting][1]
+        changes.update(fixed)
+        # the forces were measured on the validated bundle: another bundle's mechanics (study-literal's
+        # friction and moduli) need other forces, and starts from the case's own
+        guess = FIRST_GUESSES.get(setting, {}).get(name) if _bundle_name(base) == "validated" else None
         if guess is not None:
             changes["fluid.driving.body_force"] = [guess, 0.0, 0.0]
     x0 = changes.pop("cell_x0", None)
@@ -123,8 +127,16 @@ def case_scene(name: str, quick: bool = False, base: Path | str = SCENE, setting
     scene.setdefault("output", {})["fields"] = False
     if quick:
         for path, value in QUICK.items():
-            set_path(scene, path, value)
+            if path not in fixed:        # a setting's own mesh (and grid) is what was asked for: kept
+                set_path(scene, path, value)
     return scene
+
+
+def _bundle_name(base) -> str | None:
+    """The BUNDLES name of a scene given by name or by file, None for another scene file."""
+    if isinstance(base, str) and base in BUNDLES:
+        return base
+    return next((k for k, f in BUNDLES.items() if Path(base).resolve() == f.resolve()), None)
 
 
 def case_label(name: str, scene: dict) -> str:
@@ -321,22 +333,24 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
     """Run (or reuse from ``out_dir/cases``) the scene of every named case; rows in the order of ``scenes``."""
     out_dir = Path(out_dir)
     (out_dir / "cases").mkdir(parents=True, exist_ok=True)
-    todo, rows, same, first = [], {}, {}, {}
+    todo, rows, same, groups = [], {}, {}, {}
     for name, scene in scenes.items():
         digest = scene_hash(scene, overrides)
-        path = Path(out_dir) / "cases" / f"{name}-{digest}.h5"
-        if digest in first and not _finished(path):
-            # the same scene as an earlier case (W2-fine is V2-L2-W2 once a setting sets both grids alike):
-            # run once, the result filed under both names
-            same[name] = (first[digest], path)
-            continue
-        first.setdefault(digest, (name, path))
-        if _finished(path):
+        groups.setdefault(digest, []).append((name, Path(out_dir) / "cases" / f"{name}-{digest}.h5", scene))
+    for members in groups.values():
+        # cases with the same scene (W2-fine is V2-L2-W2 once a setting sets both grids alike) run once and
+        # the result is filed under each name; a finished one, whichever it is, serves the others
+        finished = [(n, p) for n, p, _ in members if _finished(p)]
+        for name, path in finished:
             rows[name] = summarize(name, path) | {"wall_time_s": _attr(path, "run_wall_time"), "exit_code": 0,
                                                   "cached": True}
             log(f"[{name}] cached: {path.name}")
-        else:
-            todo.append((name, scene, str(path)))
+        first = finished[0] if finished else members[0][:2]
+        if not finished:
+            todo.append((members[0][0], members[0][2], str(members[0][1])))
+        for name, path, _ in members:
+            if not _finished(path) and name != first[0]:
+                same[name] = (first, path)
     if todo and scheduler:
         try:
             from dask.distributed import Client
@@ -598,7 +612,9 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
 
 # ---------------------------------------------------------------------------------------------- command
 def add_arguments(p):
-    p.add_argument("--quick", action="store_true", help="coarse cell (500 vertices), shorter warm-up: a smoke test")
+    p.add_argument("--quick", action="store_true",
+                   help="coarse cell (1000 vertices), looser tolerances, no mesh output: a smoke test; with "
+                        "--setting, the setting's grid and mesh are kept and only the tolerances are loosened")
     p.add_argument("--jobs", type=int, default=1, help="cases run in parallel on local processes")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the cases on a Dask distributed cluster (pip install -e '.[cluster]')")

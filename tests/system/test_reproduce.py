@@ -203,6 +203,30 @@ def test_a_chart_setting_applies_to_every_case_and_a_repeated_scene_runs_once(tm
     assert any("[two] the same scene as one" in m for m in log)
     again = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
     assert [r["cached"] for r in again] == [True, True]
+    # the other way round: only the later case's file is there; the earlier is filed from it, nothing runs
+    one = next((tmp_path / "cases").glob("one-*.h5"))
+    two = next((tmp_path / "cases").glob("two-*.h5"))
+    one.unlink()
+    log.clear()
+    back = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
+    assert back[0]["same_as"] == "two" and back[0]["wall_time_s"] == 0.0 and back[1]["cached"]
+    assert os.path.samefile(one, two)
+    assert not any("finished" in m and "[one]" in m and "same scene" not in m for m in log)
+
+
+def test_quick_keeps_a_settings_mesh_and_the_first_guesses_belong_to_the_validated_bundle():
+    """--quick coarsens the study's cell, but the mesh a --setting names is what was asked for; the first
+    guesses of the body force were measured on the validated bundle, so study-literal starts from its own."""
+    assert R.case_scene("V1", quick=True)["membrane_model"]["cell"]["vertices"] == R.QUICK["membrane_model.cell.vertices"]
+    quick_fine = R.case_scene("V1", quick=True, setting="v3000-dx0.5")
+    assert quick_fine["membrane_model"]["cell"]["vertices"] == 3000
+    assert quick_fine["protocol"]["velocity_tolerance"] == R.QUICK["protocol.velocity_tolerance"]
+    guess = R.FIRST_GUESSES["v3000-dx0.5"]["V1"]
+    assert R.case_scene("V1", base="validated", setting="v3000-dx0.5")["fluid"]["driving"]["body_force"][0] == guess
+    assert R.case_scene("V1", base=R.SCENE, setting="v3000-dx0.5")["fluid"]["driving"]["body_force"][0] == guess
+    literal = R.case_scene("V1", base="study-literal", setting="v3000-dx0.5")
+    assert literal["fluid"]["driving"]["body_force"][0] == R.case_scene("V1", base="study-literal")["fluid"][
+        "driving"]["body_force"][0] != guess
 
 
 def test_an_unknown_setting_is_refused_before_anything_runs(tmp_path, capsys):

@@ -146,8 +146,7 @@ def test_the_coupling_reads_the_flow_through_a_membrane_at_rest_and_none_once_it
     solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
     coupling = sim.components["fluid_coupling"]
     cell = sim.components["membrane_model"].membranes[0]
-    sim.run(steps=1)                      # the coupling's velocity field is refreshed by the fluid's step
-    net, through = coupling.membrane_flux(cell)
+    net, through = coupling.membrane_flux(cell)       # initialize set the field it reads; the capsule is at rest
     radius = np.linalg.norm(cell.x - cell.centroid(), axis=1).mean()
     assert 0.95 * math.pi * radius**2 * 0.01 < through < math.pi * radius**2 * 0.01
     assert abs(net) < 1e-3 * through
@@ -207,7 +206,8 @@ def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_s
     """With a coupling the solver's moments are the kernel's own (u from the pre-collision populations + F/2);
     they equal rho u = sum_i c_i f*_i - F/2 of the stored post-collision populations (kernels.fluid_moments)
     with the step's force, to rounding, after odd and even step counts; after scale_flow the kernel's are
-    stale and the populations are read."""
+    stale and the populations are read, and the fields a coupling interpolates from are those moments at once
+    (not the flow before the change); after initialize they are the velocity it was given."""
     from flowsolvers import kernels
     scene, U = capsule_scene("friction-ibm")
     scene["fluid_coupling"] = {"stencil": "delta4"}
@@ -233,3 +233,11 @@ def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_s
     g = solver.body_force_lattice
     kernels.fluid_moments(solver.f, ~solver.solid, g[0], g[1], g[2], kept, rho_p, u_p, solver.parity)
     np.testing.assert_array_equal(u, u_p)
+    np.testing.assert_array_equal(solver.velocity_field, u_p)           # what the next coupled step reads
+    np.testing.assert_array_equal(solver.density_field, rho_p)
+    solver.initialize(velocity=np.broadcast_to(0.5 * U, solver.geometry.shape + (3,)))
+    U_lat = solver.units.to_lattice(0.5 * np.asarray(U, float), "velocity")
+    fluid = ~solver.solid
+    for d in range(3):
+        np.testing.assert_allclose(solver.velocity_field[d][fluid], U_lat[d], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(solver.moments()[1][d][fluid], U_lat[d], rtol=1e-12, atol=1e-15)
