@@ -39,7 +39,7 @@ from numba.core.extending import intrinsic
 from core.threads import partitions
 from flowsolvers.lattice import OPPOSITE, PAIRS, VELOCITIES, WEIGHTS
 
-KERNEL_VERSION = "17"
+KERNEL_VERSION = "18"
 
 # Scratch rows: 0-18 populations, 19 fluid mask, 20-22 force field, 23-26 rho, ux, uy, uz.
 _ROW_MASK, _ROW_FORCE, _ROW_MACRO = 19, 20, 23
@@ -72,6 +72,7 @@ _PULL_LOAD = {   # s[q] <- slot q of x - c_q, by c_x (the x-wrap: zlo, zhi)
     1: ["s[{q}, 0] = src[{q}, j0, j1, zlo]", "for k in range(1, cnt): s[{q}, k] = src[{q}, j0, j1, z0 - 1 + k]"],
     -1: ["for k in range(cnt - 1): s[{q}, k] = src[{q}, j0, j1, z0 + 1 + k]", "s[{q}, cnt - 1] = src[{q}, j0, j1, zhi]"],
 }
+_PULL_LOAD_SLOT = {c: [line.replace("src[{q},", "src[{o},") for line in lines] for c, lines in _PULL_LOAD.items()}
 _SHIFTED_STORE = {   # slot opp(q) of x + c_q <- s[q] (the AA pattern's even step)
     0: ["for k in range(cnt): dst[{o}, j0, j1, z0 + k] = s[{q}, k]"],
     1: ["for k in range(cnt - 1): dst[{o}, j0, j1, z0 + 1 + k] = s[{q}, k]", "dst[{o}, j0, j1, zhi] = s[{q}, cnt - 1]"],
@@ -79,27 +80,39 @@ _SHIFTED_STORE = {   # slot opp(q) of x + c_q <- s[q] (the AA pattern's even ste
 }
 
 
-def _emit_per_direction(a, ind, sign, cases, unroll):
-    """Copy the 19 populations between the scratch block and the lattice node x + sign c_q (``cases``: the
-    lines for each c_x). Unrolled, each direction is its own loop with literal offsets; rolled, one loop over
-    q reads them from the tables CX, CY, CZ, OPP. LLVM vectorises each of the unrolled loops on its own: the
-    kernel then runs 5-27 % faster but takes about 24 s instead of 4 to compile (``UNROLL_NODES``)."""
+def _emit_per_direction(a, ind, sign, cases):
+    """Copy the 19 populations between the scratch block and the lattice node x + sign c_q, each direction
+    its own loop with literal offsets (``cases``: the lines for each c_x). LLVM vectorises each loop on its
+    own: the unrolled copies run 5-27 % faster than the rolled ones (``_emit_rolled``) but take about 24 s
+    instead of 4 to compile (``UNROLL_NODES``)."""
     op = "+" if sign > 0 else "-"
     head = [f"j0 = i0 {op} ({{cz}})", _WRAP[0], f"j1 = i1 {op} ({{cy}})", _WRAP[1]]
-    if unroll:
-        for q, (cx, cy, cz) in enumerate(VELOCITIES):
-            fmt = dict(q=q, o=int(OPPOSITE[q]), cy=int(cy), cz=int(cz))
-            for line in head + cases[int(cx)]:
-                a(ind + line.format(**fmt))
-        return
-    fmt = dict(q="q", o="OPP[q]", cy="CY[q]", cz="CZ[q]")
+    for q, (cx, cy, cz) in enumerate(VELOCITIES):
+        fmt = dict(q=q, o=int(OPPOSITE[q]), cy=int(cy), cz=int(cz))
+        for line in head + cases[int(cx)]:
+            a(ind + line.format(**fmt))
+
+
+def _emit_rolled(a, ind, row, load):
+    """Copy the 19 populations between the scratch block and the lattice in one loop over q, the slot and
+    the node offset of each read from the kernel's ``tables`` argument (rows ``row`` .. ``row + 3``: slot,
+    offset along a0, a1, a2; ``copy_tables``). The offsets are data, not code, so one compiled kernel serves
+    every streaming pattern: the pull kernel and both steps of AA compile once."""
     a(ind + "for q in range(19):")
-    for line in head:
-        a(ind + "    " + line.format(**fmt))
-    for test, cx in (("if CX[q] == 0:", 0), ("elif CX[q] == 1:", 1), ("else:", -1)):
+    a(ind + f"    sq = tables[{row}, q]")
+    a(ind + f"    j0 = i0 + tables[{row + 1}, q]")
+    a(ind + "    " + _WRAP[0])
+    a(ind + f"    j1 = i1 + tables[{row + 2}, q]")
+    a(ind + "    " + _WRAP[1])
+    a(ind + f"    ox = tables[{row + 3}, q]")
+    # the lines for a node offset ox along a2 are those of the unrolled copies for c_x = -ox (load, from
+    # x - c) or c_x = ox (store, to x + c)
+    cases = {c: [line.format(q="q", o="sq") for line in lines]
+             for c, lines in ((_PULL_LOAD_SLOT if load else _SHIFTED_STORE).items())}
+    for test, ox in (("if ox == 0:", 0), ("elif ox == 1:", 1), ("else:", -1)):
         a(ind + "    " + test)
-        for line in cases[cx]:
-            a(ind + "        " + line.format(**fmt))
+        for line in cases[-ox if load else ox]:
+            a(ind + "        " + line)
 
 
 def _emit_block(a, ind, pattern, unroll):
@@ -123,16 +136,14 @@ def _emit_block(a, ind, pattern, unroll):
     a(ind + "if force is not None:")
     for d in range(3):
         a(ind + f"    for k in range(cnt): s[{_ROW_FORCE + d}, k] = force[{d}, i0, i1, z0 + k]")
-    if pattern == "aa-local":
+    if not unroll:
+        _emit_rolled(a, ind, 0, load=True)
+    elif pattern == "aa-local":
         # in-place, odd steps: the pre-collision f_i(x) is stored in the opposite slot of x itself
-        if unroll:
-            for q in range(19):
-                a(ind + f"for k in range(cnt): s[{q}, k] = src[{int(OPPOSITE[q])}, i0, i1, z0 + k]")
-        else:
-            a(ind + "for q in range(19):")
-            a(ind + "    for k in range(cnt): s[q, k] = src[OPP[q], i0, i1, z0 + k]")
+        for q in range(19):
+            a(ind + f"for k in range(cnt): s[{q}, k] = src[{int(OPPOSITE[q])}, i0, i1, z0 + k]")
     else:
-        _emit_per_direction(a, ind, -1, _PULL_LOAD, unroll)
+        _emit_per_direction(a, ind, -1, _PULL_LOAD)
     # Collision, factored so that the per-pair work is a few FMAs: with base = op (rho usq - drho) + ap uF,
     #   pp = op/2 (f_i + f_j) + w base - cu (4.5 op w rho cu + 9 ap w cF)
     #   mm = om/2 (f_i - f_j) - (3 om w rho cu + 3 am w cF)
@@ -182,10 +193,12 @@ def _emit_block(a, ind, pattern, unroll):
     a(ind + "        s[24, k] = ux * fl")
     a(ind + "        s[25, k] = uy * fl")
     a(ind + "        s[26, k] = uz * fl")
-    if pattern == "aa-shift":
+    if not unroll:
+        _emit_rolled(a, ind, 4, load=False)
+    elif pattern == "aa-shift":
         # in-place, even steps: f*_i(x) goes to the opposite slot of x + c_i, where the next (local) step
         # of x + c_i finds its pre-collision f_i
-        _emit_per_direction(a, ind, +1, _SHIFTED_STORE, unroll)
+        _emit_per_direction(a, ind, +1, _SHIFTED_STORE)
     else:
         a(ind + "for q in range(19):")
         a(ind + "    for k in range(cnt): dst[q, i0, i1, z0 + k] = s[q, k]")
@@ -221,6 +234,22 @@ pattern (Bailey et al. 2009), which alternate: AA's canonical state (after an ev
 two-array kernel's array."""
 
 
+def copy_tables(pattern: str) -> np.ndarray:
+    """The rolled copies' tables of a streaming pattern, int64 [8, 19]: rows 0-3 the slot each population q
+    is loaded from and the offset (a0, a1, a2 = z, y, x) of the node it is loaded from, rows 4-7 the same
+    for where the collided population q is stored. 'pull': load slot q of x - c_q, store slot q of x;
+    'aa-shift': load as pull, store slot opp(q) of x + c_q; 'aa-local': load slot opp(q) of x, store
+    slot q of x."""
+    if pattern not in PATTERNS:
+        raise ValueError(f"streaming pattern {pattern!r}: one of {PATTERNS}")
+    q = np.arange(19)
+    c = VELOCITIES[:, ::-1].T.astype(np.int64)          # [a0, a1, a2] = [z, y, x] components
+    zero = np.zeros_like(c)
+    load_slot, load_off = (OPPOSITE, zero) if pattern == "aa-local" else (q, -c)
+    store_slot, store_off = (OPPOSITE, c) if pattern == "aa-shift" else (q, zero)
+    return np.ascontiguousarray(np.vstack([load_slot, load_off, store_slot, store_off]), dtype=np.int64)
+
+
 def generate_source(precision: str, nb: int, pattern: str = "pull", unroll: bool = False) -> str:
     """Python source of the stream-collide kernel for one precision, block length, streaming pattern and
     copy form (``_emit_per_direction``)."""
@@ -233,10 +262,7 @@ def generate_source(precision: str, nb: int, pattern: str = "pull", unroll: bool
     a("from flowsolvers.kernels import prefer_wide_vectors")
     a(f"DT = {dt}")
     a(f"NB = {nb}")
-    a(f"PATTERN = {pattern!r}")
-    for name, values in (("CX", VELOCITIES[:, 0]), ("CY", VELOCITIES[:, 1]), ("CZ", VELOCITIES[:, 2]),
-                         ("OPP", OPPOSITE)):
-        a(f"{name} = np.array({[int(v) for v in values]!r}, dtype=np.int64)")
+    a(f"PATTERN = {pattern if unroll else 'any: the copy_tables argument'!r}")
     for name, val in [("ZERO", 0.0), ("ONE", 1.0), ("HALF", 0.5), ("ONEHALF", 1.5), ("THREE", 3.0),
                       ("FOURHALF", 4.5), ("NINE", 9.0)]:
         a(f"{name} = DT({val!r})")
@@ -245,8 +271,10 @@ def generate_source(precision: str, nb: int, pattern: str = "pull", unroll: bool
     a("")
     a("")
     a("@njit(parallel=True, fastmath=True, cache=True, boundscheck=False)")
-    a("def stream_collide(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, nthreads):")
-    a('    """Pull-stream then TRT-collide with Guo forcing; lines (a0, a1) are split into nthreads chunks."""')
+    a("def stream_collide(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, nthreads,")
+    a("                   tables):")
+    a('    """Stream then TRT-collide with Guo forcing; lines (a0, a1) are split into nthreads chunks; tables: the')
+    a('    copies\' slots and offsets (flowsolvers.kernels.copy_tables; read by the rolled copies only)."""')
     a("    n0 = src.shape[1]")
     a("    n1 = src.shape[2]")
     a("    n2 = src.shape[3]")
@@ -299,12 +327,15 @@ same numbers (the copies only move values)."""
 def stream_collide_kernel(precision: str, nb: int, pattern: str = "pull", unroll: bool = False):
     """The compiled stream-collide kernel for ``precision`` ('f64'|'f32'), block length ``nb``, streaming
     ``pattern`` (``PATTERNS``) and copy form."""
+    if not unroll:
+        pattern = "pull"                  # the rolled kernel reads its pattern from copy_tables: one for all
     key = (precision, nb, pattern, unroll)
     if key in _LOADED:
         return _LOADED[key]
     source = generate_source(precision, nb, pattern, unroll)
     digest = hashlib.sha1((KERNEL_VERSION + numba.__version__ + source).encode()).hexdigest()[:10]
-    tag = ("" if pattern == "pull" else "_" + pattern.replace("-", "_")) + ("_unrolled" if unroll else "")
+    tag = ("_rolled" if not unroll else ("" if pattern == "pull" else "_" + pattern.replace("-", "_"))
+           + "_unrolled")
     name = f"_squeezelab_lbm_{precision}_nb{nb}{tag}_{digest}"
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
@@ -333,11 +364,13 @@ class StreamCollide:
         n0, n1, n2 = shape
         self.unroll = n0 * n1 * n2 >= UNROLL_NODES if unroll is None else unroll
         self.kernel = stream_collide_kernel(precision, block_length(n2), pattern, self.unroll)
+        self.tables = copy_tables(pattern)
         self.threads = max(1, min(threads or partitions(), n0 * n1))
 
     def __call__(self, src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force=None, rho_out=None,
                  u_out=None):
-        self.kernel(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, self.threads)
+        self.kernel(src, dst, fluid, omega_plus, omega_minus, fbx, fby, fbz, force, rho_out, u_out, self.threads,
+                    self.tables)
 
 
 class InPlaceStreamCollide:
@@ -441,17 +474,19 @@ def boundary_links(solid, wall_velocity):
     return dst, src, dirs, term
 
 
-@numba.njit(cache=True, error_model="numpy", parallel=True, fastmath=False)
+@numba.njit(cache=True, error_model="numpy", fastmath=False)
 def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out, aa_parity=0):
     """Density and velocity of the stored (post-collision) populations (of an AA array at ``aa_parity`` 1,
     f*_i(x) read from slot opp(i) of x + c_i).
 
     With Guo forcing the collision adds the force F to the momentum, so the physical velocity of the
     step is rho u = sum_i c_i f*_i - F/2: the same value the stream-collide kernel computed from the
-    pre-collision populations (+ F/2).
+    pre-collision populations (+ F/2). Serial: with a coupling the moments are the stream-collide kernel's
+    own and this runs only after initialize or scale_flow, where a parallel form's compile time (about 1 s
+    more) would not pay.
     """
     n0, n1, n2 = fluid.shape
-    for i0 in numba.prange(n0):
+    for i0 in range(n0):
         for i1 in range(n1):
             for i2 in range(n2):
                 if not fluid[i0, i1, i2]:

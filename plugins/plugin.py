@@ -58,10 +58,13 @@ def squeezelab_components():
 @hookimpl
 def squeezelab_benchmarks():
     from core.registry import BenchmarkSpec
-    from plugins.study import bench
+    from plugins.study import bench, bench_compile
     return [BenchmarkSpec(name="squeeze", summary="the study's whole case (warm-up, velocity targeting, passage): "
                                                   "wall time and the coupled step split by operation",
-                          add_arguments=bench.add_arguments, run=bench.run)]
+                          add_arguments=bench.add_arguments, run=bench.run),
+            BenchmarkSpec(name="compile", summary="a scene's first run on an empty kernel cache: the time spent "
+                                                  "compiling, kernel by kernel",
+                          add_arguments=bench_compile.add_arguments, run=bench_compile.run)]
 
 
 @hookimpl

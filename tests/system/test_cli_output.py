@@ -225,3 +225,28 @@ def test_bench_squeeze_reports_the_passages_and_splits_the_coupled_step():
     assert res["passage_body_forces"] == [1.2e8] and len(res["passage_average_velocities"]) == 1
     assert res["coupled_steps"] > 0 and res["coupled_step_ms"] > 0
     assert sum(res["coupled_step_split_ms"].values()) == pytest.approx(res["coupled_step_ms"], rel=1e-6)
+
+
+def test_bench_compile_charges_every_kernel_of_a_first_run_on_an_empty_cache(tmp_path, monkeypatch):
+    """`squeezelab bench compile` runs the scene in a child on an empty cache of its own: the generated LB
+    kernel is among the kernels it compiled, the kernels' exclusive times add up to the time in the
+    compiler, which is part of the run's wall time, and the user's cache folder is not written to."""
+    from plugins.study.bench_compile import measure
+    mine = tmp_path / "my-cache"
+    monkeypatch.setenv("SQUEEZELAB_CACHE_DIR", str(mine))
+    from plugins import SCENE_DIR
+    res = measure(str(SCENE_DIR / "poiseuille.toml"), ["run.warmup.enabled=false", "run.steps=3"])
+    assert res["exit_code"] == 0
+    names = [k["kernel"] for k in res["kernels"]]
+    assert any(n.startswith("_squeezelab_lbm_") and n.endswith("stream_collide") for n in names)
+    assert sum(k["seconds"] for k in res["kernels"]) == pytest.approx(res["compile_seconds"], rel=1e-6)
+    assert 0 < res["compile_seconds"] < res["wall_seconds"]
+    assert not mine.exists()
+
+
+def test_bench_compile_passes_on_the_runs_own_error(capsys):
+    from core.cli import main
+    from plugins import SCENE_DIR
+    assert main(["bench", "compile", str(SCENE_DIR / "poiseuille.toml"), "--set", "fluid.viscosity=-1"]) == 2
+    err = capsys.readouterr().err
+    assert "fluid.viscosity = -1.0" in err and "exit code 2" in err

@@ -167,7 +167,8 @@ def python_kernel(nb, pattern, unroll):
         "from flowsolvers.kernels import prefer_wide_vectors", "")
     ns = {"njit": lambda **kw: (lambda f: f), "prange": range, "prefer_wide_vectors": lambda: None}
     exec(compile(src, f"<{pattern} unroll={unroll}>", "exec"), ns)
-    return ns["stream_collide"]
+    tables = kernels.copy_tables(pattern)           # the rolled copies read the pattern from these
+    return lambda *args: ns["stream_collide"](*args, tables)
 
 
 @pytest.mark.parametrize("unroll", [False, True])

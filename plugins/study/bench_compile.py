@@ -1,0 +1,108 @@
+"""``squeezelab bench compile``: how long a scene's first run spends compiling numba kernels, on an empty
+kernel cache, kernel by kernel (issue 15 item 4's measure: the main job's first run on a fresh machine).
+
+The run goes in a child process whose cache root (``SQUEEZELAB_CACHE_DIR``) is a new empty folder, so
+nothing compiled before is loaded and the user's own cache is not touched. numba reports every compilation
+as a ``numba:compile`` event (numba.core.event); a kernel that calls another compiles the callee inside its
+own compilation, so each kernel is charged its time less that of the compilations nested in it (the
+"exclusive" time), and the total is the time of the outermost ones: the wall time the run spent in the
+compiler.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+from plugins import SCENE_DIR
+
+SCENE = SCENE_DIR / "study_squeeze.toml"
+MARK = "compile-probe: "
+"""Prefix of the child's one line of results on stderr."""
+
+
+def add_arguments(p):
+    p.add_argument("scene", nargs="?", default=str(SCENE), help="scene file (default: scenes/study_squeeze.toml)")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override a scene value")
+    p.add_argument("--top", type=int, default=15, help="kernels listed (default 15)")
+    p.add_argument("--json", action="store_true")
+
+
+def probe(argv: list[str]) -> None:
+    """In the child: run ``squeezelab run ARGV`` and write the compile events' totals to stderr."""
+    from numba.core import event
+
+    stack: list[list] = []
+    exclusive: Counter = Counter()
+    count: Counter = Counter()
+    outer = [0.0]
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            f = ev.data["dispatcher"].py_func
+            stack.append([f"{f.__module__}.{f.__qualname__}", time.perf_counter(), 0.0])
+
+        def on_end(self, ev):
+            name, t0, nested = stack.pop()
+            dt = time.perf_counter() - t0
+            exclusive[name] += dt - nested
+            count[name] += 1
+            if stack:
+                stack[-1][2] += dt
+            else:
+                outer[0] += dt
+
+    event.register("numba:compile", Listener())
+    from core.cli import main
+    t0 = time.perf_counter()
+    code = main(["-q", "run", *argv])
+    wall = time.perf_counter() - t0
+    kernels = [{"kernel": n, "seconds": t, "compilations": count[n]} for n, t in exclusive.most_common()]
+    print(MARK + json.dumps({"exit_code": code, "wall_seconds": wall, "compile_seconds": outer[0],
+                             "kernels": kernels}), file=sys.stderr)
+
+
+def measure(scene=str(SCENE), overrides=()) -> dict:
+    """The first run of ``scene`` on an empty cache, in a child process: its compile time by kernel."""
+    import numba
+    with tempfile.TemporaryDirectory(prefix="squeezelab-compile-") as tmp:
+        env = dict(os.environ, SQUEEZELAB_CACHE_DIR=str(Path(tmp) / "cache"))
+        env.pop("NUMBA_CACHE_DIR", None)           # the keyed cache under the empty root
+        root = str(Path(__file__).resolve().parents[2])
+        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        argv = [scene, "-o", str(Path(tmp) / "run.h5")] + [a for kv in overrides for a in ("--set", kv)]
+        code = ("import sys; from plugins.study.bench_compile import probe; probe(sys.argv[1:])")
+        proc = subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True)
+    line = next((ln for ln in reversed(proc.stderr.splitlines()) if ln.startswith(MARK)), None)
+    if line is None:
+        raise RuntimeError(f"the probe run of {scene} ended (exit code {proc.returncode}) without a result:\n"
+                           + proc.stderr[-3000:])
+    res = json.loads(line[len(MARK):])
+    said = [ln for ln in proc.stderr.splitlines() if not ln.startswith(MARK)]
+    res.update(scene=scene, overrides=list(overrides), threads=numba.get_num_threads(), messages=said[-20:])
+    return res
+
+
+def run(args) -> int:
+    res = measure(args.scene, args.set)
+    if res["exit_code"] != 0:            # the run's own message (bad input: exit code 2), not a timing
+        print("\n".join(res["messages"]), file=sys.stderr)
+        print(f"bench compile: the run of {res['scene']} ended with exit code {res['exit_code']}", file=sys.stderr)
+        return res["exit_code"]
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    k = res["kernels"]
+    print(f"{Path(res['scene']).name}, first run on an empty cache, {res['threads']} thread(s): "
+          f"{res['compile_seconds']:.1f} s compiling ({len(k)} kernels) of {res['wall_seconds']:.1f} s")
+    for r in k[:args.top]:
+        print(f"  {r['seconds']:6.2f} s  {r['kernel']}" + (f" (x{r['compilations']})" if r["compilations"] > 1 else ""))
+    rest = sum(r["seconds"] for r in k[args.top:])
+    if rest:
+        print(f"  {rest:6.2f} s  the other {len(k) - args.top}")
+    return 0
