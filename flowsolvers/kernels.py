@@ -327,6 +327,8 @@ same numbers (the copies only move values)."""
 def stream_collide_kernel(precision: str, nb: int, pattern: str = "pull", unroll: bool = False):
     """The compiled stream-collide kernel for ``precision`` ('f64'|'f32'), block length ``nb``, streaming
     ``pattern`` (``PATTERNS``) and copy form."""
+    if pattern not in PATTERNS:
+        raise ValueError(f"streaming pattern {pattern!r}: one of {PATTERNS}")
     if not unroll:
         pattern = "pull"                  # the rolled kernel reads its pattern from copy_tables: one for all
     key = (precision, nb, pattern, unroll)
@@ -483,7 +485,7 @@ def fluid_moments(f, fluid, fbx, fby, fbz, force, rho_out, u_out, aa_parity=0):
     step is rho u = sum_i c_i f*_i - F/2: the same value the stream-collide kernel computed from the
     pre-collision populations (+ F/2). Serial: with a coupling the moments are the stream-collide kernel's
     own and this runs only after initialize or scale_flow, where a parallel form's compile time (about 1 s
-    more) would not pay.
+    more) would not pay; without one (channel flows) it runs at each check, about 1 ms per 150 000 nodes.
     """
     n0, n1, n2 = fluid.shape
     for i0 in range(n0):

@@ -413,6 +413,8 @@ class LatticeBoltzmannSolver:
         the result is the steady flow of the scaled force, so a re-warm-up after a force change is short."""
         self.body_force_lattice = self.body_force_lattice * factor
         self.f *= self.f.dtype.type(factor)
+        if self.force_applied is not None:    # the kept force of the last step: scaled with the flow it made
+            self.force_applied *= self.force_applied.dtype.type(factor)
         self._refresh_fields()          # the moments (and what is measured on them) of this step changed
 
     def steady_state(self, tolerance: float):

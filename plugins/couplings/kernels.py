@@ -176,7 +176,9 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
                         off[m] = base + kx[c]
                         m += 1
         else:
-            m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, False, axis_w, axis_k, w, off)
+            # delta4, not the constant False: a constant is a literal type to numba, which would compile
+            # _stencil once more for it beside interpolate's (0.5 s of a first run)
+            m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
         if fluid is not None:
             _fluid_only(w, off, m, fluid)
         ax, ay, az = _gather(uf, w, off, m)

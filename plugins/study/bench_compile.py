@@ -58,33 +58,36 @@ def probe(argv: list[str]) -> None:
                 outer[0] += dt
 
     event.register("numba:compile", Listener())
+    import numba
+
     from core.cli import main
     t0 = time.perf_counter()
     code = main(["-q", "run", *argv])
     wall = time.perf_counter() - t0
     kernels = [{"kernel": n, "seconds": t, "compilations": count[n]} for n, t in exclusive.most_common()]
     print(MARK + json.dumps({"exit_code": code, "wall_seconds": wall, "compile_seconds": outer[0],
-                             "kernels": kernels}), file=sys.stderr)
+                             "threads": numba.get_num_threads(), "kernels": kernels}), file=sys.stderr)
 
 
 def measure(scene=str(SCENE), overrides=()) -> dict:
     """The first run of ``scene`` on an empty cache, in a child process: its compile time by kernel."""
-    import numba
     with tempfile.TemporaryDirectory(prefix="squeezelab-compile-") as tmp:
         env = dict(os.environ, SQUEEZELAB_CACHE_DIR=str(Path(tmp) / "cache"))
         env.pop("NUMBA_CACHE_DIR", None)           # the keyed cache under the empty root
-        root = str(Path(__file__).resolve().parents[2])
-        env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+        root = Path(__file__).resolve().parents[2]
+        if (root / "core").is_dir():               # a source checkout: the child imports this code
+            env["PYTHONPATH"] = str(root) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         argv = [scene, "-o", str(Path(tmp) / "run.h5")] + [a for kv in overrides for a in ("--set", kv)]
         code = ("import sys; from plugins.study.bench_compile import probe; probe(sys.argv[1:])")
         proc = subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True)
     line = next((ln for ln in reversed(proc.stderr.splitlines()) if ln.startswith(MARK)), None)
-    if line is None:
-        raise RuntimeError(f"the probe run of {scene} ended (exit code {proc.returncode}) without a result:\n"
-                           + proc.stderr[-3000:])
-    res = json.loads(line[len(MARK):])
     said = [ln for ln in proc.stderr.splitlines() if not ln.startswith(MARK)]
-    res.update(scene=scene, overrides=list(overrides), threads=numba.get_num_threads(), messages=said[-20:])
+    if line is None:                              # the child died (killed, crashed): what it said, no timing
+        return {"scene": scene, "overrides": list(overrides), "exit_code": proc.returncode or 3,
+                "messages": said[-20:] + [f"(the child process ended with exit code {proc.returncode} before "
+                                          "reporting)"], "kernels": [], "compile_seconds": float("nan")}
+    res = json.loads(line[len(MARK):])
+    res.update(scene=scene, overrides=list(overrides), messages=said[-20:])
     return res
 
 

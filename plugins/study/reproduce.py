@@ -345,9 +345,12 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
             rows[name] = summarize(name, path) | {"wall_time_s": _attr(path, "run_wall_time"), "exit_code": 0,
                                                   "cached": True}
             log(f"[{name}] cached: {path.name}")
-        first = finished[0] if finished else members[0][:2]
+        # the one that runs: a finished one, else one with a checkpoint to go on from, else the first
+        rep = next((m for m in members if _finished(m[1])), None) or \
+            next((m for m in members if _resumable(m[1])), members[0])
+        first = rep[:2]
         if not finished:
-            todo.append((members[0][0], members[0][2], str(members[0][1])))
+            todo.append((rep[0], rep[2], str(rep[1])))
         for name, path, _ in members:
             if not _finished(path) and name != first[0]:
                 same[name] = (first, path)
@@ -614,7 +617,8 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
 def add_arguments(p):
     p.add_argument("--quick", action="store_true",
                    help="coarse cell (1000 vertices), looser tolerances, no mesh output: a smoke test; with "
-                        "--setting, the setting's grid and mesh are kept and only the tolerances are loosened")
+                        "--setting, the values the setting names itself (e.g. v3000-dx0.5's grid and 3000 "
+                        "vertices) are kept and the rest of --quick applies")
     p.add_argument("--jobs", type=int, default=1, help="cases run in parallel on local processes")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the cases on a Dask distributed cluster (pip install -e '.[cluster]')")

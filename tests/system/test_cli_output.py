@@ -230,7 +230,8 @@ def test_bench_squeeze_reports_the_passages_and_splits_the_coupled_step():
 def test_bench_compile_charges_every_kernel_of_a_first_run_on_an_empty_cache(tmp_path, monkeypatch):
     """`squeezelab bench compile` runs the scene in a child on an empty cache of its own: the generated LB
     kernel is among the kernels it compiled, the kernels' exclusive times add up to the time in the
-    compiler, which is part of the run's wall time, and the user's cache folder is not written to."""
+    compiler, which is part of the run's wall time, and the user's cache folder is not written to (the
+    parent's own cache holds boundary_links compiled, so it is compiled here only on an empty cache)."""
     from plugins.study.bench_compile import measure
     mine = tmp_path / "my-cache"
     monkeypatch.setenv("SQUEEZELAB_CACHE_DIR", str(mine))
@@ -239,6 +240,7 @@ def test_bench_compile_charges_every_kernel_of_a_first_run_on_an_empty_cache(tmp
     assert res["exit_code"] == 0
     names = [k["kernel"] for k in res["kernels"]]
     assert any(n.startswith("_squeezelab_lbm_") and n.endswith("stream_collide") for n in names)
+    assert "flowsolvers.kernels.boundary_links" in names      # compiled, not loaded: the cache was empty
     assert sum(k["seconds"] for k in res["kernels"]) == pytest.approx(res["compile_seconds"], rel=1e-6)
     assert 0 < res["compile_seconds"] < res["wall_seconds"]
     assert not mine.exists()

@@ -211,7 +211,8 @@ def test_a_chart_setting_applies_to_every_case_and_a_repeated_scene_runs_once(tm
     back = R.run_cases(tmp_path, {"one": scene, "two": dict(scene)}, log=log.append)
     assert back[0]["same_as"] == "two" and back[0]["wall_time_s"] == 0.0 and back[1]["cached"]
     assert os.path.samefile(one, two)
-    assert not any("finished" in m and "[one]" in m and "same scene" not in m for m in log)
+    assert any("[one] the same scene as two" in m for m in log)
+    assert not any(m.startswith("[one]") and "mm/s" in m for m in log)          # no run's row for it
 
 
 def test_quick_keeps_a_settings_mesh_and_the_first_guesses_belong_to_the_validated_bundle():

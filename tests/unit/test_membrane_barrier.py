@@ -207,7 +207,8 @@ def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_s
     they equal rho u = sum_i c_i f*_i - F/2 of the stored post-collision populations (kernels.fluid_moments)
     with the step's force, to rounding, after odd and even step counts; after scale_flow the kernel's are
     stale and the populations are read, and the fields a coupling interpolates from are those moments at once
-    (not the flow before the change); after initialize they are the velocity it was given."""
+    (not the flow before the change); after initialize they are the velocity it was given (this scene has
+    no body force, whose half the moments would subtract)."""
     from flowsolvers import kernels
     scene, U = capsule_scene("friction-ibm")
     scene["fluid_coupling"] = {"stencil": "delta4"}
@@ -232,7 +233,7 @@ def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_s
     rho, u = solver.moments()
     g = solver.body_force_lattice
     kernels.fluid_moments(solver.f, ~solver.solid, g[0], g[1], g[2], kept, rho_p, u_p, solver.parity)
-    np.testing.assert_array_equal(u, u_p)
+    np.testing.assert_array_equal(u, u_p)                                # kept: the step's force, scaled too
     np.testing.assert_array_equal(solver.velocity_field, u_p)           # what the next coupled step reads
     np.testing.assert_array_equal(solver.density_field, rho_p)
     solver.initialize(velocity=np.broadcast_to(0.5 * U, solver.geometry.shape + (3,)))
