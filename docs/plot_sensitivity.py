@@ -72,8 +72,9 @@ def main():
         ax.set_ylabel(title)
         ax.grid(axis="y", alpha=0.3)
     axes[-1].set_xticks(xs, names, rotation=30)
-    axes[0].legend(fontsize=8, ncol=len(labels))
     fig.suptitle("the sweep under the pore model's parameters and the numerical departures")
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize=8,
+               ncol=min(len(labels), 6))              # below the panels: no bar hidden under it
     fig.savefig(a.out, dpi=120)
     print(f"wrote {a.out}")
 
