@@ -49,7 +49,13 @@ def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, expone
         force[i, 0] += mag * gx
         force[i, 1] += mag * gy
         force[i, 2] += mag * gz
-    return dist.min()
+    # the smallest distance by a serial loop: dist.min() here would be a parallel reduction, compiled at
+    # about 0.5 s for a pass over a few thousand values
+    best = np.inf
+    for i in range(x.shape[0]):
+        if dist[i] < best:
+            best = dist[i]
+    return best
 
 
 def _strength_given_once(instance, attribute, value):

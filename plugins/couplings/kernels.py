@@ -82,12 +82,14 @@ def spread_delta4(field, pos, force, scale):
                     field[2, kz, ky, kx] += w * force[v, 2]
 
 
-@numba.njit(cache=True, error_model="numpy", boundscheck=False, parallel=True)
+@numba.njit(cache=True, error_model="numpy", boundscheck=False)
 def two_step_mean(u, previous, out):
     """out = (u + previous) / 2, then previous = u (flat-able fields of one shape): the fluid velocity
-    centred at t - dt/2, in which a mode that flips sign every step cancels."""
+    centred at t - dt/2, in which a mode that flips sign every step cancels. Serial: a streaming pass that
+    memory bandwidth bounds (0.46 ms at 0.5 um on one thread, the sweeps' setting; at 1 um about 0.03 ms),
+    where the parallel form cost 0.4 s more to compile."""
     uf, pf, of = u.reshape(-1), previous.reshape(-1), out.reshape(-1)
-    for i in numba.prange(uf.shape[0]):
+    for i in range(uf.shape[0]):
         a = uf[i]
         of[i] = 0.5 * (a + pf[i])
         pf[i] = a
@@ -176,9 +178,9 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
                         off[m] = base + kx[c]
                         m += 1
         else:
-            # delta4, not the constant False: a constant is a literal type to numba, which would compile
-            # _stencil once more for it beside interpolate's (0.5 s of a first run)
-            m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+            # bool(delta4), not False or delta4: the callers pass a constant, a literal type to numba, which
+            # would compile _stencil once more for it beside interpolate's plain bool (0.5 s of a first run)
+            m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, bool(delta4), axis_w, axis_k, w, off)
         if fluid is not None:
             _fluid_only(w, off, m, fluid)
         ax, ay, az = _gather(uf, w, off, m)
