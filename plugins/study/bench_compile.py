@@ -30,6 +30,7 @@ def add_arguments(p):
     p.add_argument("scene", nargs="?", default=str(SCENE), help="scene file (default: scenes/study_squeeze.toml)")
     p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override a scene value")
     p.add_argument("--top", type=int, default=15, help="kernels listed (default 15)")
+    p.add_argument("--timeout", type=float, default=3600.0, help="seconds the run may take (default 3600)")
     p.add_argument("--json", action="store_true")
 
 
@@ -69,7 +70,7 @@ def probe(argv: list[str]) -> None:
                              "threads": numba.get_num_threads(), "kernels": kernels}), file=sys.stderr)
 
 
-def measure(scene=str(SCENE), overrides=()) -> dict:
+def measure(scene=str(SCENE), overrides=(), timeout: float | None = 3600.0) -> dict:
     """The first run of ``scene`` on an empty cache, in a child process: its compile time by kernel."""
     with tempfile.TemporaryDirectory(prefix="squeezelab-compile-") as tmp:
         env = dict(os.environ, SQUEEZELAB_CACHE_DIR=str(Path(tmp) / "cache"))
@@ -79,7 +80,13 @@ def measure(scene=str(SCENE), overrides=()) -> dict:
             env["PYTHONPATH"] = str(root) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         argv = [scene, "-o", str(Path(tmp) / "run.h5")] + [a for kv in overrides for a in ("--set", kv)]
         code = ("import sys; from plugins.study.bench_compile import probe; probe(sys.argv[1:])")
-        proc = subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True)
+        try:
+            proc = subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True,
+                                  timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return {"scene": scene, "overrides": list(overrides), "exit_code": 3, "kernels": [],
+                    "compile_seconds": float("nan"),
+                    "messages": [f"the run did not end within --timeout = {timeout:g} s: it was stopped"]}
     line = next((ln for ln in reversed(proc.stderr.splitlines()) if ln.startswith(MARK)), None)
     said = [ln for ln in proc.stderr.splitlines() if not ln.startswith(MARK)]
     if line is None:                              # the child died (killed, crashed): what it said, no timing
@@ -92,7 +99,10 @@ def measure(scene=str(SCENE), overrides=()) -> dict:
 
 
 def run(args) -> int:
-    res = measure(args.scene, args.set)
+    if not args.timeout > 0:
+        from core.errors import SceneError
+        raise SceneError("--timeout", args.timeout, "must be a number of seconds > 0")
+    res = measure(args.scene, args.set, args.timeout)
     if res["exit_code"] != 0:            # the run's own message (bad input: exit code 2), not a timing
         print("\n".join(res["messages"]), file=sys.stderr)
         print(f"bench compile: the run of {res['scene']} ended with exit code {res['exit_code']}", file=sys.stderr)

@@ -383,7 +383,8 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
                                                   "same_as": orig}
             log(f"[{name}] the same scene as {orig}: its result")
         elif orig in rows:              # the original failed: so did this one
-            rows[name] = dict(rows[orig], case=name, same_as=orig)
+            rows[name] = dict(rows[orig], case=name, same_as=orig,
+                              label=CASES[name]["label"] if name in CASES else name)
     for r in rows.values():
         r.setdefault("cached", False)
     return [rows[n] for n in scenes]

@@ -252,3 +252,8 @@ def test_bench_compile_passes_on_the_runs_own_error(capsys):
     assert main(["bench", "compile", str(SCENE_DIR / "poiseuille.toml"), "--set", "fluid.viscosity=-1"]) == 2
     err = capsys.readouterr().err
     assert "fluid.viscosity = -1.0" in err and "exit code 2" in err
+    assert main(["bench", "compile", "--timeout", "0"]) == 2
+    assert "--timeout" in capsys.readouterr().err
+    from plugins.study.bench_compile import measure
+    stopped = measure(str(SCENE_DIR / "poiseuille.toml"), timeout=0.01)      # stopped long before the end
+    assert stopped["exit_code"] == 3 and "did not end within" in stopped["messages"][-1]
