@@ -234,14 +234,19 @@ pattern (Bailey et al. 2009), which alternate: AA's canonical state (after an ev
 two-array kernel's array."""
 
 
+def _known_pattern(pattern: str) -> str:
+    if pattern not in PATTERNS:
+        raise ValueError(f"streaming pattern {pattern!r}: one of {PATTERNS}")
+    return pattern
+
+
 def copy_tables(pattern: str) -> np.ndarray:
     """The rolled copies' tables of a streaming pattern, int64 [8, 19]: rows 0-3 the slot each population q
     is loaded from and the offset (a0, a1, a2 = z, y, x) of the node it is loaded from, rows 4-7 the same
     for where the collided population q is stored. 'pull': load slot q of x - c_q, store slot q of x;
     'aa-shift': load as pull, store slot opp(q) of x + c_q; 'aa-local': load slot opp(q) of x, store
     slot q of x."""
-    if pattern not in PATTERNS:
-        raise ValueError(f"streaming pattern {pattern!r}: one of {PATTERNS}")
+    _known_pattern(pattern)
     q = np.arange(19)
     c = VELOCITIES[:, ::-1].T.astype(np.int64)          # [a0, a1, a2] = [z, y, x] components
     zero = np.zeros_like(c)
@@ -327,8 +332,7 @@ same numbers (the copies only move values)."""
 def stream_collide_kernel(precision: str, nb: int, pattern: str = "pull", unroll: bool = False):
     """The compiled stream-collide kernel for ``precision`` ('f64'|'f32'), block length ``nb``, streaming
     ``pattern`` (``PATTERNS``) and copy form."""
-    if pattern not in PATTERNS:
-        raise ValueError(f"streaming pattern {pattern!r}: one of {PATTERNS}")
+    _known_pattern(pattern)
     if not unroll:
         pattern = "pull"                  # the rolled kernel reads its pattern from copy_tables: one for all
     key = (precision, nb, pattern, unroll)

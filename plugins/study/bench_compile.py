@@ -84,18 +84,23 @@ def measure(scene=str(SCENE), overrides=(), timeout: float | None = 3600.0) -> d
             proc = subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True,
                                   timeout=timeout)
         except subprocess.TimeoutExpired:
-            return {"scene": scene, "overrides": list(overrides), "exit_code": 3, "kernels": [],
-                    "compile_seconds": float("nan"),
-                    "messages": [f"the run did not end within --timeout = {timeout:g} s: it was stopped"]}
+            return _no_result(scene, overrides, 3, [f"the run did not end within --timeout = {timeout:g} s: "
+                                                    "it was stopped"])
     line = next((ln for ln in reversed(proc.stderr.splitlines()) if ln.startswith(MARK)), None)
     said = [ln for ln in proc.stderr.splitlines() if not ln.startswith(MARK)]
     if line is None:                              # the child died (killed, crashed): what it said, no timing
-        return {"scene": scene, "overrides": list(overrides), "exit_code": proc.returncode or 3,
-                "messages": said[-20:] + [f"(the child process ended with exit code {proc.returncode} before "
-                                          "reporting)"], "kernels": [], "compile_seconds": float("nan")}
+        return _no_result(scene, overrides, proc.returncode or 3,
+                          said[-20:] + [f"(the child process ended with exit code {proc.returncode} before "
+                                        "reporting)"])
     res = json.loads(line[len(MARK):])
     res.update(scene=scene, overrides=list(overrides), messages=said[-20:])
     return res
+
+
+def _no_result(scene, overrides, exit_code: int, messages: list[str]) -> dict:
+    """measure()'s answer for a run that gave no timing: its exit code and what was said."""
+    return {"scene": scene, "overrides": list(overrides), "exit_code": exit_code, "messages": messages,
+            "kernels": [], "compile_seconds": float("nan")}
 
 
 def run(args) -> int:

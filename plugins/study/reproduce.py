@@ -340,20 +340,21 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
     for members in groups.values():
         # cases with the same scene (W2-fine is V2-L2-W2 once a setting sets both grids alike) run once and
         # the result is filed under each name; a finished one, whichever it is, serves the others
-        finished = [(n, p) for n, p, _ in members if _finished(p)]
-        for name, path in finished:
-            rows[name] = summarize(name, path) | {"wall_time_s": _attr(path, "run_wall_time"), "exit_code": 0,
-                                                  "cached": True}
-            log(f"[{name}] cached: {path.name}")
-        # the one that runs: a finished one, else one with a checkpoint to go on from, else the first
-        rep = next((m for m in members if _finished(m[1])), None) or \
+        done = {name for name, path, _ in members if _finished(path)}
+        for name, path, _ in members:
+            if name in done:
+                rows[name] = summarize(name, path) | {"wall_time_s": _attr(path, "run_wall_time"),
+                                                      "exit_code": 0, "cached": True}
+                log(f"[{name}] cached: {path.name}")
+        # the one that serves the others: a finished one, else one with a checkpoint to go on from, else the
+        # first (which then runs)
+        rep = next((m for m in members if m[0] in done), None) or \
             next((m for m in members if _resumable(m[1])), members[0])
-        first = rep[:2]
-        if not finished:
+        if not done:
             todo.append((rep[0], rep[2], str(rep[1])))
         for name, path, _ in members:
-            if not _finished(path) and name != first[0]:
-                same[name] = (first, path)
+            if name not in done and name != rep[0]:
+                same[name] = (rep[:2], path)
     if todo and scheduler:
         try:
             from dask.distributed import Client
@@ -383,8 +384,7 @@ def run_cases(out_dir, scenes: dict, jobs=1, scheduler=None, overrides=(), log=p
                                                   "same_as": orig}
             log(f"[{name}] the same scene as {orig}: its result")
         elif orig in rows:              # the original failed: so did this one
-            rows[name] = dict(rows[orig], case=name, same_as=orig,
-                              label=CASES[name]["label"] if name in CASES else name)
+            rows[name] = dict(rows[orig], case=name, same_as=orig, label=case_label(name, scenes[name]))
     for r in rows.values():
         r.setdefault("cached", False)
     return [rows[n] for n in scenes]
