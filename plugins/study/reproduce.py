@@ -88,8 +88,10 @@ FIRST_GUESSES = {
     # still measured and the force iterated until it is within protocol.velocity_tolerance.
     "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "W2-fine": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8,
                     "W1": 188294736.8421053, "W3": 87789473.68421051, "L1": 102240000.00000003,
-                    "L3": 146758620.68965518, "simple": 113936842.10526316},
-}
+                    "L3": 146758620.68965518, "simple": 113936842.10526316},}
+# the same grid at 3 x the time step: V2's velocity at 1.2e8 N/m^3 is 0.4018 against 0.4017 m/s, so the
+# same forces (22 December 2026, README "The 0.5 um sweep at 3 x the time step")
+FIRST_GUESSES["v3000-dx0.5-dt7.5ns"] = dict(FIRST_GUESSES["v3000-dx0.5"])
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
 
