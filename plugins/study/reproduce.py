@@ -631,7 +631,8 @@ def add_arguments(p):
                    help="override a scene value in every case, e.g. --set membrane_model.cell.vertices=1000")
     p.add_argument("--setting", default=None, metavar="NAME",
                    help="a setting of the speed-accuracy chart applied to every case (squeezelab chart's names, e.g. "
-                        "'v3000-dx0.5': the 0.5 um grid and a 3000-vertex cell, the porosity's recommended fidelity); "
+                        "'v3000-dx0.5-dt7.5ns': the 0.5 um grid and a 3000-vertex cell at a 7.5 ns time step, the "
+                        "porosity's recommended fidelity, within 0.06 % of 'v3000-dx0.5' at a third of its steps); "
                         "W1 and W2-fine then run on its grid too, and velocity targeting starts from the forces "
                         "measured at that setting where they are known")
     p.add_argument("--bundle", default="validated", choices=sorted(BUNDLES),
