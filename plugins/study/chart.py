@@ -3,8 +3,8 @@
 Each setting changes one fidelity knob of the study's choice (2000 cell vertices, 1 µm grid, float64,
 delta4 friction coupling, TRT): the cell mesh (500-3000 vertices), the grid spacing (1, 0.75, 0.5 µm,
 with the time step scaled by dx^2 so the lattice relaxation time, and so the flow physics, stays the
-same; one setting at 3 x that time step), the precision, the coupling (linear-stencil friction, Peskin IBM) and the collision (BGK). The
-error of each observable the study reports (maximum porosity, D and H at x_m, centre velocity at x_m,
+same; one setting at 3 x that time step), the precision, the coupling (linear-stencil friction, Peskin
+IBM) and the collision (BGK). The error of each observable the study reports (maximum porosity, D and H at x_m, centre velocity at x_m,
 C/C_b at 30 s) is taken against the finest setting run (``reference``), and plotted against the wall
 time of the whole case. Runs are cached like the reproduction's (``DIR/cases``).
 """
@@ -48,8 +48,9 @@ SETTINGS = {  # name -> (label, scene changes on the V2/L2/W2 case)
     "peskin": ("Peskin IBM", {"components.fluid_coupling": "peskin-ibm", "fluid_coupling": None}),
     "v3000-dx0.75": ("3000 vertices, dx 0.75 um", {"membrane_model.cell.vertices": 3000, **_dx(0.75e-6)}),
     "v3000-dx0.5": ("3000 vertices, dx 0.5 um", {"membrane_model.cell.vertices": 3000, **_dx(0.5e-6)}),
-    # the same grid and mesh at 3 x the time step (tau 0.59, as W1 and W2-fine's 0.6 um at 1.2e-8 s): the
-    # converged sweep's setting (README, "The 0.5 um sweep at 3 x the time step")
+    # the same grid and mesh at 3 x the time step (tau 0.59, near the 0.60 of W1 and W2-fine's 0.6 um at
+    # 1.2e-8 s): the 0.5 um sweep's setting, converged in the time step (README, "The 0.5 um sweep at 3 x
+    # the time step")
     "v3000-dx0.5-dt7.5ns": ("3000 vertices, dx 0.5 um, dt 7.5 ns (tau 0.59)",
                             {"membrane_model.cell.vertices": 3000, **_dx(0.5e-6, 7.5e-9)}),
 }

@@ -88,9 +88,11 @@ FIRST_GUESSES = {
     # still measured and the force iterated until it is within protocol.velocity_tolerance.
     "v3000-dx0.5": {"V2-L2-W2": 1.2e8, "W2-fine": 1.2e8, "V1": 62905263.157894745, "V3": 2.1e8,
                     "W1": 188294736.8421053, "W3": 87789473.68421051, "L1": 102240000.00000003,
-                    "L3": 146758620.68965518, "simple": 113936842.10526316},}
+                    "L3": 146758620.68965518, "simple": 113936842.10526316},
+}
 # the same grid at 3 x the time step: V2's velocity at 1.2e8 N/m^3 is 0.4018 against 0.4017 m/s, so the
-# same forces (22 December 2026, README "The 0.5 um sweep at 3 x the time step")
+# same forces; every case of that sweep met its target at them in one passage (22 December 2026, README
+# "The 0.5 um sweep at 3 x the time step")
 FIRST_GUESSES["v3000-dx0.5-dt7.5ns"] = dict(FIRST_GUESSES["v3000-dx0.5"])
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
@@ -632,7 +634,8 @@ def add_arguments(p):
     p.add_argument("--setting", default=None, metavar="NAME",
                    help="a setting of the speed-accuracy chart applied to every case (squeezelab chart's names, e.g. "
                         "'v3000-dx0.5-dt7.5ns': the 0.5 um grid and a 3000-vertex cell at a 7.5 ns time step, the "
-                        "porosity's recommended fidelity, within 0.06 % of 'v3000-dx0.5' at a third of its steps); "
+                        "porosity's recommended fidelity: within 0.06 % of 'v3000-dx0.5' on V2/L2/W2 and 0.2 % "
+                        "across the sweep, at a third of its steps); "
                         "W1 and W2-fine then run on its grid too, and velocity targeting starts from the forces "
                         "measured at that setting where they are known")
     p.add_argument("--bundle", default="validated", choices=sorted(BUNDLES),

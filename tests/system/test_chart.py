@@ -1,5 +1,6 @@
 """The speed-accuracy chart: settings, the Pareto front, and the chart files from synthetic results."""
 import numpy as np
+import pytest
 
 from plugins.study import chart as C
 
@@ -24,6 +25,21 @@ def test_grid_settings_keep_the_lattice_relaxation_time(registry):
     assert peskin["components"]["fluid_coupling"] == "peskin-ibm" and "fluid_coupling" not in peskin
     load_scene(peskin, registry)                        # a valid scene (no friction table left over)
     assert C.setting_scene("v500")["membrane_model"]["cell"]["vertices"] == 500
+
+
+def test_the_longer_time_step_setting_is_the_fine_grid_at_tau_0_59(registry):
+    """v3000-dx0.5-dt7.5ns: v3000-dx0.5's grid and mesh at 3 x its time step, tau = 1/2 + 3 nu dt / dx^2 = 0.59
+    (nu = 1e-6 m^2/s, the scene's water), starting from v3000-dx0.5's measured forces."""
+    from core.scene import load_scene
+    from plugins.study import reproduce as R
+    fine, fast = (load_scene(C.setting_scene(n), registry) for n in ("v3000-dx0.5", "v3000-dx0.5-dt7.5ns"))
+    assert fast.units.grid_spacing == fine.units.grid_spacing == 5e-7
+    assert fast.units.time_step == pytest.approx(3 * fine.units.time_step, rel=1e-12)
+    assert 3 * 1e-6 * fast.units.time_step / fast.units.grid_spacing ** 2 + 0.5 == pytest.approx(0.59, abs=1e-12)
+    assert C.setting_scene("v3000-dx0.5-dt7.5ns")["membrane_model"]["cell"]["vertices"] == 3000
+    for case in R.CASES:
+        force = R.case_scene(case, setting="v3000-dx0.5-dt7.5ns")["fluid"]["driving"]["body_force"][0]
+        assert force == R.FIRST_GUESSES["v3000-dx0.5"][case]
 
 
 def test_chart_files_from_synthetic_rows(tmp_path):

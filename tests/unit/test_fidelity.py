@@ -1,6 +1,7 @@
 """[fidelity] mode = "auto": the cheapest setting of a speed-accuracy chart within the tolerance."""
 import csv
 import json
+import math
 import tomllib
 from pathlib import Path
 
@@ -82,8 +83,17 @@ def test_the_study_chart_is_registered_and_each_of_its_settings_builds(registry)
                 node = node.setdefault(k, {})
             node.pop(last, None) if value is None else node.__setitem__(last, value)
         load_scene(raw, registry)                                # valid scene tables
-    tight = load_scene(scene_with({"mode": "auto", "tolerance": 0.001}), registry)
+    # below every other row's worst error (the closest, the 0.5 um grid at 3 x its time step, is 6e-4 off)
+    tight = load_scene(scene_with({"mode": "auto", "tolerance": 1e-4}), registry)
     assert next(r for r in rows if r["setting"] == tight.fidelity.chosen)["reference"]
+    # at 0.1 % the chosen row meets it on every observable, and no cheaper row does
+    mid = load_scene(scene_with({"mode": "auto", "tolerance": 0.001}), registry)
+    chosen = next(r for r in rows if r["setting"] == mid.fidelity.chosen)
+    def worst(r):
+        e = list(r["errors"].values())
+        return 0.0 if r["reference"] else (max(e) if all(math.isfinite(x) for x in e) else math.inf)
+    assert worst(chosen) <= 0.001
+    assert all(worst(r) > 0.001 for r in rows if r["wall_time_s"] < chosen["wall_time_s"])
 
 
 @pytest.mark.parametrize("table, field", [({"mode": "fast"}, "fidelity.mode"),
