@@ -4,9 +4,9 @@ Each setting changes one fidelity knob of the study's choice (2000 cell vertices
 delta4 friction coupling, TRT): the cell mesh (500-3000 vertices), the grid spacing (1, 0.75, 0.5 µm,
 with the time step scaled by dx^2 so the lattice relaxation time, and so the flow physics, stays the
 same; one setting at 3 x that time step), the precision, the coupling (linear-stencil friction, Peskin
-IBM) and the collision (BGK). The error of each observable the study reports (maximum porosity, D and H at x_m, centre velocity at x_m,
-C/C_b at 30 s) is taken against the finest setting run (``reference``), and plotted against the wall
-time of the whole case. Runs are cached like the reproduction's (``DIR/cases``).
+IBM) and the collision (BGK). The error of each observable the study reports (maximum porosity, D and H
+at x_m, centre velocity at x_m, C/C_b at 30 s) is taken against the finest setting run (``reference``),
+and plotted against the wall time of the whole case. Runs are cached like the reproduction's (``DIR/cases``).
 """
 from __future__ import annotations
 
