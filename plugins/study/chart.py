@@ -53,6 +53,13 @@ SETTINGS = {  # name -> (label, scene changes on the V2/L2/W2 case)
     # the time step")
     "v3000-dx0.5-dt7.5ns": ("3000 vertices, dx 0.5 um, dt 7.5 ns (tau 0.59)",
                             {"membrane_model.cell.vertices": 3000, **_dx(0.5e-6, 7.5e-9)}),
+    # the grid-refinement ladder at the same tau 0.59 (dt scaled by dx^2 from 7.5 ns at 0.5 um), with the
+    # mesh refined with the grid at 0.3 um (edges about 1 dx; 3000 vertices there are 1.4 dx): the 0.4 um
+    # sweep's setting and the finest point measured (README, "Grid convergence")
+    "v3000-dx0.4-dt4.8ns": ("3000 vertices, dx 0.4 um, dt 4.8 ns (tau 0.59)",
+                            {"membrane_model.cell.vertices": 3000, **_dx(0.4e-6, 4.8e-9)}),
+    "v6000-dx0.3-dt2.7ns": ("6000 vertices, dx 0.3 um, dt 2.7 ns (tau 0.59)",
+                            {"membrane_model.cell.vertices": 6000, **_dx(0.3e-6, 2.7e-9)}),
 }
 FULL_REFERENCE = "v3000-dx0.5"
 QUICK_SETTINGS = (STUDY, "v500", "v1000", "f32", "v3000")

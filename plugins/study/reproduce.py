@@ -94,6 +94,11 @@ FIRST_GUESSES = {
 # same forces; every case of that sweep met its target at them in one passage (22 December 2026, README
 # "The 0.5 um sweep at 3 x the time step")
 FIRST_GUESSES["v3000-dx0.5-dt7.5ns"] = dict(FIRST_GUESSES["v3000-dx0.5"])
+# at 0.4 um V2 met its target (0.4002 m/s) at 1.277e8 N/m^3, 1.064 x its 0.5 um force (22 December 2026):
+# the other cases start from their 0.5 um forces times the same factor
+FIRST_GUESSES["v3000-dx0.4-dt4.8ns"] = {k: v * 1.277e8 / 1.2e8 for k, v in FIRST_GUESSES["v3000-dx0.5"].items()}
+# at 0.3 um with 6000 vertices V2 met it (0.3987 m/s) at 1.364e8 N/m^3 after a first passage at 1.29e8
+FIRST_GUESSES["v6000-dx0.3-dt2.7ns"] = {k: v * 1.364e8 / 1.2e8 for k, v in FIRST_GUESSES["v3000-dx0.5"].items()}
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
          "output.mesh_interval": 0.0}
 
