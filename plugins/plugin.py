@@ -87,8 +87,10 @@ def squeezelab_commands():
 @hookimpl
 def squeezelab_fidelity_charts():
     from pathlib import Path
-    # `squeezelab chart` on the study's V2/L2/W2 case (README, "Speed against accuracy")
-    return {"study": Path(__file__).resolve().parent / "data" / "study_chart.csv"}
+    data = Path(__file__).resolve().parent / "data"
+    # `squeezelab chart` on the study's V2/L2/W2 case (README, "Speed against accuracy"), and the grid
+    # ladder at tau 0.59 against its 0.3 um, 6000-vertex point (docs/grid_chart.py; README, "Grid convergence")
+    return {"study": data / "study_chart.csv", "study-grid": data / "grid_chart.csv"}
 
 
 @hookimpl

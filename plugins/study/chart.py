@@ -121,9 +121,11 @@ def chart_rows(rows: list[dict], paths: dict, reference: str) -> list[dict]:
 
 
 def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    """chart.csv (the format core/fidelity.py reads) and chart.png (errors against wall time)."""
+    return write_chart_csv(crows, out_dir), plot_chart(crows, out_dir)
 
-    from plugins.study.plot import _figure, _save
+
+def write_chart_csv(crows: list[dict], out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     csv_path = out_dir / "chart.csv"
     keys = ["setting", "label", "wall_time_s", "reference"] + [k for k, _ in OBSERVABLES] + [f"error_{k}" for k, _ in OBSERVABLES]
@@ -138,6 +140,13 @@ def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
             w.writerow(r | {"pareto_" + k: bool(fronts[k][i]) for k, _ in OBSERVABLES}
                        | {"changes": json.dumps(SETTINGS[r["setting"]][1])})
     os.replace(tmp, csv_path)
+    return csv_path
+
+
+def plot_chart(crows: list[dict], out_dir: Path) -> Path:
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    from plugins.study.plot import _figure, _save
     fig = _figure(figsize=(11, 7), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
     others = [r for r in crows if not r["reference"]]
@@ -169,8 +178,7 @@ def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     axes[-1].text(0, 0.9, f"V2/L2/W2 compound cell\nerrors against: {ref}\n(its own wall time: "
                   f"{next((r['wall_time_s'] for r in crows if r['reference']), np.nan):.0f} s)", va="top")
     fig.suptitle("speed against accuracy")
-    png = _save(fig, out_dir / "chart.png")
-    return csv_path, png
+    return _save(fig, Path(out_dir) / "chart.png")
 
 
 def add_arguments(p):

@@ -482,14 +482,15 @@ def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
 
 
 def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = None) -> str:
-    """The fidelity of a case's numbers from the shipped speed-accuracy chart (plugins/data/study_chart.csv,
-    V2/L2/W2): the chart row with the case's grid spacing and vertex count, its errors against the chart's
-    reference (dx 0.5 um, 3000 vertices; itself not shown converged); 'not charted' where no row matches.
+    """The fidelity of a case's numbers from the shipped charts (V2/L2/W2): the speed-accuracy chart
+    (plugins/data/study_chart.csv, errors against dx 0.5 um with 3000 vertices) and the grid-refinement chart
+    (plugins/data/grid_chart.csv, errors against dx 0.3 um with 6000 vertices, the finest point run), each
+    matched on the case's grid spacing, time step and vertex count; 'not charted' where neither has the row.
     A ``setting`` (reproduce --setting) that changes more than those is referred to its own chart row."""
     from core.fidelity import read_chart
     from plugins.plugin import squeezelab_fidelity_charts
     if bundle != "validated":
-        return f"not charted (the chart is the validated bundle's, not {bundle!r}'s)"
+        return f"not charted (the charts are the validated bundle's, not {bundle!r}'s)"
     keys = ("units.grid_spacing", "units.time_step", "membrane_model.cell.vertices")
     if setting:
         from plugins.study.chart import SETTINGS
@@ -497,7 +498,6 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
         if other:
             return (f"setting {setting!r} ({', '.join(other)} changed): the chart's row of that setting, for "
                     "V2/L2/W2 (`squeezelab chart`)")
-    rows = read_chart(squeezelab_fidelity_charts()["study"])
     base = tomllib.loads(SCENE.read_text())
 
     def get(d, path):
@@ -506,18 +506,40 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
         return d if d != {} else None
 
     want = tuple(get(scene, k) for k in keys)
-    for r in rows:
-        if set(r["changes"]) - set(keys):
-            continue
-        have = tuple(r["changes"].get(k, get(base, k)) for k in keys)
-        if all(h is not None and w is not None and math.isclose(h, w, rel_tol=1e-9) for h, w in zip(have, want)):
-            e = r["errors"]
-            if r["reference"]:
-                return f"{r['label']}: the chart's reference (its finest setting, not itself shown converged)"
-            return (f"{r['label']}: against the chart's finest setting, max porosity off by {e['max_porosity']:.0%}, "
-                    f"C/C_b(30 s) by {e['concentration_ratio_30s']:.0%} (V2/L2/W2)")
-    dx, dt, nv = want
-    return f"dx {dx * 1e6:g} um, dt {dt:g} s, {nv} vertices: not charted"
+
+    def match(rows):
+        for r in rows:
+            if set(r["changes"]) - set(keys):
+                continue
+            have = tuple(r["changes"].get(k, get(base, k)) for k in keys)
+            if all(h is not None and w is not None and math.isclose(h, w, rel_tol=1e-9) for h, w in zip(have, want)):
+                return r
+        return None
+
+    def errors(r):
+        e = [r["errors"][k] for k in ("max_porosity", "concentration_ratio_30s")]
+        e = [f"{x:.1%}" if x >= 0.01 else f"{x:.2%}" for x in e]
+        return f"max porosity off by {e[0]}, C/C_b(30 s) by {e[1]}"
+
+    charts = squeezelab_fidelity_charts()
+    parts = []
+    r = match(read_chart(charts["study"]))
+    if r is not None:
+        parts.append(f"{r['label']}: the speed-accuracy chart's reference (dx 0.5 um, 3000 v)" if r["reference"]
+                     else f"{r['label']}: against the speed-accuracy chart's reference (dx 0.5 um, 3000 v), "
+                          + errors(r))
+    grid = read_chart(charts["study-grid"])
+    r = match(grid)
+    finest = next(g["label"].split(" (tau")[0] for g in grid if g["reference"])
+    if r is not None:
+        parts.append(f"the grid-refinement chart's finest point ({finest}; not itself shown converged)"
+                     if r["reference"] else f"against the finest grid run ({finest}), " + errors(r))
+        if len(parts) == 1:
+            parts[0] = r["label"].split(", f32")[0] + ": " + parts[0]
+    if not parts:
+        dx, dt, nv = want
+        return f"dx {dx * 1e6:g} um, dt {dt:g} s, {nv} vertices: not charted"
+    return "; ".join(parts) + " (V2/L2/W2)"
 
 
 EXCESS_FACTOR = 1.5

@@ -53,6 +53,24 @@ def test_every_case_states_its_fidelity_from_the_chart():
     assert "not charted" in R.case_fidelity(R.case_scene("V3", base="study-literal"), "study-literal")
 
 
+def test_a_case_on_the_grid_ladder_states_its_distance_from_the_finest_grid_run():
+    """The grid-refinement chart (plugins/data/grid_chart.csv) answers for the 0.4 um setting, which the
+    speed-accuracy chart does not have, with the porosity error its value columns give."""
+    import csv
+
+    from plugins.plugin import squeezelab_fidelity_charts
+    with open(squeezelab_fidelity_charts()["study-grid"], newline="") as f:
+        table = {r["setting"]: r for r in csv.DictReader(f)}
+    ref = next(r for r in table.values() if r["reference"] == "True")
+    p04 = float(table["v3000-dx0.4-dt4.8ns"]["max_porosity"])
+    text = R.case_fidelity(R.case_scene("V1", setting="v3000-dx0.4-dt4.8ns"), setting="v3000-dx0.4-dt4.8ns")
+    assert "finest grid run" in text and "speed-accuracy" not in text
+    assert f"max porosity off by {abs(p04 - float(ref['max_porosity'])) / float(ref['max_porosity']):.1%}" in text
+    both = R.case_fidelity(R.case_scene("V1", setting="v3000-dx0.5-dt7.5ns"), setting="v3000-dx0.5-dt7.5ns")
+    assert "speed-accuracy chart's reference" in both and "finest grid run" in both
+    assert "finest grid run" not in R.case_fidelity(R.case_scene("V2-L2-W2"))      # 1 um: not on the ladder
+
+
 def test_a_trend_passes_only_with_the_studys_size_where_it_gives_one():
     """The sign, and where the study gives a ratio, our excess (ratio - 1) within a factor 1.5 of its excess."""
     assert R.verdict(1.08, 1.6)[0] == "FAIL" and "0.13 x" in R.verdict(1.08, 1.6)[1]

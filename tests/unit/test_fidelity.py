@@ -96,6 +96,34 @@ def test_the_study_chart_is_registered_and_each_of_its_settings_builds(registry)
     assert all(worst(r) > 0.001 for r in rows if r["wall_time_s"] < chosen["wall_time_s"])
 
 
+def test_the_grid_chart_is_registered_and_its_errors_follow_from_its_values(registry):
+    """plugins/data/grid_chart.csv (docs/grid_chart.py): one reference, the finest grid; every error column is
+    |value - reference| / reference of the value columns beside it; its settings build as scenes; with
+    chart = "study-grid" the cheapest row within 5 % on the porosity and C/C_b is chosen."""
+    path = registry.fidelity_charts()["study-grid"]
+    with open(path, newline="") as f:
+        table = list(csv.DictReader(f))
+    ref = [r for r in table if r["reference"] == "True"]
+    assert len(ref) == 1 and json.loads(ref[0]["changes"])["units.grid_spacing"] == min(
+        json.loads(r["changes"])["units.grid_spacing"] for r in table)
+    for r in table:
+        for key in ("max_porosity", "concentration_ratio_30s", "H_at_x_m"):
+            want = abs(float(r[key]) - float(ref[0][key])) / float(ref[0][key])
+            assert math.isclose(float(r["error_" + key]), want, rel_tol=1e-9, abs_tol=1e-15)
+    rows = read_chart(path)
+    for r in rows:
+        raw = scene_with({"mode": "auto", "chart": "study-grid", "chosen": r["setting"]})
+        load_scene(raw, registry)
+    picked = load_scene(scene_with({"mode": "auto", "chart": "study-grid", "tolerance": 0.05,
+                                    "observables": ["max_porosity", "concentration_ratio_30s"]}), registry)
+    chosen = next(r for r in rows if r["setting"] == picked.fidelity.chosen)
+    worst = lambda r: 0.0 if r["reference"] else max(r["errors"]["max_porosity"],  # noqa: E731
+                                                    r["errors"]["concentration_ratio_30s"])
+    assert worst(chosen) <= 0.05
+    assert all(worst(r) > 0.05 for r in rows if r["wall_time_s"] < chosen["wall_time_s"])
+    assert picked.raw["units"]["grid_spacing"] == chosen["changes"]["units.grid_spacing"]
+
+
 @pytest.mark.parametrize("table, field", [({"mode": "fast"}, "fidelity.mode"),
                                           ({"mode": "auto", "tolerance": 1.5}, "fidelity.tolerance"),
                                           ({"mode": "auto", "chart": "nowhere.csv"}, "fidelity.chart"),
