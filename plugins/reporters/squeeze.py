@@ -5,7 +5,7 @@ y, the study's Fig. 1(d)), the smallest vertex-wall distance, and when the centr
 (the constriction's middle) and x_e. The average cell velocity has two readings: "transit", (x_e - x_s)
 over the time between those two crossings, and "passage", the centroid's travel from the passage's start
 (x_0) to the last sample over that time (the study: "the distance passed by the cell during squeezing
-time"). ``passed()`` reads the study's stop rule: the rearmost cell vertex is past x_e
+time"). A crossing's time is interpolated between the two samples around it. ``passed()`` reads the study's stop rule: the rearmost cell vertex is past x_e
 (plus a margin; the state there is the study's x_f).
 
 The reporter only reads. The passage and the velocity targeting that decide when to stop, rewind and
@@ -88,11 +88,17 @@ class SqueezeObservables:
         return float(self.cell.centroid()[0])
 
     def sample(self, sim):
+        """Record the crossings of x_s, x_m and x_e: the time at which the centroid reached each, interpolated
+        linearly between this sample and the one before (a sample's time alone resolves the transit, about
+        900 samples at V2 on 0.5 um, only to a sample)."""
         cx = self.centroid_x()
-        self.latest = (sim.time, cx)
+        before, self.latest = self.latest, (sim.time, cx)
         for key, x in (("x_s", self.x_s), ("x_m", self.x_m), ("x_e", self.x_e)):
             if self.crossing[key] is None and cx >= x:
-                self.crossing[key] = sim.time
+                t = sim.time
+                if before is not None and before[1] < x and sim.time > before[0]:
+                    t = before[0] + (x - before[1]) / (cx - before[1]) * (sim.time - before[0])
+                self.crossing[key] = t
                 sim.notify("mark", label=key)
         if not np.isfinite(cx):
             raise SimulationError(f"at step {sim.step}: the cell blew up (NaN positions); lower units.time_step "

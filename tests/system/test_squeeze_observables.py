@@ -36,3 +36,31 @@ def test_extents_stop_rule_and_crossing_velocity(make_sim):
     assert rep.average_velocity() == pytest.approx(v, rel=1e-9)
     d = sim.derived()
     assert d["x_e"] - d["x_s"] == pytest.approx(10e-6)
+
+
+def test_the_transit_velocity_is_exact_between_samples(make_sim):
+    """A crossing's time is interpolated between the samples around it: a cell moving uniformly by a step
+    that does not divide the crossing points' spacing (0.7 lattice units per sample, from an offset start)
+    gives its speed to round-off; the first sample past each point, the earlier reading, is off by up to one
+    sample of the about 14 the transit takes (7 %)."""
+    scene = {"units": lattice_units(0.56),
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "channel", "membrane_model": "oif-neohookean",
+                            "reporter": "squeeze"},
+             "geometry": {"length": 40e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 10e-6,
+                          "constriction_width": 10e-6},
+             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [6.13e-6, 7.5e-6, 7.5e-6]}}}
+    sim = make_sim(scene)
+    rep = sim.components["reporter"]
+    cell = sim.components["membrane_model"].membranes[0]
+    rep.start_passage(sim)
+    times = []
+    for k in range(60):
+        cell.x[:, 0] += 0.7
+        sim.step += rep.interval
+        rep.sample(sim)
+        times.append(sim.time)
+        if rep.crossing["x_e"] is not None:
+            break
+    v = 0.7 * sim.units.grid_spacing / (rep.interval * sim.units.time_step)
+    assert rep.average_velocity() == pytest.approx(v, rel=1e-9)
+    assert all(rep.crossing[k] not in times for k in ("x_s", "x_e"))     # between samples, not at one
