@@ -243,6 +243,90 @@ def winding_numbers(points, x, tri, out):
         out[p] = total / (4.0 * math.pi)
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _edge_side(x, p, q, py, pz):
+    """Which side of the projected edge p-q (in y, z) the point (py, pz) lies on, computed with the edge's
+    vertices in a canonical order (lower index first), so the two triangles sharing the edge get the same
+    number with opposite roles and a point on the edge is claimed by one of them only."""
+    if p > q:
+        p, q = q, p
+    return (x[q, 1] - x[p, 1]) * (pz - x[p, 2]) - (x[q, 2] - x[p, 2]) * (py - x[p, 1])
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _claims(x, p, q, r, py, pz):
+    """Whether the point's projection lies on triangle (p, q, r)'s side of the edge p-q (r the third vertex);
+    on the edge itself only the triangle on the edge's positive side claims it."""
+    e = _edge_side(x, p, q, py, pz)
+    s = _edge_side(x, p, q, x[r, 1], x[r, 2])
+    if e == 0.0:
+        return s > 0.0
+    return (e > 0.0) == (s > 0.0)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def crossing_numbers(points, x, tri, out):
+    """The winding number of each point with respect to the closed, outward-oriented mesh (x, tri), as the
+    signed count of the mesh's crossings of the ray from the point along +x: +1 where the ray leaves through a
+    triangle (normal's x > 0), -1 where it enters. For a closed mesh it is the integer ``winding_numbers``
+    gives (1 inside, 0 outside, 2 where a fold covers a point twice), except for points on the surface. The
+    triangles are binned by their projections on the y-z plane, so a point tests the few whose projection
+    can hold it: O(points + triangles) instead of O(points x triangles)."""
+    nt = tri.shape[0]
+    ylo, yhi, zlo, zhi = np.inf, -np.inf, np.inf, -np.inf
+    for v in range(x.shape[0]):
+        ylo, yhi = min(ylo, x[v, 1]), max(yhi, x[v, 1])
+        zlo, zhi = min(zlo, x[v, 2]), max(zhi, x[v, 2])
+    g = max(1, int(math.sqrt(nt) / 2.0))
+    hy = (yhi - ylo) / g if yhi > ylo else 1.0
+    hz = (zhi - zlo) / g if zhi > zlo else 1.0
+    box = np.empty((nt, 4), np.int64)
+    count = np.zeros(g * g + 1, np.int64)
+    for t in range(nt):
+        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+        y0 = min(x[a, 1], x[b, 1], x[c, 1])
+        y1 = max(x[a, 1], x[b, 1], x[c, 1])
+        z0 = min(x[a, 2], x[b, 2], x[c, 2])
+        z1 = max(x[a, 2], x[b, 2], x[c, 2])
+        box[t, 0] = min(g - 1, int((y0 - ylo) / hy))
+        box[t, 1] = min(g - 1, int((y1 - ylo) / hy))
+        box[t, 2] = min(g - 1, int((z0 - zlo) / hz))
+        box[t, 3] = min(g - 1, int((z1 - zlo) / hz))
+        for i in range(box[t, 0], box[t, 1] + 1):
+            for j in range(box[t, 2], box[t, 3] + 1):
+                count[i * g + j + 1] += 1
+    for k in range(g * g):
+        count[k + 1] += count[k]
+    fill = count[:-1].copy()
+    members = np.empty(count[g * g], np.int64)
+    for t in range(nt):
+        for i in range(box[t, 0], box[t, 1] + 1):
+            for j in range(box[t, 2], box[t, 3] + 1):
+                members[fill[i * g + j]] = t
+                fill[i * g + j] += 1
+    for n in range(points.shape[0]):
+        px, py, pz = points[n, 0], points[n, 1], points[n, 2]
+        w = 0
+        if ylo <= py <= yhi and zlo <= pz <= zhi:
+            cell = min(g - 1, int((py - ylo) / hy)) * g + min(g - 1, int((pz - zlo) / hz))
+            for m in range(count[cell], count[cell + 1]):
+                t = members[m]
+                a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+                if not (_claims(x, a, b, c, py, pz) and _claims(x, b, c, a, py, pz) and _claims(x, c, a, b, py, pz)):
+                    continue
+                ay, az = x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+                by, bz = x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
+                nx = ay * bz - az * by
+                if nx == 0.0:
+                    continue
+                ny = az * (x[c, 0] - x[a, 0]) - (x[b, 0] - x[a, 0]) * bz
+                nz = (x[b, 0] - x[a, 0]) * by - ay * (x[c, 0] - x[a, 0])
+                hit = x[a, 0] - (ny * (py - x[a, 1]) + nz * (pz - x[a, 2])) / nx
+                if hit > px:
+                    w += 1 if nx > 0.0 else -1
+        out[n] = w
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag, v0, kv, wings, theta0, kb,
                         force, buffers):

@@ -104,8 +104,8 @@ class MembraneModelConfig:
                                               "per time step (lattice units; 0.2 is a lattice Mach number of "
                                               "0.35): a blow-up", check=positive, mid_run=True)
     containment_check_interval: float = quantity(
-        1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding-number test: "
-                      "about 75 ms for 1000 nucleus and 2000 cell vertices)", check=positive)
+        1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding number "
+                      "counted along rays, about 1-2 ms for 1500 nucleus vertices and 6000 cell triangles)", check=positive)
     on_lost_physics: str = quantity("stop", None, "what a failed integrity check does (edges beyond max_edge_stretch, "
                                     "volume drift, vertices in a wall, nucleus vertices outside the cell): 'stop' the "
                                     "run, or 'report' it (logged when it first happens and written to the output) and "
@@ -319,13 +319,15 @@ class SpringNetworkMembranes:
             m.f[...] = f
 
     def nucleus_vertices_outside(self) -> int:
-        """How many nucleus vertices lie outside the cell membrane (winding number < 1/2); 0 without a nucleus."""
+        """How many nucleus vertices lie outside the cell membrane (winding number below 1, counted along a ray:
+        forces.crossing_numbers, 1.6 ms where the solid-angle sum took 370 ms for 1500 points and 6000
+        triangles); 0 without a nucleus."""
         if len(self.membranes) < 2:
             return 0
         cell, nucleus = self.membranes[0], self.membranes[1]
-        w = np.empty(nucleus.n)
-        F.winding_numbers(nucleus.x, cell.x, cell.triangles, w)
-        return int(np.sum(w < 0.5))
+        w = np.empty(nucleus.n, np.int64)
+        F.crossing_numbers(nucleus.x, cell.x, cell.triangles, w)
+        return int(np.sum(w < 1))
 
     def violations(self, containment: bool = True) -> list[str]:
         """What is wrong with the membranes now (empty when all is well): NaN, over-stretched edges,

@@ -239,6 +239,37 @@ def test_winding_number_tells_inside_from_outside():
     np.testing.assert_allclose(w[[2, 3, 4]], 0.0, atol=1e-9)       # outside (|(3,3,3)| = 5.2)
 
 
+def test_the_ray_crossing_count_is_the_winding_number_of_a_closed_mesh():
+    """crossing_numbers (the containment check's) against winding_numbers (the solid-angle sum, Van Oosterom
+    & Strackee 1983): the same integer on a sphere, on a dimpled one (concave, the rear of a squeezed cell)
+    and on two overlapping spheres as one mesh (winding 2 in the overlap), for points spread over the box,
+    points 1-50 nm-scale off the surface and points on the mesh's own vertex planes."""
+    from membranes.mesh import sphere
+    rng = np.random.default_rng(7)
+    s = sphere(800, 5.0)
+    dimpled = s.vertices.copy()
+    cap = dimpled[:, 0] < -2.0
+    dimpled[cap, 0] = -2.0 - 0.8 * (dimpled[cap, 0] + 2.0)            # the cap pushed into the cell
+    two = np.vstack([s.vertices, s.vertices + [3.0, 0.5, 0.0]])
+    meshes = [(s.vertices, s.triangles), (dimpled, s.triangles),
+              (two, np.vstack([s.triangles, s.triangles + len(s.vertices)]))]
+    for x, tri in meshes:
+        x, tri = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(tri, dtype=np.int64)
+        near = x + rng.normal(scale=0.01, size=x.shape)
+        grid = rng.uniform(x.min(0) - 1.0, x.max(0) + 1.0, (4000, 3))
+        on_planes = grid[:500].copy()
+        on_planes[:, 1:] = x[rng.integers(0, len(x), 500), 1:]        # rays through the vertices' y, z
+        pts = np.vstack([grid, near, on_planes])
+        w, c = np.empty(len(pts)), np.empty(len(pts), np.int64)
+        F.winding_numbers(pts, x, tri, w)
+        F.crossing_numbers(pts, x, tri, c)
+        clear = np.abs(w - np.round(w)) < 1e-6                      # not on the surface itself
+        assert clear.mean() > 0.99
+        np.testing.assert_array_equal(c[clear], np.round(w[clear]).astype(np.int64))
+        assert set(np.unique(c[clear])) <= {0, 1, 2}
+    assert np.any(c == 2)                                              # the overlap was sampled
+
+
 def test_membrane_checks_name_what_broke(make_sim):
     from core.errors import SceneError, SimulationError
     from tests.conftest import lattice_units
