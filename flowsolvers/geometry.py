@@ -15,6 +15,7 @@ import math
 import attrs
 import numpy as np
 
+from core import console
 from core.errors import FieldError, SceneError
 from core.scene import finite, non_negative, optional_positive, positive, quantity
 from flowsolvers.wall_distance import WallShape
@@ -210,6 +211,23 @@ def channel_polygons(c: ChannelConfig, in_z: bool = False):
     return upper, lower[::-1]
 
 
+def centred_node_count(n: int, width: float, slit: float, dx: float, path: str) -> int:
+    """The channel's node count across (``n``, rounded from ``width``) made to share the parity of the slit's
+    nearest node count k = round(slit / dx), so that a slit centred in the channel has its walls halfway
+    between nodes and is voxelised to exactly k nodes: with the parities different the centred walls fall
+    on or near a row of nodes, and the slit comes out one node wider or narrower (W1 = 3.6 um at 0.6 um: 7
+    nodes, 4.2 um, in a 25-node channel). The channel width, which the study does not give, moves by one
+    node instead, to the side nearer ``width`` (wider on a tie); said on stderr."""
+    k = max(1, int(round(slit / dx)))
+    if (n - k) % 2 == 0 or k >= n - 1:        # a slit about as wide as the channel is left to the voxels
+        return n
+    lo, hi = n - 1, n + 1
+    m = lo if abs(lo - width / dx) < abs(hi - width / dx) and lo > k else hi
+    console.info(f"note: {path} = {width:.4g} m is {m * dx:.4g} m on the grid ({m} nodes of {dx:g} m instead of "
+                 f"{n}): a {k}-node constriction is centred exactly only in a channel of the same node parity")
+    return m
+
+
 def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
@@ -224,6 +242,9 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
                          f"is shorter than one grid spacing ({dx:g} m)")
     nx, ny, nz = lattice_nodes(dx, (config.length, path("length"), 4), (config.width, path("width"), 3),
                                (config.depth, path("depth"), 3), per_node=bytes_per_node(context))
+    ny = centred_node_count(ny, config.width, config.constriction_width, dx, path("width"))
+    if config.constriction_depth is not None:
+        nz = centred_node_count(nz, config.depth, config.constriction_depth, dx, path("depth"))
     # The grid fixes the periodic length and the channel cross-section; the constriction is centred in it.
     config = attrs.evolve(config, length=nx * dx, width=ny * dx, depth=nz * dx)
     shape = (nx, ny + 2, nz + 2)
@@ -232,14 +253,18 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     y = origin[1] + dx * np.arange(shape[1])
     X, Y = np.meshgrid(x, y, indexing="ij")
     upper, lower = channel_polygons(config)
+    # a node on a block's boundary (within round-off: W1 = 3.6 um at 0.4 um puts a row of nodes on the
+    # constriction's walls) is fluid, at the corners as along the walls
+    on_wall = 1e-9 * dx
     d_blocks = np.minimum(_polygon_signed_distance(X, Y, upper), _polygon_signed_distance(X, Y, lower))
-    solid2d = d_blocks < 0
+    solid2d = d_blocks < -on_wall
     solid = np.repeat(solid2d[:, :, None], shape[2], axis=2)
     if config.constriction_depth is not None:
         z = origin[2] + dx * np.arange(shape[2])
         XZ, ZZ = np.meshgrid(x, z, indexing="ij")
         up_z, low_z = channel_polygons(config, in_z=True)
-        solid_xz = np.minimum(_polygon_signed_distance(XZ, ZZ, up_z), _polygon_signed_distance(XZ, ZZ, low_z)) < 0
+        solid_xz = np.minimum(_polygon_signed_distance(XZ, ZZ, up_z),
+                              _polygon_signed_distance(XZ, ZZ, low_z)) < -on_wall
         solid |= np.repeat(solid_xz[:, None, :], shape[1], axis=1)
     solid[:, 0, :] = solid[:, -1, :] = True
     solid[:, :, 0] = solid[:, :, -1] = True
@@ -252,8 +277,13 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
             raise SceneError(path("constriction_width"), config.constriction_width,
                              f"blocks no grid node of the {ny * dx:g} m wide channel at grid spacing {dx:g} m: "
                              f"use at most {config.width - 2 * dx:g} m (or a 'duct' geometry for no constriction)")
+        asked = config.constriction_width
         config = attrs.evolve(config, constriction_width=float(open_nodes.min()) * dx,
                               constriction_length=float(len(blocked)) * dx)
+        if abs(config.constriction_width - asked) > 0.02 * asked:
+            console.info(f"warning: {path('constriction_width')} = {asked:.4g} m is {config.constriction_width:.4g} m "
+                         f"on the grid ({int(open_nodes.min())} nodes of {dx:g} m; {asked / dx:.3g} spacings were "
+                         "asked): the fluid and the wall contact see that width")
         if config.constriction_depth is not None:
             open_z = np.sum(~solid_xz[:, 1:-1], axis=1)
             if open_z.min() < config.min_constriction_nodes or open_z.min() >= nz:
@@ -265,7 +295,7 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
             up_z, low_z = channel_polygons(config, in_z=True)
         upper, lower = channel_polygons(config)
         assert np.array_equal(solid2d, np.minimum(_polygon_signed_distance(X, Y, upper),
-                                                  _polygon_signed_distance(X, Y, lower)) < 0)
+                                                  _polygon_signed_distance(X, Y, lower)) < -on_wall)
 
     W, Z = config.width, config.depth
     walls = WallShape(planes=[(1, 0.0, 1.0), (1, W, -1.0), (2, 0.0, 1.0), (2, Z, -1.0)], polygons=[upper, lower],

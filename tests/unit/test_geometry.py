@@ -6,9 +6,11 @@ from core.scene import load_scene
 from core.simulation import BuildContext
 
 
-def build_geometry(registry, **geometry):
-    scene = load_scene({"components": {"geometry": "channel", "flow_solver": "lbm-d3q19"}, "geometry": geometry},
-                       registry)
+def build_geometry(registry, units=None, **geometry):
+    raw = {"components": {"geometry": "channel", "flow_solver": "lbm-d3q19"}, "geometry": geometry}
+    if units:
+        raw["units"] = units
+    scene = load_scene(raw, registry)
     return BuildContext(scene, registry).component("geometry")
 
 
@@ -25,6 +27,23 @@ def test_default_channel_follows_eq1_and_table_i(registry):
     assert g.solid[:, 0, :].all() and g.solid[:, :, 0].all()
     mid = g.shape[0] // 2
     assert g.solid[mid, 1, 5] and not g.solid[mid, 8, 5] and not g.solid[2, 1, 5]
+
+
+@pytest.mark.parametrize("dx, slit", [(6e-7, 3.6e-6), (6e-7, 4.8e-6), (1e-6, 6e-6), (4e-7, 3.6e-6),
+                                       (4e-7, 6e-6), (4e-7, 4.8e-6), (3e-7, 3.6e-6), (5e-7, 6e-6)])
+def test_the_studys_widths_are_voxelised_exactly_where_they_are_whole_nodes(registry, dx, slit):
+    """W1/W2/W3 (0.3/0.4/0.5 D, Eq. 1) at the grids where they are a whole number of nodes come out as that
+    many open rows, centred (the mask is symmetric about the channel's centre line): the channel takes the
+    slit's node parity, one node wider or narrower than 15 um at most. Before, W1 at 0.6 um was 7 rows
+    (4.2 um), W2 at 0.6 um 9 (5.4 um) and W3 at 1 um 7 (7.0 um); W1 at 0.4 um did not build (a row of nodes
+    on the walls)."""
+    g = build_geometry(registry, units={"grid_spacing": dx, "time_step": 1e-8 * (dx / 1e-6) ** 2},
+                       constriction_width=slit)
+    assert g.description["effective_constriction_width"] == pytest.approx(slit, rel=1e-9)
+    assert abs(g.description["effective_width"] - 15e-6) <= dx * (1 + 1e-9)
+    rows = g.solid[:, 1:-1, g.shape[2] // 2]                 # [x, y] solid, without the wall layers
+    np.testing.assert_array_equal(rows, rows[:, ::-1])
+    assert int(np.min(np.sum(~rows, axis=1))) == round(slit / dx)
 
 
 def test_signed_distance_is_exact_and_consistent_with_the_mask(registry):
