@@ -204,7 +204,23 @@ def case_path(out_dir, name: str, quick: bool = False, overrides=(), bundle: str
 
 # ------------------------------------------------------------------------------------------------- runs
 def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
-    """Run one case to ``out`` (in this process; ``overrides`` as ``--set``); returns its summary row."""
+    """Run one case to ``out`` (in this process; ``overrides`` as ``--set``); returns its summary row. An
+    unexpected error in the case (a defect: bad input is refused before the sweep starts) is its row's
+    failure, with the error and where it was raised, so the other cases and the summary go on."""
+    try:
+        return _run_case(name, scene, out, overrides)
+    except Exception as e:          # not KeyboardInterrupt: Ctrl-C still stops the sweep
+        import traceback
+        where = traceback.extract_tb(e.__traceback__)[-1]
+        text = f"{type(e).__name__}{': ' + str(e) if str(e) else ''}"
+        console.info(f"[{name}] failed with an internal error: {text} ({where.filename}:{where.lineno})")
+        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "failed",
+                "failure": f"internal error: {text} at {Path(where.filename).name}:{where.lineno} (a defect; "
+                           "please report it with the case's scene)",
+                "wall_time_s": float("nan"), "exit_code": 1, **{k: float("nan") for k in _NUMBERS}}
+
+
+def _run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     from core.registry import default_registry
     from core.runner import Runner
     from core.scene import load_scene

@@ -146,6 +146,28 @@ def test_an_interrupted_sweep_stops_and_its_case_resumes(tmp_path, monkeypatch):
         assert int(h5.attrs["steps"]) == 3000
 
 
+def test_a_defect_in_one_case_fails_that_case_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    """An unexpected exception in a case (W1 and W3 at 0.4 um once raised an AssertionError while the channel
+    was built, and the sweep ended in a traceback without its summary) is that case's failure, named with the
+    error and where it was raised; the other case finishes."""
+    from core.runner import Runner
+    scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"},
+             "run": {"steps": 100, "warmup": {"enabled": False}}, "output": {"fields": False}}
+    real = Runner.__init__
+
+    def broken(self, scene, *args, **kw):
+        if scene.raw.get("geometry", {}).get("constriction_width") == 3.6e-6:
+            raise AssertionError
+        real(self, scene, *args, **kw)
+    monkeypatch.setattr(Runner, "__init__", broken)
+    narrow = dict(scene, geometry={"constriction_width": 3.6e-6})
+    rows = R.run_cases(tmp_path, {"narrow": narrow, "wide": scene}, log=lambda m: None)
+    assert rows[0]["status"] == "failed" and "internal error: AssertionError" in rows[0]["failure"]
+    assert rows[1]["status"] == "finished"
+    csv_path, md_path = R.write_tables(rows, tmp_path)
+    assert "narrow" in md_path.read_text()
+
+
 def test_each_case_reports_its_progress(tmp_path, capsys):
     """A sweep's case is no longer silent: its stages are logged with the case's name in front."""
     scene = {"components": {"flow_solver": "lbm-d3q19", "geometry": "channel"},
