@@ -489,7 +489,8 @@ def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
         if r.get("fidelity"):
             fid.setdefault(r["fidelity"], []).append(r["case"])
     if fid:
-        lines += ["", "Fidelity (the shipped speed-accuracy chart, `squeezelab chart`):", ""]
+        lines += ["", "Fidelity (the shipped charts: speed against accuracy, `squeezelab chart`; grid refinement, "
+                  "docs/grid_chart.py):", ""]
         lines += [f"* {', '.join(names)}: {text}" for text, names in fid.items()]
     tmp = md_path.with_name(md_path.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n")
