@@ -174,11 +174,12 @@ def plot(r: dict, path: str):
     a = r["attrs"]
     W = float(a.get("effective_width", 21e-6)) * UM
     wsq = float(a.get("effective_constriction_width", 5e-6)) * UM
-    lo, hi = 0.5 * (W - wsq), 0.5 * (W + wsq)
+    b = float(a.get("channel_low_y", 0.0)) * UM             # the lower wall (0 before 22 December 2026)
+    lo, hi = b + 0.5 * (W - wsq), b + 0.5 * (W + wsq)
     fig, axs = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     for i, (ax, te) in enumerate(zip(axs, events)):
-        ax.plot([0, xs, xs, xe, xe, 100], [0, 0, lo, lo, 0, 0], "k", lw=1)
-        ax.plot([0, xs, xs, xe, xe, 100], [W, W, hi, hi, W, W], "k", lw=1)
+        ax.plot([0, xs, xs, xe, xe, 100], [b, b, lo, lo, b, b], "k", lw=1)
+        ax.plot([0, xs, xs, xe, xe, 100], [b + W, b + W, hi, hi, b + W, b + W], "k", lw=1)
         if te is not None:
             k = int(np.argmin(np.abs(mt - te)))
             ax.scatter(cell[k, :, 0] * UM, cell[k, :, 1] * UM, s=0.3, c="0.4")
@@ -188,7 +189,7 @@ def plot(r: dict, path: str):
         else:
             ax.set_title(f"position {i + 1}: {RULES[i]}: not reached", fontsize=9)
         ax.set_aspect("equal")
-        ax.set_ylim(0, W)
+        ax.set_ylim(b, b + W)
         ax.set_ylabel("y (µm)")
     axs[-1].set_xlabel("x (µm)")
     axs[-1].set_xlim(0, float(a.get("effective_length", 96e-6)) * UM)

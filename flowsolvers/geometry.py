@@ -199,16 +199,17 @@ def _polygon_signed_distance(px, py, poly):
     return np.where(inside, -d, d)
 
 
-def channel_polygons(c: ChannelConfig, in_z: bool = False):
+def channel_polygons(c: ChannelConfig, in_z: bool = False, low: float = 0.0):
     """The two constriction blocks as polygons in the x-y plane (they span the whole depth); ``in_z``: the two
-    that narrow it in z, in the x-z plane (they span the whole width)."""
+    that narrow it in z, in the x-z plane (they span the whole width). ``low``: the y (or z) of the channel's
+    lower wall; the channel spans low .. low + W."""
     W, T = (c.depth, c.taper_length) if in_z else (c.width, c.taper_length)
     xs, xe = c.constriction_start, c.constriction_end
     y_up = 0.5 * (W + (c.constriction_depth if in_z else c.constriction_width))
     big = 10 * W
     upper = [(xs - T, W + big), (xs - T, W), (xs, y_up), (xe, y_up), (xe + T, W), (xe + T, W + big)]
     lower = [(x, W - y) for x, y in upper]
-    return upper, lower[::-1]
+    return [(x, y + low) for x, y in upper], [(x, y + low) for x, y in lower[::-1]]
 
 
 def centred_node_count(n: int, width: float, slit: float, dx: float, path: str) -> int:
@@ -245,14 +246,17 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     ny = centred_node_count(ny, config.width, config.constriction_width, dx, path("width"))
     if config.constriction_depth is not None:
         nz = centred_node_count(nz, config.depth, config.constriction_depth, dx, path("depth"))
-    # The grid fixes the periodic length and the channel cross-section; the constriction is centred in it.
+    # The grid fixes the periodic length and the channel cross-section; the constriction is centred in it, and
+    # the cross-section is centred where the scene's is (y = W/2, z = Z/2 of the widths asked for), so a cell
+    # placed on the scene's centre line stays on the slit's when the node counts round the widths
+    y0, z0 = 0.5 * (config.width - ny * dx), 0.5 * (config.depth - nz * dx)
     config = attrs.evolve(config, length=nx * dx, width=ny * dx, depth=nz * dx)
     shape = (nx, ny + 2, nz + 2)
-    origin = (0.5 * dx, -0.5 * dx, -0.5 * dx)
+    origin = (0.5 * dx, y0 - 0.5 * dx, z0 - 0.5 * dx)
     x = origin[0] + dx * np.arange(shape[0])
     y = origin[1] + dx * np.arange(shape[1])
     X, Y = np.meshgrid(x, y, indexing="ij")
-    upper, lower = channel_polygons(config)
+    upper, lower = channel_polygons(config, low=y0)
     # a node on a block's boundary (within round-off: W1 = 3.6 um at 0.4 um puts a row of nodes on the
     # constriction's walls) is fluid, at the corners as along the walls
     on_wall = 1e-9 * dx
@@ -262,7 +266,7 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
     if config.constriction_depth is not None:
         z = origin[2] + dx * np.arange(shape[2])
         XZ, ZZ = np.meshgrid(x, z, indexing="ij")
-        up_z, low_z = channel_polygons(config, in_z=True)
+        up_z, low_z = channel_polygons(config, in_z=True, low=z0)
         solid_xz = np.minimum(_polygon_signed_distance(XZ, ZZ, up_z),
                               _polygon_signed_distance(XZ, ZZ, low_z)) < -on_wall
         solid |= np.repeat(solid_xz[:, None, :], shape[1], axis=1)
@@ -292,13 +296,14 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
                                  f"at grid spacing {dx:g} m; allowed: at least {config.min_constriction_nodes} "
                                  f"(geometry.min_constriction_nodes) and fewer than {nz}")
             config = attrs.evolve(config, constriction_depth=float(open_z.min()) * dx)
-            up_z, low_z = channel_polygons(config, in_z=True)
-        upper, lower = channel_polygons(config)
+            up_z, low_z = channel_polygons(config, in_z=True, low=z0)
+        upper, lower = channel_polygons(config, low=y0)
         assert np.array_equal(solid2d, np.minimum(_polygon_signed_distance(X, Y, upper),
                                                   _polygon_signed_distance(X, Y, lower)) < -on_wall)
 
     W, Z = config.width, config.depth
-    walls = WallShape(planes=[(1, 0.0, 1.0), (1, W, -1.0), (2, 0.0, 1.0), (2, Z, -1.0)], polygons=[upper, lower],
+    walls = WallShape(planes=[(1, y0, 1.0), (1, y0 + W, -1.0), (2, z0, 1.0), (2, z0 + Z, -1.0)],
+                      polygons=[upper, lower],
                       period=config.length,
                       polygons_xz=[up_z, low_z] if config.constriction_depth is not None else ())
 
@@ -314,7 +319,8 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
                      "constriction_end": config.constriction_end,
                      "effective_constriction_width": ny_sq * dx,
                      "effective_constriction_depth": depth,
-                     "effective_length": nx * dx, "effective_width": ny * dx, "effective_depth": nz * dx})
+                     "effective_length": nx * dx, "effective_width": ny * dx, "effective_depth": nz * dx,
+                     "channel_low_y": y0, "channel_low_z": z0})
 
 
 # --------------------------------------------------------------------------------------------------

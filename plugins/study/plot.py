@@ -78,7 +78,7 @@ def _attr(h5, name):
 
 
 def _walls(h5, attrs: dict):
-    """(W, W_sq, taper) of a channel, or None when the run had no channel."""
+    """(W, W_sq, taper, y of the lower wall) of a channel, or None when the run had no channel."""
     try:
         scene = tomllib.loads(_text(h5["scene"][()])) if "scene" in h5 else {}
     except (tomllib.TOMLDecodeError, UnicodeDecodeError):
@@ -92,7 +92,8 @@ def _walls(h5, attrs: dict):
     W_sq = attrs.get("effective_constriction_width") or geometry.get("constriction_width")
     if W is None or W_sq is None:
         return None
-    return float(W), float(W_sq), float(geometry.get("taper_length", 0.0))
+    # the lower wall's y (0 before the channel was centred on the scene's centre line, 22 December 2026)
+    return float(W), float(W_sq), float(geometry.get("taper_length", 0.0)), float(attrs.get("channel_low_y", 0.0))
 
 
 def read_run(path) -> dict:
@@ -247,14 +248,14 @@ def plot_outlines(run: dict, out: Path) -> Path:
     mappable = None
     for ax, (label, t, z0, xc, cut) in zip(axes, sections):
         if walls is not None and xs is not None and xe is not None:
-            W, W_sq, T = (v * UM for v in walls)
+            W, W_sq, T, b = (v * UM for v in walls)
             y_in = 0.5 * (W - W_sq)
             x0, x1 = xs * UM, xe * UM
-            for poly in ([(x0 - T, 0), (x0, y_in), (x1, y_in), (x1 + T, 0)],
-                         [(x0 - T, W), (x0, W - y_in), (x1, W - y_in), (x1 + T, W)]):
+            for poly in ([(x0 - T, b), (x0, b + y_in), (x1, b + y_in), (x1 + T, b)],
+                         [(x0 - T, b + W), (x0, b + W - y_in), (x1, b + W - y_in), (x1 + T, b + W)]):
                 ax.add_patch(Polygon(poly, closed=True, facecolor="0.75", edgecolor="0.4", lw=0.8, zorder=0))
-            ax.axhline(0.0, color="0.4", lw=1.2)
-            ax.axhline(W, color="0.4", lw=1.2)
+            ax.axhline(b, color="0.4", lw=1.2)
+            ax.axhline(b + W, color="0.4", lw=1.2)
         for name, (seg, tri, strain) in cut.items():
             if not len(seg):
                 continue
@@ -267,7 +268,7 @@ def plot_outlines(run: dict, out: Path) -> Path:
         ax.set_aspect("equal")
         ax.autoscale_view()
         if walls is not None:
-            ax.set_ylim(-0.5, walls[0] * UM + 0.5)
+            ax.set_ylim((walls[3] - 0.5e-6) * UM, (walls[3] + walls[0]) * UM + 0.5)
         ax.set_ylabel("y (µm)")
         ax.set_title(f"${label[0]}_{label[2]}$: t = {t * UM:.1f} µs, cell centroid x = {xc * UM:.1f} µm, "
                      f"section z = {z0 * UM:.1f} µm", fontsize=9)

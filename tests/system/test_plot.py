@@ -101,7 +101,7 @@ def test_profiles_start_at_the_release(tmp_path):
     assert len(s["time"]) < len(run["series"]["time"])       # the warm-up samples are dropped
     assert s["cell_centroid_x"][0] == pytest.approx(X_0)
     assert [lb for lb, *_ in run["snapshots"]] == ["x_s", "x_m", "x_e", "x_f"]
-    assert run["walls"] == (W, W_SQ, 0.0)
+    assert run["walls"] == (W, W_SQ, 0.0, 0.0)          # a file without channel_low_y: the wall at y = 0
 
 
 @pytest.mark.parametrize("offset", [0.0, 0.5])

@@ -34,7 +34,8 @@ def test_default_channel_follows_eq1_and_table_i(registry):
 def test_the_studys_widths_are_voxelised_exactly_where_they_are_whole_nodes(registry, dx, slit):
     """W1/W2/W3 (0.3/0.4/0.5 D, Eq. 1) at the grids where they are a whole number of nodes come out as that
     many open rows, centred (the mask is symmetric about the channel's centre line): the channel takes the
-    slit's node parity, one node wider or narrower than 15 um at most. Before, W1 at 0.6 um was 7 rows
+    slit's node parity, one node wider or narrower than 15 um at most, and stays centred on the scene's centre
+    line. Before, W1 at 0.6 um was 7 rows
     (4.2 um), W2 at 0.6 um 9 (5.4 um) and W3 at 1 um 7 (7.0 um); W1 at 0.4 um did not build (a row of nodes
     on the walls)."""
     g = build_geometry(registry, units={"grid_spacing": dx, "time_step": 1e-8 * (dx / 1e-6) ** 2},
@@ -44,6 +45,13 @@ def test_the_studys_widths_are_voxelised_exactly_where_they_are_whole_nodes(regi
     rows = g.solid[:, 1:-1, g.shape[2] // 2]                 # [x, y] solid, without the wall layers
     np.testing.assert_array_equal(rows, rows[:, ::-1])
     assert int(np.min(np.sum(~rows, axis=1))) == round(slit / dx)
+    # centred where the scene's channel is (y = z = 7.5 um), so the study's cell sits on the slit's centre line:
+    # the walls are as far from it on either side, and the fluid nodes lie symmetrically about it
+    xm = 0.5 * (g.description["constriction_start"] + g.description["constriction_end"])
+    up, down = g.signed_distance(np.array([[xm, 7.5e-6 + 1e-6, 7.5e-6], [xm, 7.5e-6 - 1e-6, 7.5e-6]]))
+    assert up == pytest.approx(down, abs=1e-12) == pytest.approx(0.5 * slit - 1e-6, abs=1e-12)
+    y, z = g.node_positions(1)[1:-1], g.node_positions(2)[1:-1]
+    assert y.mean() == pytest.approx(7.5e-6, abs=1e-12) and z.mean() == pytest.approx(7.5e-6, abs=1e-12)
 
 
 def test_signed_distance_is_exact_and_consistent_with_the_mask(registry):
