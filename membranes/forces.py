@@ -244,23 +244,19 @@ def winding_numbers(points, x, tri, out):
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _edge_side(x, p, q, py, pz):
-    """Which side of the projected edge p-q (in y, z) the point (py, pz) lies on, computed with the edge's
-    vertices in a canonical order (lower index first), so the two triangles sharing the edge get the same
-    number with opposite roles and a point on the edge is claimed by one of them only."""
-    if p > q:
-        p, q = q, p
-    return (x[q, 1] - x[p, 1]) * (pz - x[p, 2]) - (x[q, 2] - x[p, 2]) * (py - x[p, 1])
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
 def _claims(x, p, q, r, py, pz):
-    """Whether the point's projection lies on triangle (p, q, r)'s side of the edge p-q (r the third vertex);
-    on the edge itself only the triangle on the edge's positive side claims it."""
-    e = _edge_side(x, p, q, py, pz)
-    s = _edge_side(x, p, q, x[r, 1], x[r, 2])
-    if e == 0.0:
-        return s > 0.0
+    """Whether the point's projection (py, pz) lies on triangle (p, q, r)'s side of its edge p-q (r the third
+    vertex). The edge function is computed with the edge's vertices in index order, so the two triangles that
+    share the edge get the same number. A point on the edge's line (exactly: a ray through an edge or a vertex)
+    is decided as if it were moved by (d, d^2) with d -> 0+, the same small move for every triangle (a
+    symbolic perturbation), so it lies inside exactly one triangle of each sheet of the surface whatever
+    the vertex numbering."""
+    a, b = (p, q) if p < q else (q, p)
+    dy, dz = x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+    e = dy * (pz - x[a, 2]) - dz * (py - x[a, 1])
+    if e == 0.0:                      # e is linear in the point: de/dpy = -dz, de/dpz = dy
+        e = -dz if dz != 0.0 else dy
+    s = dy * (x[r, 2] - x[a, 2]) - dz * (x[r, 1] - x[a, 1])
     return (e > 0.0) == (s > 0.0)
 
 
@@ -269,7 +265,8 @@ def crossing_numbers(points, x, tri, out):
     """The winding number of each point with respect to the closed, outward-oriented mesh (x, tri), as the
     signed count of the mesh's crossings of the ray from the point along +x: +1 where the ray leaves through a
     triangle (normal's x > 0), -1 where it enters. For a closed mesh it is the integer ``winding_numbers``
-    gives (1 inside, 0 outside, 2 where a fold covers a point twice), except for points on the surface. The
+    gives (1 inside, 0 outside, 2 where a fold covers a point twice), except for points on the surface (rays
+    through an edge or a vertex are counted once: ``_claims``). The
     triangles are binned by their projections on the y-z plane, so a point tests the few whose projection
     can hold it: O(points + triangles) instead of O(points x triangles)."""
     nt = tri.shape[0]

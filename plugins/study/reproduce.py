@@ -204,11 +204,17 @@ def case_path(out_dir, name: str, quick: bool = False, overrides=(), bundle: str
 
 # ------------------------------------------------------------------------------------------------- runs
 def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
-    """Run one case to ``out`` (in this process; ``overrides`` as ``--set``); returns its summary row. An
-    unexpected error in the case (a defect: bad input is refused before the sweep starts) is its row's
-    failure, with the error and where it was raised, so the other cases and the summary go on."""
+    """Run one case to ``out`` (in this process; ``overrides`` as ``--set``); returns its summary row. A scene
+    the case cannot build (a SceneError raised while its components are built, e.g. a constriction that blocks
+    no grid node on this grid) and an unexpected error (a defect) are its row's failure, with the message
+    (and, for a defect, where it was raised), so the other cases and the summary go on."""
+    from core.errors import SceneError
     try:
         return _run_case(name, scene, out, overrides)
+    except SceneError as e:
+        console.info(f"[{name}] failed: {e}")
+        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "failed",
+                "failure": str(e), "wall_time_s": float("nan"), "exit_code": 2, **{k: float("nan") for k in _NUMBERS}}
     except Exception as e:          # not KeyboardInterrupt: Ctrl-C still stops the sweep
         import traceback
         where = traceback.extract_tb(e.__traceback__)[-1]

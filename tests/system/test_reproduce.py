@@ -166,6 +166,10 @@ def test_a_defect_in_one_case_fails_that_case_and_the_sweep_goes_on(tmp_path, mo
     assert rows[1]["status"] == "finished"
     csv_path, md_path = R.write_tables(rows, tmp_path)
     assert "narrow" in md_path.read_text()
+    monkeypatch.undo()                       # a scene this grid cannot build: its own message, not a defect
+    rows = R.run_cases(tmp_path, {"open": dict(scene, geometry={"constriction_width": 14.6e-6})}, log=lambda m: None)
+    assert rows[0]["status"] == "failed" and "blocks no grid node" in rows[0]["failure"]
+    assert "internal error" not in rows[0]["failure"]
 
 
 def test_each_case_reports_its_progress(tmp_path, capsys):

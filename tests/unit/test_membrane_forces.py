@@ -242,8 +242,11 @@ def test_winding_number_tells_inside_from_outside():
 def test_the_ray_crossing_count_is_the_winding_number_of_a_closed_mesh():
     """crossing_numbers (the containment check's) against winding_numbers (the solid-angle sum, Van Oosterom
     & Strackee 1983): the same integer on a sphere, on a dimpled one (concave, the rear of a squeezed cell)
-    and on two overlapping spheres as one mesh (winding 2 in the overlap), for points spread over the box,
-    points 1-50 nm-scale off the surface and points on the mesh's own vertex planes."""
+    and on two overlapping spheres as one mesh (winding 2 in the overlap), each also with its vertices
+    renumbered at random, for points spread over the box, points 0.2 % of the radius off the surface and
+    points whose rays run through the mesh's own vertices (a tie the count must break the same way whatever
+    the numbering); then points inside the renumbered sphere whose rays all run through one of its vertices
+    (as a nucleus built from the cell's mesh, scaled, has them)."""
     from membranes.mesh import sphere
     rng = np.random.default_rng(7)
     s = sphere(800, 5.0)
@@ -253,6 +256,11 @@ def test_the_ray_crossing_count_is_the_winding_number_of_a_closed_mesh():
     two = np.vstack([s.vertices, s.vertices + [3.0, 0.5, 0.0]])
     meshes = [(s.vertices, s.triangles), (dimpled, s.triangles),
               (two, np.vstack([s.triangles, s.triangles + len(s.vertices)]))]
+    for x, tri in list(meshes):
+        order = rng.permutation(len(x))                     # vertex k becomes order[k]
+        y = np.empty_like(x)
+        y[order] = x
+        meshes.append((y, order[tri]))
     for x, tri in meshes:
         x, tri = np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(tri, dtype=np.int64)
         near = x + rng.normal(scale=0.01, size=x.shape)
@@ -268,6 +276,14 @@ def test_the_ray_crossing_count_is_the_winding_number_of_a_closed_mesh():
         np.testing.assert_array_equal(c[clear], np.round(w[clear]).astype(np.int64))
         assert set(np.unique(c[clear])) <= {0, 1, 2}
     assert np.any(c == 2)                                              # the overlap was sampled
+    x, tri = np.ascontiguousarray(meshes[3][0]), np.ascontiguousarray(meshes[3][1], dtype=np.int64)
+    v = x[x[:, 0] > 1.0]                                               # vertices on the +x side
+    inner = np.ascontiguousarray(np.column_stack([np.zeros(len(v)), v[:, 1], v[:, 2]]))
+    c, w = np.empty(len(inner), np.int64), np.empty(len(inner))       # inside; each +x ray meets vertex v
+    F.crossing_numbers(inner, x, tri, c)
+    F.winding_numbers(inner, x, tri, w)
+    assert np.all(np.abs(w - 1.0) < 1e-6)                              # all inside, none on the surface
+    np.testing.assert_array_equal(c, 1)
 
 
 def test_membrane_checks_name_what_broke(make_sim):
