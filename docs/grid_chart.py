@@ -20,12 +20,13 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 import sys
 from pathlib import Path
 
 REFERENCE = "v6000-dx0.3-dt2.7ns"
-KEYS = {"units.grid_spacing": ("grid_spacing",), "units.time_step": ("time_step",),
-        "membrane_model.cell.vertices": ("cell_vertices",)}
+PRECISION = "f32"
+"""The ladder's precision: every point's run must have it (checked), and each row's changes carry it."""
 
 
 def point(name: str, folder: Path) -> tuple[dict, Path]:
@@ -50,6 +51,9 @@ def point(name: str, folder: Path) -> tuple[dict, Path]:
     want = SETTINGS[name][1]
     have = {"units.grid_spacing": float(a["grid_spacing"]), "units.time_step": float(a["time_step"]),
             "membrane_model.cell.vertices": int(a["cell_vertices"])}
+    precision = a["precision"].decode() if isinstance(a.get("precision"), bytes) else str(a.get("precision"))
+    if precision != PRECISION:
+        sys.exit(f"error: {h5s[0]} ran in {precision}; the ladder is {PRECISION} (--set fluid.precision={PRECISION})")
     for key, value in want.items():
         if key in have and not math.isclose(have[key], value, rel_tol=1e-9):
             sys.exit(f"error: {h5s[0]} has {key} = {have[key]:g}, setting {name!r} has {value:g}")
@@ -125,14 +129,16 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     crows = chart_rows(rows, paths, args.reference)
     for r in crows:
-        r["label"] = SETTINGS[r["setting"]][0] + ", f32, 1 thread"
-    csv_path = write_chart_csv(crows, out)
+        r["label"] = SETTINGS[r["setting"]][0] + f", {PRECISION}, 1 thread"
+    csv_path = write_chart_csv(crows, out, extra_changes={"fluid.precision": PRECISION})
+    final = out / "grid_chart.csv"
+    os.replace(csv_path, final)
     png = plot_ladder(crows, paths, extra, out)
     for r in crows:
         print(f"{r['label']:<64} {r['wall_time_s']:7.1f} s  "
               + ("(reference) " + ", ".join(f"{k} {r[k]:.5g}" for k, _ in OBSERVABLES) if r["reference"] else
                  ", ".join(f"{k} {r[k]:.5g} ({r['error_' + k]:.2%})" for k, _ in OBSERVABLES)))
-    print(f"wrote {csv_path}, {png}", file=sys.stderr)
+    print(f"wrote {final}, {png}", file=sys.stderr)
     return 0
 
 

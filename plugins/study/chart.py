@@ -125,7 +125,9 @@ def write_chart(crows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     return write_chart_csv(crows, out_dir), plot_chart(crows, out_dir)
 
 
-def write_chart_csv(crows: list[dict], out_dir: Path) -> Path:
+def write_chart_csv(crows: list[dict], out_dir: Path, extra_changes: dict | None = None) -> Path:
+    """chart.csv; each row's ``changes`` are its setting's (SETTINGS) plus ``extra_changes`` (what every run of
+    the chart had beyond its setting, e.g. the grid ladder's float32)."""
     out_dir = Path(out_dir)
     csv_path = out_dir / "chart.csv"
     keys = ["setting", "label", "wall_time_s", "reference"] + [k for k, _ in OBSERVABLES] + [f"error_{k}" for k, _ in OBSERVABLES]
@@ -138,7 +140,7 @@ def write_chart_csv(crows: list[dict], out_dir: Path) -> Path:
         for i, r in enumerate(crows):
             # the scene changes that make the setting: what [fidelity] mode = "auto" applies (core/fidelity.py)
             w.writerow(r | {"pareto_" + k: bool(fronts[k][i]) for k, _ in OBSERVABLES}
-                       | {"changes": json.dumps(SETTINGS[r["setting"]][1])})
+                       | {"changes": json.dumps(SETTINGS[r["setting"]][1] | (extra_changes or {}))})
     os.replace(tmp, csv_path)
     return csv_path
 

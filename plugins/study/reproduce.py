@@ -532,7 +532,8 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
 
     def match(rows):
         for r in rows:
-            if set(r["changes"]) - set(keys):
+            # the precision is not matched: float32 moves the chart's observables by 2.5e-5 at most (its f32 row)
+            if set(r["changes"]) - set(keys) - {"fluid.precision"}:
                 continue
             have = tuple(r["changes"].get(k, get(base, k)) for k in keys)
             if all(h is not None and w is not None and math.isclose(h, w, rel_tol=1e-9) for h, w in zip(have, want)):

@@ -114,14 +114,16 @@ def test_the_grid_chart_is_registered_and_its_errors_follow_from_its_values(regi
     for r in rows:
         raw = scene_with({"mode": "auto", "chart": "study-grid", "chosen": r["setting"]})
         load_scene(raw, registry)
-    picked = load_scene(scene_with({"mode": "auto", "chart": "study-grid", "tolerance": 0.05,
-                                    "observables": ["max_porosity", "concentration_ratio_30s"]}), registry)
-    chosen = next(r for r in rows if r["setting"] == picked.fidelity.chosen)
-    worst = lambda r: 0.0 if r["reference"] else max(r["errors"]["max_porosity"],  # noqa: E731
-                                                    r["errors"]["concentration_ratio_30s"])
-    assert worst(chosen) <= 0.05
-    assert all(worst(r) > 0.05 for r in rows if r["wall_time_s"] < chosen["wall_time_s"])
-    assert picked.raw["units"]["grid_spacing"] == chosen["changes"]["units.grid_spacing"]
+    keys = ("max_porosity", "concentration_ratio_30s")
+    for tol in (0.05, 0.02, 0.001):
+        picked = load_scene(scene_with({"mode": "auto", "chart": "study-grid", "tolerance": tol,
+                                        "observables": list(keys)}), registry)
+        within = [r for r in table if all(abs(float(r[k]) - float(ref[0][k])) <= tol * float(ref[0][k])
+                                          for k in keys)]               # from the value columns
+        want = min(within, key=lambda r: float(r["wall_time_s"]))
+        assert picked.fidelity.chosen == want["setting"], tol
+        assert picked.raw["units"]["grid_spacing"] == json.loads(want["changes"])["units.grid_spacing"]
+        assert picked.raw["fluid"]["precision"] == "f32"                 # what the ladder ran in
 
 
 @pytest.mark.parametrize("table, field", [({"mode": "fast"}, "fidelity.mode"),
