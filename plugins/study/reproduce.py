@@ -7,8 +7,8 @@ Cases, all built from ``scenes/study_squeeze.toml`` (the V2/L2/W2 compound cell)
 * constriction lengths L1/L2/L3 = 0.15/0.30/0.45 L at V2, W2, with x0 from Table I (Fig. 10);
 * the simple cell (no nucleus, no Morse contact) at V2/L2/W2 (Fig. 12).
 
-V2/L2/W2 is shared by the three sweeps. W1 = 3.6 um is only 3 grid nodes at 1 um (voxelised to 3 um), so
-W1 runs at dx = 0.6 um beside a W2 run at that grid: 9 distinct runs. Each case's scene is hashed
+V2/L2/W2 is shared by the three sweeps. W1 = 3.6 um is only 3.6 grid nodes at 1 um (voxelised to 4), so
+W1 runs at dx = 0.6 um (6 nodes) beside a W2 run at that grid (8 nodes): 9 distinct runs. Each case's scene is hashed
 (SHA-256 of its canonical JSON); its output ``DIR/cases/<case>-<hash>.h5`` is reused when it exists and
 finished, so an interrupted sweep resumes where it stopped and a changed scene is rerun. Cases run in
 local processes (``--jobs``) or on a Dask cluster (``--scheduler``).
@@ -47,8 +47,9 @@ CASES = {
            "set": {"protocol.target_velocity": 0.2, "fluid.driving.body_force": [0.6e8, 0.0, 0.0]}},
     "V3": {"groups": ("velocity",), "label": "V3 = 700 mm/s",
            "set": {"protocol.target_velocity": 0.7, "fluid.driving.body_force": [2.1e8, 0.0, 0.0]}},
-    # W1 = 3.6 um is 3 nodes at 1 um (voxelised to 3 um, and the cell jams at the entrance): the width
-    # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly; tau 0.6), beside W2 at the same grid
+    # W1 = 3.6 um is 3.6 nodes at 1 um (voxelised to 3 um it jammed the cell at the entrance): the width
+    # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly, in a 26-node channel of the same parity;
+    # tau 0.6), beside W2 at the same grid (8 nodes)
     "W1": {"groups": ("width",), "label": "W1 = 0.3 D",
            "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0],
                    "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
