@@ -19,6 +19,19 @@ def verbosity() -> int:
     return _level
 
 
+_warned: set[str] = set()
+
+
+def warn(msg: str, once: bool = True) -> None:
+    """A warning (also with -q), prefixed 'warning: '; with ``once``, a message this process has already
+    printed is not printed again (a scene built several times, for the guard, the kernels and the run, says
+    it once)."""
+    if once and msg in _warned:
+        return
+    _warned.add(msg)
+    print("warning: " + msg, file=sys.stderr, flush=True)
+
+
 def info(msg: str) -> None:
     """Progress and results of a stage (not with -q)."""
     if _level >= NORMAL:

@@ -224,7 +224,7 @@ def centred_node_count(n: int, width: float, slit: float, dx: float, path: str) 
         return n
     lo, hi = n - 1, n + 1
     m = lo if abs(lo - width / dx) < abs(hi - width / dx) and lo > k else hi
-    console.info(f"note: {path} = {width:.4g} m is {m * dx:.4g} m on the grid ({m} nodes of {dx:g} m instead of "
+    console.warn(f"{path} = {width:.4g} m is {m * dx:.4g} m on the grid ({m} nodes of {dx:g} m instead of "
                  f"{n}): a {k}-node constriction is centred exactly only in a channel of the same node parity")
     return m
 
@@ -285,7 +285,7 @@ def make_channel(config: ChannelConfig, context) -> LatticeGeometry:
         config = attrs.evolve(config, constriction_width=float(open_nodes.min()) * dx,
                               constriction_length=float(len(blocked)) * dx)
         if abs(config.constriction_width - asked) > 0.02 * asked:
-            console.info(f"warning: {path('constriction_width')} = {asked:.4g} m is {config.constriction_width:.4g} m "
+            console.warn(f"{path('constriction_width')} = {asked:.4g} m is {config.constriction_width:.4g} m "
                          f"on the grid ({int(open_nodes.min())} nodes of {dx:g} m; {asked / dx:.3g} spacings were "
                          "asked): the fluid and the wall contact see that width")
         if config.constriction_depth is not None:

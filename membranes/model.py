@@ -397,7 +397,7 @@ class SpringNetworkMembranes:
                 seen["checks"] += 1
                 seen["last"] = text
                 if seen["checks"] == 1:
-                    console.info(f"warning: at step {step}: {text} (reported, not stopped: "
+                    console.warn(f"at step {step}: {text} (reported, not stopped: "
                                  "membrane_model.on_lost_physics = \"report\")")
             return
         outcome = BLEW_UP if any(o == BLEW_UP for o, _, _ in problems) else LOST_PHYSICS
