@@ -5,13 +5,18 @@ import pytest
 from tests.conftest import lattice_units
 
 
+def squeeze_scene(x0: float) -> dict:
+    """A 200-vertex cell of radius 3 um at x = x0 in a 40 um channel with a 10 x 10 um constriction."""
+    return {"units": lattice_units(0.56),
+            "components": {"flow_solver": "lbm-d3q19", "geometry": "channel", "membrane_model": "oif-neohookean",
+                           "reporter": "squeeze"},
+            "geometry": {"length": 40e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 10e-6,
+                         "constriction_width": 10e-6},
+            "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [x0, 7.5e-6, 7.5e-6]}}}
+
+
 def test_extents_stop_rule_and_crossing_velocity(make_sim):
-    scene = {"units": lattice_units(0.56),
-             "components": {"flow_solver": "lbm-d3q19", "geometry": "channel", "membrane_model": "oif-neohookean",
-                            "reporter": "squeeze"},
-             "geometry": {"length": 40e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 10e-6,
-                          "constriction_width": 10e-6},
-             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [6e-6, 7.5e-6, 7.5e-6]}}}
+    scene = squeeze_scene(6e-6)
     margin = 1.0                       # lattice units (1 um): the squeeze-passage protocol's exit_margin
     sim = make_sim(scene)
     rep = sim.components["reporter"]
@@ -43,12 +48,7 @@ def test_the_transit_velocity_is_exact_between_samples(make_sim):
     that does not divide the crossing points' spacing (0.7 lattice units per sample, from an offset start)
     gives its speed to round-off; the first sample past each point, the earlier reading, is off by up to one
     sample of the about 14 the transit takes (7 %)."""
-    scene = {"units": lattice_units(0.56),
-             "components": {"flow_solver": "lbm-d3q19", "geometry": "channel", "membrane_model": "oif-neohookean",
-                            "reporter": "squeeze"},
-             "geometry": {"length": 40e-6, "width": 15e-6, "depth": 15e-6, "constriction_length": 10e-6,
-                          "constriction_width": 10e-6},
-             "membrane_model": {"cell": {"vertices": 200, "radius": 3e-6, "center": [6.13e-6, 7.5e-6, 7.5e-6]}}}
+    scene = squeeze_scene(6.13e-6)
     sim = make_sim(scene)
     rep = sim.components["reporter"]
     cell = sim.components["membrane_model"].membranes[0]
