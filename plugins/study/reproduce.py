@@ -91,13 +91,18 @@ FIRST_GUESSES = {
                     "W1": 188294736.8421053, "W3": 87789473.68421051, "L1": 102240000.00000003,
                     "L3": 146758620.68965518, "simple": 113936842.10526316},
 }
+# (W1's force there is for the 4.0 um slit the 0.5 um grid gave W1 before the channel took the slit's node
+# parity; on today's 3.5 um slit W1 tears at that grid: README "Grid convergence")
 # the same grid at 3 x the time step: V2's velocity at 1.2e8 N/m^3 is 0.4018 against 0.4017 m/s, so the
 # same forces; every case of that sweep met its target at them in one passage (22 December 2026, README
 # "The 0.5 um sweep at 3 x the time step")
 FIRST_GUESSES["v3000-dx0.5-dt7.5ns"] = dict(FIRST_GUESSES["v3000-dx0.5"])
-# at 0.4 um V2 met its target (0.4002 m/s) at 1.277e8 N/m^3, 1.064 x its 0.5 um force (22 December 2026):
-# the other cases start from their 0.5 um forces times the same factor
-FIRST_GUESSES["v3000-dx0.4-dt4.8ns"] = {k: v * 1.277e8 / 1.2e8 for k, v in FIRST_GUESSES["v3000-dx0.5"].items()}
+# the forces the 0.4 um sweep converged to (22 December 2026, README "Grid convergence"; centred channel, exact
+# slits: W1 3.6 um and W3 6.0 um, where the 0.5 um sweep's W1 had 4.0 um)
+FIRST_GUESSES["v3000-dx0.4-dt4.8ns"] = {"V2-L2-W2": 1.277e8, "W2-fine": 1.277e8, "V1": 66941684.210526325,
+                                       "V3": 223475000.0, "W1": 237256677.42217442, "W3": 87567569.69815071,
+                                       "L1": 108800400.00000003, "L3": 156175632.18390808,
+                                       "simple": 121247789.47368422}
 # at 0.3 um with 6000 vertices V2 met it (0.3987 m/s) at 1.364e8 N/m^3 after a first passage at 1.29e8
 FIRST_GUESSES["v6000-dx0.3-dt2.7ns"] = {k: v * 1.364e8 / 1.2e8 for k, v in FIRST_GUESSES["v3000-dx0.5"].items()}
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
