@@ -105,7 +105,8 @@ class MembraneModelConfig:
                                               "0.35): a blow-up", check=positive, mid_run=True)
     containment_check_interval: float = quantity(
         1e-5, "time", "time between two checks that the nucleus is inside the cell (a winding number "
-                      "counted along rays, about 1-2 ms for 1500 nucleus vertices and 6000 cell triangles)", check=positive)
+                      "counted along rays, about 1-2 ms for 1500 nucleus vertices and 6000 cell triangles)",
+        check=positive)
     on_lost_physics: str = quantity("stop", None, "what a failed integrity check does (edges beyond max_edge_stretch, "
                                     "volume drift, vertices in a wall, nucleus vertices outside the cell): 'stop' the "
                                     "run, or 'report' it (logged when it first happens and written to the output) and "

@@ -5,8 +5,8 @@ y, the study's Fig. 1(d)), the smallest vertex-wall distance, and when the centr
 (the constriction's middle) and x_e. The average cell velocity has two readings: "transit", (x_e - x_s)
 over the time between those two crossings, and "passage", the centroid's travel from the passage's start
 (x_0) to the last sample over that time (the study: "the distance passed by the cell during squeezing
-time"). A crossing's time is interpolated between the two samples around it. ``passed()`` reads the study's stop rule: the rearmost cell vertex is past x_e
-(plus a margin; the state there is the study's x_f).
+time"). A crossing's time is interpolated between the two samples around it. ``passed()`` reads the study's
+stop rule: the rearmost cell vertex is past x_e (plus a margin; the state there is the study's x_f).
 
 The reporter only reads. The passage and the velocity targeting that decide when to stop, rewind and
 rescale the force are the run protocol ``squeeze-passage`` (plugins/protocols.py), which uses these
