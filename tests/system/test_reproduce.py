@@ -1,4 +1,7 @@
 """The reproduction sweep: case scenes, caching by scene hash, the trend report and every output file."""
+import os
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -170,6 +173,43 @@ def test_a_defect_in_one_case_fails_that_case_and_the_sweep_goes_on(tmp_path, mo
     rows = R.run_cases(tmp_path, {"open": dict(scene, geometry={"constriction_width": 14.6e-6})}, log=lambda m: None)
     assert rows[0]["status"] == "failed" and "blocks no grid node" in rows[0]["failure"]
     assert "internal error" not in rows[0]["failure"]
+
+
+def test_sigterm_to_a_sweep_stops_its_worker_processes(tmp_path):
+    """`kill` (SIGTERM) of `reproduce --jobs 2` reaches its workers: the sweep exits as on Ctrl-C (130) and no
+    worker outlives it (before, the two workers ran their cases on as orphans)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    cmd = [sys.executable, "-m", "core.cli", "reproduce", "--quick", "--jobs", "2", "--cases", "V2-L2-W2,simple",
+           "-o", str(tmp_path), "--set", "protocol.target_velocity=0", "--set", "run.warmup.tolerance=1e-9"]
+    parent = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, cwd=Path(R.__file__).resolve().parents[2])
+    t0 = time.time()
+    while len(list((tmp_path / "cases").glob("*.h5"))) < 2:      # both cases started (their runners built)
+        assert parent.poll() is None and time.time() - t0 < 300, parent.communicate()[1]
+        time.sleep(0.2)
+    time.sleep(2.0)
+    workers = [int(d) for d in os.listdir("/proc") if d.isdigit() and _parent_of(int(d)) == parent.pid]
+    assert len(workers) >= 2
+    parent.send_signal(signal.SIGTERM)
+    err = parent.communicate(timeout=180)[1]
+    assert parent.returncode == 130, err
+    assert "interrupted" in err
+    deadline = time.time() + 10
+    while any(_parent_of(w) is not None for w in workers) and time.time() < deadline:
+        time.sleep(0.2)
+    assert not [w for w in workers if _parent_of(w) is not None], err
+
+
+def _parent_of(pid: int):
+    """The parent's pid of a live process (Linux /proc), None once it is gone or a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return None if fields[0] == "Z" else int(fields[1])
 
 
 def test_each_case_reports_its_progress(tmp_path, capsys):
