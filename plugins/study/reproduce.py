@@ -50,13 +50,15 @@ CASES = {
     # W1 = 3.6 um is 3.6 nodes at 1 um (voxelised to 3 um it jammed the cell at the entrance): the width
     # sweep's narrow end runs at dx = 0.6 um (W1 = 6 nodes exactly, in a 26-node channel of the same parity;
     # tau 0.6), beside W2 at the same grid (8 nodes)
+    # W1's and W3's first-guess forces: what the sweep on exact slits converged to (22 December 2026, README "The
+    # width sweep on exact slits"; before, 1.6e8 and 1.0e8 for the 12-17 % wider slits: W1 took three passages)
     "W1": {"groups": ("width",), "label": "W1 = 0.3 D",
-           "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [1.6e8, 0.0, 0.0],
+           "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [2.29e8, 0.0, 0.0],
                    "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
     "W2-fine": {"groups": ("width",), "label": "W2 = 0.4 D",
-                "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
+                "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},   # V2's force: V2's scene on a grid
     "W3": {"groups": ("width",), "label": "W3 = 0.5 D",
-           "set": {"geometry.constriction_width": 0.5 * D, "fluid.driving.body_force": [1.0e8, 0.0, 0.0]}},
+           "set": {"geometry.constriction_width": 0.5 * D, "fluid.driving.body_force": [8.61e7, 0.0, 0.0]}},
     "L1": {"groups": ("length",), "label": "L1 = 0.15 L",
            "set": {"geometry.constriction_length": 0.15 * L, "cell_x0": 20.3e-6}},
     "L3": {"groups": ("length",), "label": "L3 = 0.45 L",
