@@ -29,6 +29,14 @@ PRECISION = "f32"
 """The ladder's precision: every point's run must have it (checked), and each row's changes carry it."""
 
 
+def v2_run(folder: Path) -> Path:
+    """The one V2/L2/W2 output file of a reproduce folder (an error if there are none or several)."""
+    h5s = sorted((Path(folder) / "cases").glob("V2-L2-W2-*.h5"))
+    if len(h5s) != 1:
+        sys.exit(f"error: {Path(folder) / 'cases'} holds {len(h5s)} V2-L2-W2 runs; one is wanted")
+    return h5s[0]
+
+
 def point(name: str, folder: Path) -> tuple[dict, Path]:
     """(the summary row of V2/L2/W2, its h5) in a reproduce output folder, checked against SETTINGS[name]."""
     import h5py
@@ -43,21 +51,19 @@ def point(name: str, folder: Path) -> tuple[dict, Path]:
         row = next((r for r in csv.DictReader(f) if r["case"] == "V2-L2-W2"), None)
     if row is None or row["status"] != "finished":
         sys.exit(f"error: {summary} has no finished V2-L2-W2 row")
-    h5s = sorted((folder / "cases").glob("V2-L2-W2-*.h5"))
-    if len(h5s) != 1:
-        sys.exit(f"error: {folder / 'cases'} holds {len(h5s)} V2-L2-W2 runs; one is wanted")
-    with h5py.File(h5s[0], "r") as h5:
+    run = v2_run(folder)
+    with h5py.File(run, "r") as h5:
         a = dict(h5.attrs)
     want = SETTINGS[name][1]
     have = {"units.grid_spacing": float(a["grid_spacing"]), "units.time_step": float(a["time_step"]),
             "membrane_model.cell.vertices": int(a["cell_vertices"])}
     precision = a["precision"].decode() if isinstance(a.get("precision"), bytes) else str(a.get("precision"))
     if precision != PRECISION:
-        sys.exit(f"error: {h5s[0]} ran in {precision}; the ladder is {PRECISION} (--set fluid.precision={PRECISION})")
+        sys.exit(f"error: {run} ran in {precision}; the ladder is {PRECISION} (--set fluid.precision={PRECISION})")
     for key, value in want.items():
         if key in have and not math.isclose(have[key], value, rel_tol=1e-9):
-            sys.exit(f"error: {h5s[0]} has {key} = {have[key]:g}, setting {name!r} has {value:g}")
-    return {"case": name, "status": "finished", "wall_time_s": float(row["wall_time_s"])}, h5s[0]
+            sys.exit(f"error: {run} has {key} = {have[key]:g}, setting {name!r} has {value:g}")
+    return {"case": name, "status": "finished", "wall_time_s": float(row["wall_time_s"])}, run
 
 
 def plot_ladder(crows: list[dict], paths: dict, extra: dict, out: Path) -> Path:
@@ -121,10 +127,7 @@ def main(argv=None) -> int:
     extra = {}
     for item in args.mesh_check:
         label, _, folder = item.partition("=")
-        h5s = sorted((Path(folder) / "cases").glob("V2-L2-W2-*.h5"))
-        if len(h5s) != 1:
-            sys.exit(f"error: {folder}/cases holds {len(h5s)} V2-L2-W2 runs; one is wanted")
-        extra[label] = h5s[0]
+        extra[label] = v2_run(folder)
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     crows = chart_rows(rows, paths, args.reference)

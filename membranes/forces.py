@@ -311,13 +311,10 @@ def crossing_numbers(points, x, tri, out):
                 a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
                 if not (_claims(x, a, b, c, py, pz) and _claims(x, b, c, a, py, pz) and _claims(x, c, a, b, py, pz)):
                     continue
-                ay, az = x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
-                by, bz = x[c, 1] - x[a, 1], x[c, 2] - x[a, 2]
-                nx = ay * bz - az * by
+                nx, ny, nz = _cross(x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2],
+                                    x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2])
                 if nx == 0.0:
                     continue
-                ny = az * (x[c, 0] - x[a, 0]) - (x[b, 0] - x[a, 0]) * bz
-                nz = (x[b, 0] - x[a, 0]) * by - ay * (x[c, 0] - x[a, 0])
                 hit = x[a, 0] - (ny * (py - x[a, 1]) + nz * (pz - x[a, 2])) / nx
                 if hit > px:
                     w += 1 if nx > 0.0 else -1

@@ -221,17 +221,21 @@ def run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
         return _run_case(name, scene, out, overrides)
     except SceneError as e:
         console.info(f"[{name}] failed: {e}")
-        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "failed",
-                "failure": str(e), "wall_time_s": float("nan"), "exit_code": 2, **{k: float("nan") for k in _NUMBERS}}
+        return _unrun_row(name, "failed", str(e), 2)
     except Exception as e:          # not KeyboardInterrupt: Ctrl-C still stops the sweep
         import traceback
         where = traceback.extract_tb(e.__traceback__)[-1]
         text = f"{type(e).__name__}{': ' + str(e) if str(e) else ''}"
         console.info(f"[{name}] failed with an internal error: {text} ({where.filename}:{where.lineno})")
-        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "failed",
-                "failure": f"internal error: {text} at {Path(where.filename).name}:{where.lineno} (a defect; "
-                           "please report it with the case's scene)",
-                "wall_time_s": float("nan"), "exit_code": 1, **{k: float("nan") for k in _NUMBERS}}
+        return _unrun_row(name, "failed", f"internal error: {text} at {Path(where.filename).name}:{where.lineno} "
+                                          "(a defect; please report it with the case's scene)", 1)
+
+
+def _unrun_row(name: str, status: str, failure: str, exit_code: int) -> dict:
+    """The summary row of a case with no numbers (refused by the guard, or failed before its run ended)."""
+    return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": status,
+            "failure": failure, "wall_time_s": float("nan"), "exit_code": exit_code,
+            **{k: float("nan") for k in _NUMBERS}}
 
 
 def _run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
@@ -254,9 +258,8 @@ def _run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     guard_note = "; ".join(f"{lim.path}: {lim.message}" for lim in reported)
     _with_progress(runner, name)
     if refused:         # the pre-run guard of `squeezelab run`: an unstable setting is not run
-        return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": "refused",
-                "failure": "refused by the stability guard: " + "; ".join(lim.message for lim in refused),
-                "wall_time_s": float("nan"), "exit_code": 4, **{k: float("nan") for k in _NUMBERS}}
+        return _unrun_row(name, "refused", "refused by the stability guard: "
+                          + "; ".join(lim.message for lim in refused), 4)
     # compile (or load from the cache) this setting's kernels first: the wall time is the run's own
     from core.simulation import Simulation
     Simulation(load_scene(scene, reg, list(overrides)), reg).run(steps=2)
@@ -560,14 +563,16 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
         parts.append(f"{r['label']}: the speed-accuracy chart's reference (dx 0.5 um, 3000 v)" if r["reference"]
                      else f"{r['label']}: against the speed-accuracy chart's reference (dx 0.5 um, 3000 v), "
                           + errors(r))
+    from plugins.study.chart import SETTINGS
     grid = read_chart(charts["study-grid"])
     r = match(grid)
-    finest = next(g["label"].split(" (tau")[0] for g in grid if g["reference"])
+    finest = next(g for g in grid if g["reference"])
+    finest = SETTINGS[finest["setting"]][0] if finest["setting"] in SETTINGS else finest["label"]
     if r is not None:
         parts.append(f"the grid-refinement chart's finest point ({finest}; not itself shown converged)"
                      if r["reference"] else f"against the finest grid run ({finest}), " + errors(r))
         if len(parts) == 1:
-            parts[0] = r["label"].split(", f32")[0] + ": " + parts[0]
+            parts[0] = SETTINGS.get(r["setting"], (r["label"],))[0] + ": " + parts[0]
     if not parts:
         dx, dt, nv = want
         return f"dx {dx * 1e6:g} um, dt {dt:g} s, {nv} vertices: not charted"
