@@ -105,6 +105,8 @@ FIRST_GUESSES["v3000-dx0.4-dt4.8ns"] = {"V2-L2-W2": 1.277e8, "W2-fine": 1.277e8,
                                        "V3": 223475000.0, "W1": 237256677.42217442, "W3": 87567569.69815071,
                                        "L1": 108800400.00000003, "L3": 156175632.18390808,
                                        "simple": 121247789.47368422}
+# the same grid at 2 x the time step: V2 at 1.277e8 N/m^3 gives 0.4005 against 0.4006 m/s (23 December 2026)
+FIRST_GUESSES["v3000-dx0.4-dt9.6ns"] = dict(FIRST_GUESSES["v3000-dx0.4-dt4.8ns"])
 # at 0.3 um with 6000 vertices V2 met it (0.3987 m/s) at 1.364e8 N/m^3 after a first passage at 1.29e8
 FIRST_GUESSES["v6000-dx0.3-dt2.7ns"] = {k: v * 1.364e8 / 1.2e8 for k, v in FIRST_GUESSES["v3000-dx0.5"].items()}
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
