@@ -14,6 +14,11 @@ vertex count (`--setting NAME --set fluid.precision=f32`, or the same values wit
 
 The folder's V2/L2/W2 run must have the setting's grid spacing, time step and vertex count (checked). A wall
 time is the whole case's, velocity-targeting passages included.
+
+A point can be added to a chart already built, without its reference's run, with ``--add-to CHART.csv``: the
+chart's rows are kept as they are, the new points' errors are taken against the reference row's stored
+observables, and only grid_chart.csv is written (the figure is the full build's and is not redrawn):
+    python docs/grid_chart.py v3000-dx0.4-dt9.6ns=RUN04B --add-to plugins/data/grid_chart.csv -o DIR
 """
 from __future__ import annotations
 
@@ -107,12 +112,44 @@ def plot_ladder(crows: list[dict], paths: dict, extra: dict, out: Path) -> Path:
     return _save(fig, out / "grid_chart.png")
 
 
+def added_rows(chart: Path, rows: list[dict], paths: dict) -> list[dict]:
+    """The rows of ``chart`` (a grid_chart.csv) with ``rows`` added, the new ones' errors against the chart's
+    reference row; a setting the chart already has is an error (rebuild the chart to replace a point)."""
+    from plugins.study.chart import OBSERVABLES, SETTINGS, observables
+    if not chart.exists():
+        sys.exit(f"error: {chart} not found (--add-to takes a grid_chart.csv that docs/grid_chart.py wrote)")
+    with open(chart, newline="") as f:
+        old = list(csv.DictReader(f))
+    keys = [k for k, _ in OBSERVABLES]
+    crows = []
+    for r in old:
+        if r.get("setting") not in SETTINGS or any(k not in r for k in keys):
+            sys.exit(f"error: {chart} is not a grid chart of this code (setting {r.get('setting')!r})")
+        crows.append({"setting": r["setting"], "label": r["label"], "wall_time_s": float(r["wall_time_s"]),
+                      "reference": r["reference"] == "True"}
+                     | {k: float(r[k]) for k in keys} | {f"error_{k}": float(r[f"error_{k}"]) for k in keys})
+    ref = next((r for r in crows if r["reference"]), None)
+    if ref is None:
+        sys.exit(f"error: {chart} has no reference row")
+    for r in rows:
+        if any(c["setting"] == r["case"] for c in crows):
+            sys.exit(f"error: {chart} already has {r['case']!r}; rebuild the chart to replace it")
+        obs = observables(paths[r["case"]])
+        crows.append({"setting": r["case"], "label": SETTINGS[r["case"]][0] + f", {PRECISION}, 1 thread",
+                      "wall_time_s": r["wall_time_s"], "reference": False}
+                     | {k: obs[k] for k in keys}
+                     | {f"error_{k}": abs(obs[k] - ref[k]) / abs(ref[k]) if ref[k] else math.nan for k in keys})
+    return crows
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("points", nargs="+", metavar="NAME=FOLDER")
     p.add_argument("--reference", default=REFERENCE)
     p.add_argument("--mesh-check", action="append", default=[], metavar="LABEL=FOLDER",
                    help="a V2/L2/W2 run shown on the figure only (not a chart row)")
+    p.add_argument("--add-to", default=None, metavar="CHART.csv",
+                   help="add the points to this chart, against its stored reference row (the figure is not redrawn)")
     p.add_argument("-o", "--output", default="grid_chart")
     args = p.parse_args(argv)
     from plugins.study.chart import OBSERVABLES, SETTINGS, chart_rows, write_chart_csv
@@ -122,6 +159,15 @@ def main(argv=None) -> int:
         r, h5 = point(name, Path(folder))
         rows.append(r)
         paths[name] = h5
+    if args.add_to:
+        out = Path(args.output)
+        out.mkdir(parents=True, exist_ok=True)
+        crows = added_rows(Path(args.add_to), rows, paths)
+        final = out / "grid_chart.csv"
+        os.replace(write_chart_csv(crows, out, extra_changes={"fluid.precision": PRECISION}), final)
+        _print_rows(crows)
+        print(f"wrote {final} (the figure is not redrawn)", file=sys.stderr)
+        return 0
     if args.reference not in paths:
         sys.exit(f"error: the reference {args.reference!r} is not among the points")
     extra = {}
@@ -137,12 +183,17 @@ def main(argv=None) -> int:
     final = out / "grid_chart.csv"
     os.replace(csv_path, final)
     png = plot_ladder(crows, paths, extra, out)
+    _print_rows(crows)
+    print(f"wrote {final}, {png}", file=sys.stderr)
+    return 0
+
+
+def _print_rows(crows: list[dict]) -> None:
+    from plugins.study.chart import OBSERVABLES
     for r in crows:
         print(f"{r['label']:<64} {r['wall_time_s']:7.1f} s  "
               + ("(reference) " + ", ".join(f"{k} {r[k]:.5g}" for k, _ in OBSERVABLES) if r["reference"] else
                  ", ".join(f"{k} {r[k]:.5g} ({r['error_' + k]:.2%})" for k, _ in OBSERVABLES)))
-    print(f"wrote {final}, {png}", file=sys.stderr)
-    return 0
 
 
 if __name__ == "__main__":
