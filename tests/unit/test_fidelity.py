@@ -142,3 +142,39 @@ def test_a_damaged_chart_is_a_clear_error(registry, tmp_path):
          "changes": {}}])
     with pytest.raises(SceneError, match="line 2"):
         read_chart(bad)
+
+
+def test_a_point_added_to_the_grid_chart_is_measured_against_its_stored_reference(tmp_path, monkeypatch, registry):
+    """docs/grid_chart.py --add-to: the chart's rows are kept as they are, the new row's errors are
+    |value - reference| / reference against the reference row's stored values (not a rerun), the new setting's
+    changes are its SETTINGS entry plus the ladder's float32, and a setting the chart has already is refused."""
+    import importlib.util
+
+    import plugins.study.chart as chart_module
+    spec = importlib.util.spec_from_file_location("grid_chart", Path(__file__).resolve().parents[2] / "docs"
+                                                  / "grid_chart.py")
+    gc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gc)
+    shipped = registry.fidelity_charts()["study-grid"]
+    with open(shipped, newline="") as f:
+        old = [r for r in csv.DictReader(f) if r["setting"] != "v3000-dx0.4-dt9.6ns"]
+    base = tmp_path / "base.csv"
+    with open(base, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(old[0]))
+        w.writeheader()
+        w.writerows(old)
+    ref = next(r for r in old if r["reference"] == "True")
+    keys = [k for k, _ in chart_module.OBSERVABLES]
+    measured = {k: 1.1 * float(ref[k]) for k in keys}               # 10 % above the reference everywhere
+    monkeypatch.setattr(chart_module, "observables", lambda path: measured)
+    new = {"case": "v3000-dx0.4-dt9.6ns", "status": "finished", "wall_time_s": 143.0}
+    rows = gc.added_rows(base, [new], {new["case"]: "unused.h5"})
+    assert [r["setting"] for r in rows] == [r["setting"] for r in old] + [new["case"]]
+    for r, o in zip(rows, old):
+        assert all(r[k] == float(o[k]) and r["error_" + k] == float(o["error_" + k]) for k in keys)
+    assert all(rows[-1]["error_" + k] == pytest.approx(0.1, rel=1e-12) for k in keys)
+    path = chart_module.write_chart_csv(rows, tmp_path, extra_changes={"fluid.precision": "f32"})
+    added = [r for r in read_chart(path) if r["setting"] == new["case"]][0]
+    assert added["changes"]["units.time_step"] == 9.6e-9 and added["changes"]["fluid.precision"] == "f32"
+    with pytest.raises(SystemExit, match="already has"):
+        gc.added_rows(path, [new], {new["case"]: "unused.h5"})
