@@ -122,12 +122,15 @@ def added_rows(chart: Path, rows: list[dict], paths: dict) -> list[dict]:
         old = list(csv.DictReader(f))
     keys = [k for k, _ in OBSERVABLES]
     crows = []
-    for r in old:
-        if r.get("setting") not in SETTINGS or any(k not in r for k in keys):
-            sys.exit(f"error: {chart} is not a grid chart of this code (setting {r.get('setting')!r})")
-        crows.append({"setting": r["setting"], "label": r["label"], "wall_time_s": float(r["wall_time_s"]),
-                      "reference": r["reference"] == "True"}
-                     | {k: float(r[k]) for k in keys} | {f"error_{k}": float(r[f"error_{k}"]) for k in keys})
+    for n, r in enumerate(old, start=2):
+        try:
+            if r.get("setting") not in SETTINGS:
+                raise ValueError(f"setting {r.get('setting')!r} is not one of this code's chart settings")
+            crows.append({"setting": r["setting"], "label": r["label"], "wall_time_s": float(r["wall_time_s"]),
+                          "reference": {"True": True, "False": False}[r["reference"]]}
+                         | {k: float(r[k]) for k in keys} | {f"error_{k}": float(r[f"error_{k}"]) for k in keys})
+        except (KeyError, ValueError, TypeError) as e:
+            sys.exit(f"error: {chart} line {n} is not a grid chart row of docs/grid_chart.py ({e!s})")
     ref = next((r for r in crows if r["reference"]), None)
     if ref is None:
         sys.exit(f"error: {chart} has no reference row")
@@ -160,6 +163,9 @@ def main(argv=None) -> int:
         rows.append(r)
         paths[name] = h5
     if args.add_to:
+        if args.mesh_check or args.reference != REFERENCE:
+            sys.exit("error: --add-to keeps the chart's reference and figure; --reference and --mesh-check are "
+                     "for a full build")
         out = Path(args.output)
         out.mkdir(parents=True, exist_ok=True)
         crows = added_rows(Path(args.add_to), rows, paths)

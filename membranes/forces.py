@@ -243,7 +243,7 @@ def winding_numbers(points, x, tri, out):
         out[p] = total / (4.0 * math.pi)
 
 
-@numba.njit(cache=True, error_model="numpy")       # called, not inlined in numba's IR: 0.35 s less to compile
+@numba.njit(cache=True, error_model="numpy")       # called, not inlined in numba's IR: 0.44 s less to compile
 def _claims(x, p, q, r, py, pz):
     """Whether the point's projection (py, pz) lies on triangle (p, q, r)'s side of its edge p-q (r the third
     vertex). The edge function is computed with the edge's vertices in index order, so the two triangles that

@@ -60,7 +60,7 @@ SETTINGS = {  # name -> (label, scene changes on the V2/L2/W2 case)
                             {"membrane_model.cell.vertices": 3000, **_dx(0.4e-6, 4.8e-9)}),
     "v6000-dx0.3-dt2.7ns": ("6000 vertices, dx 0.3 um, dt 2.7 ns (tau 0.59)",
                             {"membrane_model.cell.vertices": 6000, **_dx(0.3e-6, 2.7e-9)}),
-    # the 0.4 um grid at 2 x that time step (tau 0.68): V2's observables within 0.08 % of dt 4.8 ns in half the
+    # the 0.4 um grid at 2 x that time step (tau 0.68): V2's observables within 0.09 % of dt 4.8 ns in half the
     # steps (README, "The 0.4 um sweep at 2 x the time step"); the converged sweep's setting
     "v3000-dx0.4-dt9.6ns": ("3000 vertices, dx 0.4 um, dt 9.6 ns (tau 0.68)",
                             {"membrane_model.cell.vertices": 3000, **_dx(0.4e-6, 9.6e-9)}),

@@ -55,11 +55,8 @@ CASES = {
     "W1": {"groups": ("width",), "label": "W1 = 0.3 D",
            "set": {"geometry.constriction_width": 0.3 * D, "fluid.driving.body_force": [2.29e8, 0.0, 0.0],
                    "units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},
-    # W2-fine: V2's scene on W1's grid, from the force its exact 4.8 um slit converged to (23 December 2026; V2's
-    # 1.2e8 N/m^3, the first guess before, needed a second passage)
     "W2-fine": {"groups": ("width",), "label": "W2 = 0.4 D",
-                "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8,
-                        "fluid.driving.body_force": [1.257e8, 0.0, 0.0]}},
+                "set": {"units.grid_spacing": 6e-7, "units.time_step": 1.2e-8}},   # V2's force: V2's scene on a grid
     "W3": {"groups": ("width",), "label": "W3 = 0.5 D",
            "set": {"geometry.constriction_width": 0.5 * D, "fluid.driving.body_force": [8.61e7, 0.0, 0.0]}},
     "L1": {"groups": ("length",), "label": "L1 = 0.15 L",

@@ -158,6 +158,8 @@ def test_a_point_added_to_the_grid_chart_is_measured_against_its_stored_referenc
     shipped = registry.fidelity_charts()["study-grid"]
     with open(shipped, newline="") as f:
         old = [r for r in csv.DictReader(f) if r["setting"] != "v3000-dx0.4-dt9.6ns"]
+    old.insert(1, old.pop(next(i for i, r in enumerate(old) if r["reference"] == "True")))  # reference not last
+    assert old[1]["reference"] == "True" and len(old) >= 3
     base = tmp_path / "base.csv"
     with open(base, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(old[0]))
@@ -173,8 +175,18 @@ def test_a_point_added_to_the_grid_chart_is_measured_against_its_stored_referenc
     for r, o in zip(rows, old):
         assert all(r[k] == float(o[k]) and r["error_" + k] == float(o["error_" + k]) for k in keys)
     assert all(rows[-1]["error_" + k] == pytest.approx(0.1, rel=1e-12) for k in keys)
+    assert rows[-1]["reference"] is False and rows[-1]["wall_time_s"] == 143.0
+    assert rows[-1]["label"] == "3000 vertices, dx 0.4 um, dt 9.6 ns (tau 0.68), f32, 1 thread"
+    assert sum(r["reference"] for r in rows) == 1
     path = chart_module.write_chart_csv(rows, tmp_path, extra_changes={"fluid.precision": "f32"})
     added = [r for r in read_chart(path) if r["setting"] == new["case"]][0]
     assert added["changes"]["units.time_step"] == 9.6e-9 and added["changes"]["fluid.precision"] == "f32"
     with pytest.raises(SystemExit, match="already has"):
         gc.added_rows(path, [new], {new["case"]: "unused.h5"})
+    broken = tmp_path / "broken.csv"
+    with open(broken, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(old[0]))
+        w.writeheader()
+        w.writerows([old[0] | {"wall_time_s": ""}] + old[1:])      # a blank field: an error naming the line
+    with pytest.raises(SystemExit, match="line 2"):
+        gc.added_rows(broken, [new], {new["case"]: "unused.h5"})
