@@ -299,9 +299,9 @@ def test_a_chart_setting_applies_to_every_case_and_a_repeated_scene_runs_once(tm
     assert not any(m.startswith("[one]") and "mm/s" in m for m in log)          # no run's row for it
 
 
-def test_quick_keeps_a_settings_mesh_and_the_first_guesses_belong_to_the_validated_bundle():
+def test_quick_keeps_a_settings_mesh_and_each_bundle_starts_from_its_own_first_guesses():
     """--quick coarsens the study's cell, but the mesh a --setting names is what was asked for; the first
-    guesses of the body force were measured on the validated bundle, so study-literal starts from its own."""
+    guesses of the body force belong to the bundle they were measured on: study-literal has its own, or none."""
     assert R.case_scene("V1", quick=True)["membrane_model"]["cell"]["vertices"] == R.QUICK["membrane_model.cell.vertices"]
     quick_fine = R.case_scene("V1", quick=True, setting="v3000-dx0.5")
     assert quick_fine["membrane_model"]["cell"]["vertices"] == 3000
@@ -312,6 +312,12 @@ def test_quick_keeps_a_settings_mesh_and_the_first_guesses_belong_to_the_validat
     literal = R.case_scene("V1", base="study-literal", setting="v3000-dx0.5")
     assert literal["fluid"]["driving"]["body_force"][0] == R.case_scene("V1", base="study-literal")["fluid"][
         "driving"]["body_force"][0] != guess
+    # where the literal bundle's own sweep at a setting converged, it starts from those forces, not the validated
+    own = {n: R.case_scene(n, base="study-literal", setting="v3000-dx0.4-dt9.6ns") for n in R.CASES}
+    for n, scene in own.items():
+        want = R.LITERAL_FIRST_GUESSES["v3000-dx0.4-dt9.6ns"][n]
+        assert scene["fluid"]["driving"]["body_force"][0] == want != R.FIRST_GUESSES["v3000-dx0.4-dt9.6ns"][n], n
+    assert R.scene_hash(own["W2-fine"]) == R.scene_hash(own["V2-L2-W2"])
 
 
 def test_an_unknown_setting_is_refused_before_anything_runs(tmp_path, capsys):
