@@ -112,10 +112,16 @@ def plot_ladder(crows: list[dict], paths: dict, extra: dict, out: Path) -> Path:
     return _save(fig, out / "grid_chart.png")
 
 
+def ladder_label(setting: str) -> str:
+    """A ladder row's label: its setting's, with the precision and the one thread every point ran on."""
+    from plugins.study.chart import SETTINGS
+    return SETTINGS[setting][0] + f", {PRECISION}, 1 thread"
+
+
 def added_rows(chart: Path, rows: list[dict], paths: dict) -> list[dict]:
     """The rows of ``chart`` (a grid_chart.csv) with ``rows`` added, the new ones' errors against the chart's
     reference row; a setting the chart already has is an error (rebuild the chart to replace a point)."""
-    from plugins.study.chart import OBSERVABLES, SETTINGS, observables
+    from plugins.study.chart import OBSERVABLES, SETTINGS, observables, relative_error
     if not chart.exists():
         sys.exit(f"error: {chart} not found (--add-to takes a grid_chart.csv that docs/grid_chart.py wrote)")
     with open(chart, newline="") as f:
@@ -138,10 +144,9 @@ def added_rows(chart: Path, rows: list[dict], paths: dict) -> list[dict]:
         if any(c["setting"] == r["case"] for c in crows):
             sys.exit(f"error: {chart} already has {r['case']!r}; rebuild the chart to replace it")
         obs = observables(paths[r["case"]])
-        crows.append({"setting": r["case"], "label": SETTINGS[r["case"]][0] + f", {PRECISION}, 1 thread",
-                      "wall_time_s": r["wall_time_s"], "reference": False}
-                     | {k: obs[k] for k in keys}
-                     | {f"error_{k}": abs(obs[k] - ref[k]) / abs(ref[k]) if ref[k] else math.nan for k in keys})
+        crows.append({"setting": r["case"], "label": ladder_label(r["case"]), "wall_time_s": r["wall_time_s"],
+                      "reference": False}
+                     | {k: obs[k] for k in keys} | {f"error_{k}": relative_error(obs[k], ref[k]) for k in keys})
     return crows
 
 
@@ -155,7 +160,7 @@ def main(argv=None) -> int:
                    help="add the points to this chart, against its stored reference row (the figure is not redrawn)")
     p.add_argument("-o", "--output", default="grid_chart")
     args = p.parse_args(argv)
-    from plugins.study.chart import OBSERVABLES, SETTINGS, chart_rows, write_chart_csv
+    from plugins.study.chart import chart_rows, write_chart_csv
     rows, paths = [], {}
     for item in args.points:
         name, _, folder = item.partition("=")
@@ -184,7 +189,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     crows = chart_rows(rows, paths, args.reference)
     for r in crows:
-        r["label"] = SETTINGS[r["setting"]][0] + f", {PRECISION}, 1 thread"
+        r["label"] = ladder_label(r["setting"])
     csv_path = write_chart_csv(crows, out, extra_changes={"fluid.precision": PRECISION})
     final = out / "grid_chart.csv"
     os.replace(csv_path, final)

@@ -107,6 +107,11 @@ def pareto(times, errors) -> np.ndarray:
     return front
 
 
+def relative_error(value: float, reference: float) -> float:
+    """A chart's error column: |value - reference| / |reference| (NaN for a zero reference)."""
+    return abs(value - reference) / abs(reference) if reference else np.nan
+
+
 def chart_rows(rows: list[dict], paths: dict, reference: str) -> list[dict]:
     ok = {r["case"]: r for r in rows if r["status"] == "finished"}
     if reference not in ok:
@@ -119,7 +124,7 @@ def chart_rows(rows: list[dict], paths: dict, reference: str) -> list[dict]:
                "reference": name == reference}
         for key, _ in OBSERVABLES:
             row[key] = obs[key]
-            row[f"error_{key}"] = abs(obs[key] - ref[key]) / abs(ref[key]) if ref[key] else np.nan
+            row[f"error_{key}"] = relative_error(obs[key], ref[key])
         out.append(row)
     return out
 

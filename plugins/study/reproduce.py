@@ -114,6 +114,8 @@ LITERAL_FIRST_GUESSES = {
     "v3000-dx0.4-dt9.6ns": {"V2-L2-W2": 1.459e8, "W2-fine": 1.459e8, "V1": 7.647e7, "V3": 2.436e8, "W1": 2.619e8,
                             "W3": 9.695e7, "L1": 1.12e8, "L3": 1.753e8, "simple": 1.455e8},
 }
+FIRST_GUESSES_OF = {"validated": FIRST_GUESSES, "study-literal": LITERAL_FIRST_GUESSES}
+"""Each bundle's first guesses (BUNDLES' names), measured on its own mechanics."""
 # at 0.3 um with 6000 vertices V2 met it (0.3987 m/s) at 1.364e8 N/m^3 after a first passage at 1.29e8
 FIRST_GUESSES["v6000-dx0.3-dt2.7ns"] = {k: v * 1.364e8 / 1.2e8 for k, v in FIRST_GUESSES["v3000-dx0.5"].items()}
 QUICK = {"membrane_model.cell.vertices": 1000, "run.warmup.tolerance": 1e-4, "protocol.velocity_tolerance": 0.06,
@@ -136,8 +138,7 @@ def case_scene(name: str, quick: bool = False, base: Path | str = SCENE, setting
         changes.update(fixed)
         # each bundle's guesses were measured on its own mechanics (study-literal's friction and moduli need
         # other forces); a bundle or setting without them starts from the case's own
-        guesses = {"validated": FIRST_GUESSES, "study-literal": LITERAL_FIRST_GUESSES}.get(_bundle_name(base), {})
-        guess = guesses.get(setting, {}).get(name)
+        guess = FIRST_GUESSES_OF.get(_bundle_name(base), {}).get(setting, {}).get(name)
         if guess is not None:
             changes["fluid.driving.body_force"] = [guess, 0.0, 0.0]
     x0 = changes.pop("cell_x0", None)
