@@ -91,21 +91,38 @@ def cmd_run(args) -> int:
             with tempfile.TemporaryDirectory() as tmp:
                 print(Runner(scene, registry, Path(tmp) / "dry-run.h5").describe())
             return 0
-        runner = Runner(scene, registry, out_path)
-        console.detail(runner.describe())
-        if not runner.has_work():
-            raise SceneError("run", None, "has no stop condition and nothing that runs by itself: give run.steps, "
-                                          "run.duration or run.until_steady = true, or keep run.warmup enabled")
-        if not args.force:                    # the pre-run stability guard: refuse, run nothing (exit 4)
-            from core.stability import guard
-            bad, reported = guard(runner.sim)
-            if reported:
-                print("warning: the scene fails its stability check and runs (run.stability_guard = \"report\"):\n"
-                      + "\n".join(f"  {b.path}: {b.message}" for b in reported), file=sys.stderr)
-            elif bad:
-                print("error: the scene fails its stability check (`squeezelab check` lists every limit; --force "
-                      "runs it anyway):\n" + "\n".join(f"  {b.path}: {b.message}" for b in bad), file=sys.stderr)
-                return EXIT_UNSTABLE
+        from core import compile_ahead
+        ahead = compile_ahead.start(scene_path, list(args.set))  # the main stage's kernels, beside the warm-up
+        try:
+            return _build_and_run(args, scene, registry, out_path)
+        finally:
+            compile_ahead.stop(ahead)
+    return _execute(args, runner, out_path)
+
+
+def _build_and_run(args, scene, registry, out_path) -> int:
+    """``squeezelab run SCENE`` from building the runner on: the pre-run guard, then the run."""
+    from core.runner import Runner
+    runner = Runner(scene, registry, out_path)
+    console.detail(runner.describe())
+    if not runner.has_work():
+        raise SceneError("run", None, "has no stop condition and nothing that runs by itself: give run.steps, "
+                                      "run.duration or run.until_steady = true, or keep run.warmup enabled")
+    if not args.force:                    # the pre-run stability guard: refuse, run nothing (exit 4)
+        from core.stability import guard
+        bad, reported = guard(runner.sim)
+        if reported:
+            print("warning: the scene fails its stability check and runs (run.stability_guard = \"report\"):\n"
+                  + "\n".join(f"  {b.path}: {b.message}" for b in reported), file=sys.stderr)
+        elif bad:
+            print("error: the scene fails its stability check (`squeezelab check` lists every limit; --force "
+                  "runs it anyway):\n" + "\n".join(f"  {b.path}: {b.message}" for b in bad), file=sys.stderr)
+            return EXIT_UNSTABLE
+    return _execute(args, runner, out_path)
+
+
+def _execute(args, runner, out_path) -> int:
+    """Run a built (or resumed) runner and report its result (``squeezelab run``)."""
     if args.overwrite and not (args.resume and Path(out_path).resolve() == Path(args.resume).resolve()):
         remove_sidecars(Path(out_path))
     code = runner.execute()

@@ -1,9 +1,15 @@
 
+import os
+
 import pytest
 
 from core.registry import default_registry
 from core.scene import load_scene
 from core.simulation import Simulation
+
+# no compile-ahead helper beside the suite's runs (core/compile_ahead.py; tested on its own in
+# tests/system/test_compile_ahead.py): it would share the cores with the tests' own work
+os.environ.setdefault("SQUEEZELAB_COMPILE_AHEAD", "0")
 
 
 @pytest.fixture(scope="session")
