@@ -24,11 +24,12 @@ STUDY_A = UnitSystem.from_study().strength_from_model_units(STUDY_A_MODEL, 1.2)
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, floor, h,
-                       force_scale, force):
+                       force_scale, force_at_cutoff, force):
     """Eq. 26 of the study: U = a d^-n for d < r_cut, d the distance of a vertex to the nearest wall; the
-    force n a d^-(n+1) along grad d is added to ``force`` (times ``force_scale``: SI -> lattice); closer
-    than ``floor`` the force keeps its value at the floor. ``x`` in lattice coordinates, origin/dx/cutoff/
-    floor/h in m. Returns the smallest distance seen (m)."""
+    force n a d^-(n+1) less ``force_at_cutoff`` (0 for Eq. 26; its value at r_cut for the shifted force)
+    along grad d is added to ``force`` (times ``force_scale``: SI -> lattice); closer than ``floor`` the
+    force keeps its value at the floor. ``x`` in lattice coordinates, origin/dx/cutoff/floor/h in m, the
+    forces in N. Returns the smallest distance seen (m)."""
     dist = np.empty(x.shape[0])
     for i in numba.prange(x.shape[0]):
         px = origin[0] + dx * x[i, 0]
@@ -45,7 +46,7 @@ def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, expone
         gz = (distance_to_walls(px, py, pz + h, planes, segments, period)
               - distance_to_walls(px, py, pz - h, planes, segments, period)) / (2 * h)
         r = max(d, floor)
-        mag = soft_sphere_force(r, strength, exponent, force_scale)
+        mag = soft_sphere_force(r, strength, exponent, force_scale) - force_scale * force_at_cutoff
         force[i, 0] += mag * gx
         force[i, 1] += mag * gy
         force[i, 2] += mag * gz
@@ -80,6 +81,9 @@ class SoftSphereWallConfig:
                                    "potential's stiffness grows as d^-(n+2), and at 50 nm it is still well inside "
                                    "the explicit integrator's limit for the study's vertex mass and time step "
                                    "(a vertex pressed closer was launched out of the channel)", check=positive)
+    shifted: bool = quantity(False, doc="false: Eq. 26, the force jumps from n a r_cut^-(n+1) to 0 at the "
+                             "cut-off; true: the force shifted to 0 there, n a (d^-(n+1) - r_cut^-(n+1)), "
+                             "continuous, so that a short cut-off does not kick the vertices crossing it")
 
 
 class SoftSphereWall:
@@ -105,6 +109,9 @@ class SoftSphereWall:
         self.origin = np.asarray(self.geometry.origin, dtype=np.float64)
         self.force_to_lattice = units.to_lattice(1.0, "force")
         """N -> lattice force units, converted once (the kernel works in SI distances and forces)."""
+        self.force_at_cutoff = (cfg.exponent * cfg.strength * cfg.cutoff ** (-cfg.exponent - 1.0)
+                                if cfg.shifted else 0.0)
+        """N: what the shifted force subtracts (0 for Eq. 26's cut force)."""
 
     def add_forces(self, sim=None):
         cfg = self.cfg
@@ -114,7 +121,7 @@ class SoftSphereWall:
         for m in self.model.membranes:
             dmin = add_wall_repulsion(m.x, self.origin, self.units.grid_spacing, walls.planes, walls.segments,
                                       walls.period, cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance,
-                                      self.h, self.force_to_lattice, m.f)
+                                      self.h, self.force_to_lattice, self.force_at_cutoff, m.f)
             self.min_distance = min(self.min_distance, dmin)
 
     def snapshot(self) -> dict:
@@ -147,13 +154,14 @@ class SoftSphereWall:
         n = cfg.exponent
         cut = u.to_lattice(cfg.cutoff, "length")
         floor = u.to_lattice(cfg.min_distance, "length")
+        f_cut = law.force(cut) if cfg.shifted else 0.0     # the shifted force: F(d) - F(r_cut)
         solver = self.solver
         out = []
         worst = None
         held = None
         for m in self.model.membranes:
             F = pressing_force(self.model, solver, m)
-            d = law.balance_distance(F, cut)
+            d = law.balance_distance(F + f_cut, cut)
             if held is None or d < held[0]:
                 held = (d, m, F)
             d = max(d, floor)
@@ -167,7 +175,7 @@ class SoftSphereWall:
         path = self.path
         d_held, m_held, F_held = held
         dt_max = u.time_step * 2.0 / w
-        f_floor = law.force(floor)
+        f_floor = law.force(floor) - f_cut
         ratio = f_floor / F_held if F_held > 0 else math.inf
         out.append(Limit(
             path=f"{path}.strength", value=ratio, limit=WALL_HOLD, ok=bool(ratio >= WALL_HOLD), safe=f">= {WALL_HOLD}",

@@ -38,3 +38,35 @@ def test_scene_wall_in_model_units_builds_the_same_force(make_sim):
     assert model.cfg.strength == pytest.approx(si.cfg.strength, rel=1e-12)
     assert si.strength_multiple == pytest.approx(158.489, rel=1e-4)
     assert default.cfg.strength == pytest.approx(3.1548e-26, rel=1e-4)
+
+
+@pytest.mark.parametrize("shifted", [False, True])
+def test_the_wall_force_against_its_law_and_the_shifted_force_continuous_at_the_cut_off(make_sim, shifted):
+    """One vertex at distances d from a slab's wall: F = n a d^-(n+1) (Eq. 26), less n a r_cut^-(n+1) when
+    ``shifted``, along the wall normal, zero beyond r_cut. Just inside r_cut the shifted force is about
+    zero; Eq. 26's is n a r_cut^-(n+1) there."""
+    import numpy as np
+    from plugins.contacts.wall import add_wall_repulsion
+    a, n, rc = 5e-24, 1.2, 1e-7
+    sim = make_sim({"components": {"flow_solver": "lbm-d3q19", "geometry": "slab", "membrane_model": "oif-neohookean",
+                                   "contact": "soft-sphere-wall"},
+                    "geometry": {"length": 8e-6, "height": 8e-6, "depth": 8e-6},
+                    "membrane_model": {"cell": {"vertices": 50, "radius": 2e-6, "center": [4e-6, 4e-6, 4e-6]}},
+                    "contact": {"strength": a, "exponent": n, "cutoff": rc, "min_distance": 1e-9,
+                                "shifted": shifted}})
+    wall = sim.components["contact"]
+    walls, dx = wall.geometry.walls, sim.units.grid_spacing
+    lower = min(p[1] for p in walls.planes if p[0] == 1)         # the slab's lower wall, y = lower
+    f_cut = n * a * rc ** (-n - 1)
+    for d in (0.3e-7, 0.6e-7, 0.9e-7, rc * (1 - 1e-6), rc * (1 + 1e-6), 2e-7):
+        p = np.array([4e-6, lower + d, 4e-6])
+        x = ((p - wall.origin) / dx)[None, :]
+        f = np.zeros((1, 3))
+        dist = add_wall_repulsion(x, wall.origin, dx, walls.planes, walls.segments, walls.period, a, n, rc, 1e-9,
+                                  wall.h, 1.0, wall.force_at_cutoff, f)
+        assert dist == pytest.approx(d, rel=1e-6)
+        expected = (n * a * dist ** (-n - 1) - (f_cut if shifted else 0.0)) if dist < rc else 0.0
+        assert f[0, 1] == pytest.approx(expected, rel=1e-6, abs=1e-12 * f_cut), d    # pushes away from the wall
+        assert f[0, 0] == 0.0 and f[0, 2] == 0.0
+        if d == rc * (1 - 1e-6):
+            assert f[0, 1] < 1e-5 * f_cut if shifted else f[0, 1] == pytest.approx(f_cut, rel=1e-5)
