@@ -92,7 +92,7 @@ def cmd_run(args) -> int:
                 print(Runner(scene, registry, Path(tmp) / "dry-run.h5").describe())
             return 0
         from core import compile_ahead
-        ahead = compile_ahead.start(scene_path, list(args.set))  # the main stage's kernels, beside the warm-up
+        ahead = compile_ahead.start(scene_path, list(args.set), scene)  # the cell's kernels, beside the warm-up
         try:
             return _build_and_run(args, scene, registry, out_path)
         finally:

@@ -10,10 +10,17 @@ file and renames it), and the run loads what is there when it gets to them. A ke
 finished is compiled by the run itself as before. The run never waits for the helper, and the helper is
 stopped when the run ends, so the result is the run's own work either way.
 
-Started only when it can help: ``squeezelab run`` of a scene on a machine with two or more CPUs, the numba
-cache keyed (``NUMBA_CACHE_DIR`` set), and no marker that this scene's kernels were compiled ahead in this
-cache before (``<cache>/compiled-ahead/<digest of the scene>``, written by the helper when it is done).
-``SQUEEZELAB_COMPILE_AHEAD=0`` switches it off (the test suite does, tests/conftest.py).
+Started only when it can help: ``squeezelab run`` of a scene with two or more CPUs this process may run on,
+a numba cache folder (``NUMBA_CACHE_DIR``, set by core/kernel_cache.py), a lattice of at most MAX_NODES
+nodes (the helper builds the whole scene, fluid included, so it doubles the memory), and no marker that this
+scene's kernels were compiled ahead in this cache before (``<cache>/compiled-ahead/<digest>``, the digest of
+the scene file, its --set values, the thread count and the Python, numba and CPU it was compiled for; the
+helper writes it only when every operation it called ran). ``SQUEEZELAB_COMPILE_AHEAD=0`` switches it off
+(the test suite does, tests/conftest.py).
+
+numba writes each cache file to a temporary file and renames it; an index and its data are two files,
+so two processes saving different signatures of one kernel at the same moment could pair them wrongly. Here
+both compile the same signatures, and the sweeps' worker processes share a cache the same way.
 
 Measured with ``squeezelab bench compile``: README, Performance, "Compile time".
 
@@ -33,10 +40,16 @@ from pathlib import Path
 ENV = "SQUEEZELAB_COMPILE_AHEAD"
 SKIPPED_ROLES = ("fluid",)
 """The roles the helper does not call: the run compiles the flow solver's kernel for its warm-up itself."""
+MAX_NODES = 4_000_000
+"""Largest lattice (nodes, from [geometry] length x width or height x depth / dx^3) the helper is started for:
+about 0.6 GB of populations in float64, which the helper holds a second copy of."""
 
 
 def marker(scene_path: Path, overrides: list[str]) -> Path | None:
-    """The file that says this scene's kernels were compiled ahead in this cache (None: no keyed cache)."""
+    """The file that says this scene's kernels were compiled ahead in this cache (None: no cache folder)."""
+    import platform
+
+    import numba
     cache = os.environ.get("NUMBA_CACHE_DIR")
     if not cache:
         return None
@@ -44,36 +57,65 @@ def marker(scene_path: Path, overrides: list[str]) -> Path | None:
         text = Path(scene_path).read_bytes()
     except OSError:
         return None
-    key = hashlib.sha256(text + json.dumps([list(overrides), os.environ.get("NUMBA_NUM_THREADS", "")]).encode())
+    toolchain = [sys.version, numba.__version__, platform.machine(), platform.processor()]
+    key = hashlib.sha256(text + json.dumps([list(overrides), os.environ.get("NUMBA_NUM_THREADS", ""),
+                                            toolchain]).encode())
     return Path(cache) / "compiled-ahead" / key.hexdigest()[:16]
 
 
-def wanted(scene_path: Path, overrides: list[str]) -> bool:
-    """Whether a helper would help: switched on, two or more CPUs, a keyed cache, and no marker yet."""
-    if os.environ.get(ENV, "1").strip().lower() in ("0", "false", "no", "off"):
-        return False
-    if (os.cpu_count() or 1) < 2:
-        return False
-    m = marker(scene_path, overrides)
-    return m is not None and not m.exists()
-
-
-def start(scene_path: Path, overrides: list[str]) -> subprocess.Popen | None:
-    """Launch the helper for the scene (as ``squeezelab run`` loads it) when ``wanted``; None otherwise or when
-    it cannot be started. Its output is discarded: it is best effort, and the run reports everything itself."""
-    scene_path = Path(scene_path).resolve()
-    if not wanted(scene_path, overrides):
-        return None
-    root = Path(__file__).resolve().parents[1]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(root) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    env[ENV] = "0"                                   # the helper starts no helper of its own
-    code = "import sys, json; from core.compile_ahead import helper; helper(sys.argv[1], json.loads(sys.argv[2]))"
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity, e.g. under taskset or a batch scheduler), else all."""
     try:
-        return subprocess.Popen([sys.executable, "-c", code, str(scene_path), json.dumps(list(overrides))],
-                                env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def lattice_nodes(scene) -> float:
+    """The lattice's node count from the scene's [geometry] extents and grid spacing (0 if it has none)."""
+    cfg = scene.configs.get("geometry") if scene is not None else None
+    if cfg is None:
+        return 0.0
+    cross = [getattr(cfg, name, None) for name in ("width", "height")]
+    extents = [getattr(cfg, "length", None), next((c for c in cross if c), None), getattr(cfg, "depth", None)]
+    if not all(isinstance(e, (int, float)) and e > 0 for e in extents):
+        return 0.0
+    dx = scene.units.grid_spacing
+    return extents[0] * extents[1] * extents[2] / dx ** 3
+
+
+def wanted(scene_path: Path, overrides: list[str], scene=None) -> Path | None:
+    """The marker the helper is to write, when a helper would help (switched on, two or more usable CPUs, a
+    cache folder, a lattice of at most MAX_NODES, no marker yet); None otherwise."""
+    if os.environ.get(ENV, "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    if usable_cpus() < 2 or lattice_nodes(scene) > MAX_NODES:
+        return None
+    m = marker(scene_path, overrides)
+    return m if m is not None and not m.exists() else None
+
+
+def start(scene_path: Path, overrides: list[str], scene=None) -> subprocess.Popen | None:
+    """Launch the helper for the scene (as ``squeezelab run`` loads it; ``scene`` the loaded one, for its
+    size) when ``wanted``; None otherwise or when it cannot be started. Its output is discarded: it is best
+    effort, and the run reports everything itself."""
+    try:
+        scene_path = Path(scene_path).resolve()
+        m = wanted(scene_path, overrides, scene)
+        if m is None:
+            return None
+        root = str(Path(__file__).resolve().parents[1])
+        env = dict(os.environ)
+        # the code this process runs: appended, so that an environment that finds it elsewhere keeps doing so
+        env["PYTHONPATH"] = (env["PYTHONPATH"] + os.pathsep + root) if env.get("PYTHONPATH") else root
+        env[ENV] = "0"                                   # the helper starts no helper of its own
+        code = ("import sys, json; from core.compile_ahead import helper; "
+                "helper(sys.argv[1], json.loads(sys.argv[2]), sys.argv[3])")
+        # -P: not the current folder first on the path (a user's core/ or json.py there)
+        return subprocess.Popen([sys.executable, "-P", "-c", code, str(scene_path), json.dumps(list(overrides)),
+                                 str(m)], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True)
-    except OSError:
+    except Exception:         # best effort: a run is never stopped by its helper
         return None
 
 
@@ -89,18 +131,22 @@ def stop(proc: subprocess.Popen | None) -> None:
         proc.wait()
 
 
-def helper(scene_path: str, overrides: list[str]) -> None:
+def helper(scene_path: str, overrides: list[str], marker_path: str) -> int:
     """In the helper process: build the scene as a run does and call each operation outside SKIPPED_ROLES twice
     (some operations call a kernel from their second call on, e.g. the two-step fluid velocity), in the order
-    of a time step; then write the marker. Errors end the helper quietly: the run meets them itself."""
+    of a time step; then, if every call ran, write the marker. An operation that fails on the unreleased state
+    is skipped: the run meets it itself. Returns the number of operations that raised."""
+    import signal
     import tempfile
 
     from core.registry import default_registry
     from core.runner import Runner
     from core.scene import load_scene
 
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stopped by the run: clean up the temporary folder
     registry = default_registry()
     scene = load_scene(scene_path, registry, overrides)
+    failed = 0
     with tempfile.TemporaryDirectory(prefix="squeezelab-ahead-") as tmp:
         sim = Runner(scene, registry, Path(tmp) / "ahead.h5", quiet=True).sim
         for _ in range(2):
@@ -109,9 +155,10 @@ def helper(scene_path: str, overrides: list[str]) -> None:
                     continue
                 try:
                     op.action(sim)
-                except Exception:         # a check that fails on the unreleased state, and the like
-                    pass
-    m = marker(Path(scene_path), overrides)
-    if m is not None:
+                except Exception:
+                    failed += 1
+    if not failed:
+        m = Path(marker_path)
         m.parent.mkdir(parents=True, exist_ok=True)
         m.write_text(scene_path + "\n")
+    return failed

@@ -67,6 +67,14 @@ def _strength_given_once(instance, attribute, value):
         positive(instance, attribute, value)
 
 
+def _floor_inside_cutoff(instance, attribute, value):
+    if value and not instance.min_distance < instance.cutoff:
+        raise FieldError(attribute.name, value, f"the shifted force needs min_distance < cutoff: min_distance = "
+                                                f"{instance.min_distance!r} m holds the force at its value there, and at "
+                                                f"or beyond cutoff = {instance.cutoff!r} m the shifted force is 0 or "
+                                                f"attractive; lower min_distance")
+
+
 @attrs.frozen(kw_only=True)
 class SoftSphereWallConfig:
     strength: float | None = quantity(None, None, "a of U = a r^-n (N m^(n+1), 2.2 for n = 1.2); default "
@@ -83,7 +91,8 @@ class SoftSphereWallConfig:
                                    "(a vertex pressed closer was launched out of the channel)", check=positive)
     shifted: bool = quantity(False, doc="false: Eq. 26, the force jumps from n a r_cut^-(n+1) to 0 at the "
                              "cut-off; true: the force shifted to 0 there, n a (d^-(n+1) - r_cut^-(n+1)), "
-                             "continuous, so that a short cut-off does not kick the vertices crossing it")
+                             "continuous, so that a short cut-off does not kick the vertices crossing it "
+                             "(needs min_distance < cutoff)", check=_floor_inside_cutoff)
 
 
 class SoftSphereWall:

@@ -17,14 +17,19 @@ SMALL = ["membrane_model.cell.vertices=200", "membrane_model.nucleus.vertices=10
 """The study case with a coarse cell: the kernels' types do not depend on the vertex count."""
 
 
-def test_the_helper_fills_an_empty_cache_with_the_main_stage_kernels_and_leaves_the_flow_solver_to_the_run(tmp_path):
+def test_the_helper_fills_an_empty_cache_with_the_main_stage_kernels_and_leaves_the_flow_solver_to_the_run(
+        tmp_path, monkeypatch):
+    """``start`` as ``squeezelab run`` calls it: the helper process it launches exits 0, leaves the cell's kernels in
+    the empty cache, not the LB kernel, and writes its marker, after which ``start`` launches nothing."""
     cache = tmp_path / "numba"
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), SQUEEZELAB_CACHE_DIR=str(tmp_path / "root"),
-               PYTHONPATH=str(ROOT), NUMBA_NUM_THREADS="1")
-    code = "import sys, json; from core.compile_ahead import helper; helper(sys.argv[1], json.loads(sys.argv[2]))"
-    proc = subprocess.run([sys.executable, "-c", code, str(SCENE), json.dumps(SMALL)], env=env,
-                          capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    monkeypatch.setenv("SQUEEZELAB_CACHE_DIR", str(tmp_path / "root"))
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    monkeypatch.setenv(compile_ahead.ENV, "1")
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 2)
+    proc = compile_ahead.start(SCENE, SMALL)
+    assert proc is not None
+    assert proc.wait(timeout=600) == 0
     cached = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
     # what the cell's release calls first: the membrane forces, the friction exchange, the contacts, the step
     for kernel in ("forces.add_stretching", "kernels.friction_delta4", "wall.add_wall_repulsion",
@@ -32,40 +37,46 @@ def test_the_helper_fills_an_empty_cache_with_the_main_stage_kernels_and_leaves_
         assert any(name.startswith(kernel) for name in cached), (kernel, sorted(cached))
     # the flow solver's generated kernel is the run's own (it needs it first, for the warm-up)
     assert not any("stream_collide" in name for name in cached), sorted(cached)
-    env_marker = dict(os.environ, NUMBA_CACHE_DIR=str(cache), NUMBA_NUM_THREADS="1")
-    probe = ("import sys, json; from core.compile_ahead import marker; "
-             "print(marker(sys.argv[1], json.loads(sys.argv[2])))")
-    out = subprocess.run([sys.executable, "-c", probe, str(SCENE), json.dumps(SMALL)], env=env_marker,
-                         capture_output=True, text=True, check=True).stdout.strip()
-    assert Path(out).is_file()                   # done: the next run of this scene starts no helper
+    assert compile_ahead.marker(SCENE, SMALL).is_file()
+    assert compile_ahead.start(SCENE, SMALL) is None     # done: the next run of this scene starts no helper
 
 
 def test_the_helper_starts_only_when_it_can_help(tmp_path, monkeypatch):
+    from core.registry import default_registry
+    from core.scene import load_scene
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
     monkeypatch.setenv(compile_ahead.ENV, "1")
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
-    assert compile_ahead.wanted(SCENE, [])
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 2)
+    assert compile_ahead.wanted(SCENE, []) == compile_ahead.marker(SCENE, [])
     monkeypatch.setenv(compile_ahead.ENV, "0")           # switched off
-    assert not compile_ahead.wanted(SCENE, [])
+    assert compile_ahead.wanted(SCENE, []) is None
     assert compile_ahead.start(SCENE, []) is None
     monkeypatch.setenv(compile_ahead.ENV, "1")
-    monkeypatch.setattr(os, "cpu_count", lambda: 1)      # one CPU: nothing to run it on
-    assert not compile_ahead.wanted(SCENE, [])
-    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 1)      # one CPU: nothing to run it on
+    assert compile_ahead.wanted(SCENE, []) is None
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 2)
+    scene = load_scene(SCENE, default_registry())
+    assert 0 < compile_ahead.lattice_nodes(scene) < compile_ahead.MAX_NODES
+    assert compile_ahead.wanted(SCENE, [], scene) is not None
+    big = load_scene(SCENE, default_registry(), ["units.grid_spacing=1e-7", "units.time_step=1e-10"])
+    assert compile_ahead.lattice_nodes(big) > compile_ahead.MAX_NODES    # 0.1 um: 1.5e7 nodes
+    assert compile_ahead.wanted(SCENE, [], big) is None
     m = compile_ahead.marker(SCENE, [])
     m.parent.mkdir(parents=True)
     m.write_text("done\n")                               # compiled ahead before, in this cache
-    assert not compile_ahead.wanted(SCENE, [])
-    assert compile_ahead.wanted(SCENE, ["fluid.precision=f32"])   # another scene: other kernels
-    monkeypatch.delenv("NUMBA_CACHE_DIR")                # numba's cache beside the sources: not shared
-    assert not compile_ahead.wanted(SCENE, [])
+    assert compile_ahead.wanted(SCENE, []) is None
+    assert compile_ahead.wanted(SCENE, ["fluid.precision=f32"]) is not None  # another scene: other kernels
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "7")
+    assert compile_ahead.wanted(SCENE, []) is not None   # other threads: the parallel kernels differ
+    monkeypatch.delenv("NUMBA_CACHE_DIR")                # no cache folder to share
+    assert compile_ahead.wanted(SCENE, []) is None
 
 
 def test_the_run_starts_the_helper_for_its_scene_and_stops_it_at_the_end(tmp_path, monkeypatch):
     from core.cli import main
     calls = []
 
-    def fake_start(scene_path, overrides):
+    def fake_start(scene_path, overrides, scene=None):
         calls.append(("start", Path(scene_path).name, list(overrides)))
         return subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
 
@@ -84,6 +95,27 @@ def test_the_run_starts_the_helper_for_its_scene_and_stops_it_at_the_end(tmp_pat
     assert calls == [("start", "slab.toml", ["run.steps=6"]), ("stop", None)]   # stopped while still running
 
 
+def test_a_helper_stopped_while_compiling_leaves_no_temporary_folder_and_no_marker(tmp_path, monkeypatch):
+    import time
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))       # empty: the helper compiles for long
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    monkeypatch.setenv(compile_ahead.ENV, "1")
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 2)
+    proc = compile_ahead.start(SCENE, SMALL)
+    assert proc is not None
+    deadline = time.monotonic() + 120
+    while not list(tmp.glob("squeezelab-ahead-*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert list(tmp.glob("squeezelab-ahead-*")), "the helper did not get to building the scene"
+    compile_ahead.stop(proc)
+    assert proc.returncode == 143                        # its SIGTERM handler: a clean exit
+    assert not list(tmp.glob("squeezelab-ahead-*"))
+    assert not compile_ahead.marker(SCENE, SMALL).exists()
+
+
 def test_stop_ends_a_helper_that_is_still_compiling():
     proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     compile_ahead.stop(proc)
@@ -95,6 +127,6 @@ def test_stop_ends_a_helper_that_is_still_compiling():
 @pytest.mark.parametrize("value", ["0", "off", "False"])
 def test_the_switch_reads_the_usual_spellings_of_off(monkeypatch, tmp_path, value):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 4)
     monkeypatch.setenv(compile_ahead.ENV, value)
-    assert not compile_ahead.wanted(SCENE, [])
+    assert compile_ahead.wanted(SCENE, []) is None

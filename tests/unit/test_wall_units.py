@@ -70,3 +70,25 @@ def test_the_wall_force_against_its_law_and_the_shifted_force_continuous_at_the_
         assert f[0, 0] == 0.0 and f[0, 2] == 0.0
         if d == rc * (1 - 1e-6):
             assert f[0, 1] < 1e-5 * f_cut if shifted else f[0, 1] == pytest.approx(f_cut, rel=1e-5)
+
+
+def test_the_guard_reads_the_shifted_force(make_sim):
+    """The guard's floor-force ratio is F(floor) / F_pressing for Eq. 26's force and (F(floor) - F(r_cut)) /
+    F_pressing for the shifted one; a shifted force with its floor at or beyond the cut-off is refused."""
+    from core.errors import SceneError
+    a, n, rc, floor = 5e-24, 1.2, 1e-7, 5e-8
+    base = {"components": {"flow_solver": "lbm-d3q19", "geometry": "slab", "membrane_model": "oif-neohookean",
+                           "contact": "soft-sphere-wall"},
+            "fluid": {"driving": {"mode": "body_force", "body_force": [1e7, 0.0, 0.0]}},
+            "geometry": {"length": 8e-6, "height": 8e-6, "depth": 8e-6},
+            "membrane_model": {"cell": {"vertices": 50, "radius": 2e-6, "center": [4e-6, 4e-6, 4e-6]}}}
+    ratios = {}
+    for shifted in (False, True):
+        sim = make_sim({**base, "contact": {"strength": a, "exponent": n, "cutoff": rc, "min_distance": floor,
+                                            "shifted": shifted}})
+        (hold,) = [lim for lim in sim.components["contact"].stability_limits() if "pressing" in lim.quantity]
+        ratios[shifted] = hold.value
+    force = lambda r: n * a * r ** (-n - 1)
+    assert ratios[True] / ratios[False] == pytest.approx((force(floor) - force(rc)) / force(floor), rel=1e-9)
+    with pytest.raises(SceneError, match="contact.shifted = True: the shifted force needs min_distance < cutoff"):
+        make_sim({**base, "contact": {"cutoff": 4e-8, "min_distance": floor, "shifted": True}})
