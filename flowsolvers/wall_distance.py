@@ -14,9 +14,17 @@ import numba
 import numpy as np
 
 
+BOX_MARGIN = 1e-9
+"""A polygon is skipped when the point lies outside its bounding box by more than the distance already found,
+times 1 + BOX_MARGIN: its distance is at least the box's, so the minimum is the same number (the margin covers
+the rounding of the two ways of computing it)."""
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def distance_to_walls(px, py, pz, planes, segments, period):
-    """Signed distance of the point (px, py, pz) to the walls (planes, polygon segments, period as in WallShape)."""
+def distance_to_walls(px, py, pz, planes, segments, boxes, period):
+    """Signed distance of the point (px, py, pz) to the walls (planes, polygon segments, their bounding boxes,
+    period as in WallShape). A polygon whose bounding box is farther than the nearest wall found so far is not
+    visited: it cannot be nearer (the point is outside it), so the distance is the one over all segments."""
     d = math.inf
     p = (px, py, pz)
     for k in range(planes.shape[0]):
@@ -26,43 +34,39 @@ def distance_to_walls(px, py, pz, planes, segments, period):
     if segments.shape[0] == 0:
         return d
     x = px % period if period > 0.0 else px
-    # polygons: segments (ax, ay, bx, by, polygon index, plane), consecutive per polygon; plane 0: the second
-    # coordinate is y (extruded along z), 1: it is z (extruded along y)
-    poly = -1.0
-    dp = math.inf
-    inside = False
-    for s in range(segments.shape[0]):
-        if segments[s, 4] != poly:
-            if poly >= 0.0:
-                val = -dp if inside else dp
-                if val < d:
-                    d = val
-            poly = segments[s, 4]
-            dp = math.inf
-            inside = False
-        ax, ay, bx, by = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
-        q = py if segments[s, 5] == 0.0 else pz
-        ex, ey = bx - ax, by - ay
-        ll = ex * ex + ey * ey
-        t = ((x - ax) * ex + (q - ay) * ey) / ll if ll > 0.0 else 0.0
-        t = min(1.0, max(0.0, t))
-        qx, qy = ax + t * ex - x, ay + t * ey - q
-        dd = math.sqrt(qx * qx + qy * qy)
-        if dd < dp:
-            dp = dd
-        if (ay > q) != (by > q):
-            if x < ex * (q - ay) / (ey + 1e-300) + ax:
-                inside = not inside
-    val = -dp if inside else dp
-    if val < d:
-        d = val
+    # polygons: boxes (x min, x max, q min, q max, first segment, end, plane), segments (ax, ay, bx, by, polygon
+    # index, plane); plane 0: the second coordinate q is y (extruded along z), 1: it is z (extruded along y)
+    for k in range(boxes.shape[0]):
+        q = py if boxes[k, 6] == 0.0 else pz
+        gx = max(boxes[k, 0] - x, x - boxes[k, 1], 0.0)
+        gy = max(boxes[k, 2] - q, q - boxes[k, 3], 0.0)
+        if (gx > 0.0 or gy > 0.0) and (d <= 0.0 or gx * gx + gy * gy > d * d * (1.0 + BOX_MARGIN)):
+            continue
+        dp = math.inf
+        inside = False
+        for s in range(int(boxes[k, 4]), int(boxes[k, 5])):
+            ax, ay, bx, by = segments[s, 0], segments[s, 1], segments[s, 2], segments[s, 3]
+            ex, ey = bx - ax, by - ay
+            ll = ex * ex + ey * ey
+            t = ((x - ax) * ex + (q - ay) * ey) / ll if ll > 0.0 else 0.0
+            t = min(1.0, max(0.0, t))
+            qx, qy = ax + t * ex - x, ay + t * ey - q
+            dd = math.sqrt(qx * qx + qy * qy)
+            if dd < dp:
+                dp = dd
+            if (ay > q) != (by > q):
+                if x < ex * (q - ay) / (ey + 1e-300) + ax:
+                    inside = not inside
+        val = -dp if inside else dp
+        if val < d:
+            d = val
     return d
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
-def signed_distances(points, planes, segments, period, out):
+def signed_distances(points, planes, segments, boxes, period, out):
     for i in numba.prange(points.shape[0]):
-        out[i] = distance_to_walls(points[i, 0], points[i, 1], points[i, 2], planes, segments, period)
+        out[i] = distance_to_walls(points[i, 0], points[i, 1], points[i, 2], planes, segments, boxes, period)
 
 
 class WallShape:
@@ -79,10 +83,18 @@ class WallShape:
                 (ax, ay), (bx, by) = poly[j], poly[(j + 1) % n]
                 segs.append((ax, ay, bx, by, float(k), plane))
         self.segments = np.asarray(segs, dtype=np.float64).reshape(-1, 6)
+        boxes = []
+        for k in np.unique(self.segments[:, 4]) if len(segs) else []:
+            rows = np.flatnonzero(self.segments[:, 4] == k)
+            seg = self.segments[rows]
+            xs, qs = np.concatenate([seg[:, 0], seg[:, 2]]), np.concatenate([seg[:, 1], seg[:, 3]])
+            boxes.append((xs.min(), xs.max(), qs.min(), qs.max(), rows[0], rows[-1] + 1, seg[0, 5]))
+        self.boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+        """Per polygon: its bounding box (x min, x max, q min, q max), its segments [first, end) and its plane."""
         self.period = float(period)
 
     def signed_distance(self, points) -> np.ndarray:
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float64)))
         out = np.empty(p.shape[0])
-        signed_distances(p, self.planes, self.segments, self.period, out)
+        signed_distances(p, self.planes, self.segments, self.boxes, self.period, out)
         return out

@@ -23,7 +23,7 @@ STUDY_A = UnitSystem.from_study().strength_from_model_units(STUDY_A_MODEL, 1.2)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
-def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, exponent, cutoff, floor, h,
+def add_wall_repulsion(x, origin, dx, planes, segments, boxes, period, strength, exponent, cutoff, floor, h,
                        force_scale, force_at_cutoff, force):
     """Eq. 26 of the study: U = a d^-n for d < r_cut, d the distance of a vertex to the nearest wall; the
     force n a d^-(n+1) less ``force_at_cutoff`` (0 for Eq. 26; its value at r_cut for the shifted force)
@@ -35,16 +35,16 @@ def add_wall_repulsion(x, origin, dx, planes, segments, period, strength, expone
         px = origin[0] + dx * x[i, 0]
         py = origin[1] + dx * x[i, 1]
         pz = origin[2] + dx * x[i, 2]
-        d = distance_to_walls(px, py, pz, planes, segments, period)
+        d = distance_to_walls(px, py, pz, planes, segments, boxes, period)
         dist[i] = d
         if d >= cutoff:
             continue
-        gx = (distance_to_walls(px + h, py, pz, planes, segments, period)
-              - distance_to_walls(px - h, py, pz, planes, segments, period)) / (2 * h)
-        gy = (distance_to_walls(px, py + h, pz, planes, segments, period)
-              - distance_to_walls(px, py - h, pz, planes, segments, period)) / (2 * h)
-        gz = (distance_to_walls(px, py, pz + h, planes, segments, period)
-              - distance_to_walls(px, py, pz - h, planes, segments, period)) / (2 * h)
+        gx = (distance_to_walls(px + h, py, pz, planes, segments, boxes, period)
+              - distance_to_walls(px - h, py, pz, planes, segments, boxes, period)) / (2 * h)
+        gy = (distance_to_walls(px, py + h, pz, planes, segments, boxes, period)
+              - distance_to_walls(px, py - h, pz, planes, segments, boxes, period)) / (2 * h)
+        gz = (distance_to_walls(px, py, pz + h, planes, segments, boxes, period)
+              - distance_to_walls(px, py, pz - h, planes, segments, boxes, period)) / (2 * h)
         r = max(d, floor)
         mag = soft_sphere_force(r, strength, exponent, force_scale) - force_scale * force_at_cutoff
         force[i, 0] += mag * gx
@@ -129,7 +129,7 @@ class SoftSphereWall:
             return
         for m in self.model.membranes:
             dmin = add_wall_repulsion(m.x, self.origin, self.units.grid_spacing, walls.planes, walls.segments,
-                                      walls.period, cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance,
+                                      walls.boxes, walls.period, cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance,
                                       self.h, self.force_to_lattice, self.force_at_cutoff, m.f)
             self.min_distance = min(self.min_distance, dmin)
 
