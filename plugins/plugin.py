@@ -58,8 +58,12 @@ def squeezelab_components():
 @hookimpl
 def squeezelab_benchmarks():
     from core.registry import BenchmarkSpec
+    from plugins.contacts import bench as wall_bench
     from plugins.study import bench, bench_compile
-    return [BenchmarkSpec(name="squeeze", summary="the study's whole case (warm-up, velocity targeting, passage): "
+    return [BenchmarkSpec(name="wall", summary="the wall contact's kernel alone on the study channel: a cell at x0 "
+                                               "and pressed into the slit, microseconds per call",
+                          add_arguments=wall_bench.add_arguments, run=wall_bench.run),
+            BenchmarkSpec(name="squeeze", summary="the study's whole case (warm-up, velocity targeting, passage): "
                                                   "wall time and the coupled step split by operation",
                           add_arguments=bench.add_arguments, run=bench.run),
             BenchmarkSpec(name="compile", summary="a scene's first run on an empty kernel cache: the time spent "

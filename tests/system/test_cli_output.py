@@ -85,6 +85,20 @@ def test_blow_up_stops_with_a_message_and_keeps_a_readable_file(tmp_path):
         assert np.abs(u).max() * 1e-8 / 1e-6 / np.sqrt(1 / 3) <= 0.35   # within the Mach limit it failed on
 
 
+def test_bench_wall_json(tmp_path):
+    """The wall benchmark times both placements, and the slit one has vertices within the cut-off (the gradient's
+    six extra distances), the one at x0 none (the study cell starts 1.5 um from the walls)."""
+    r = squeezelab("bench", "wall", "--repeats", "2", "--json", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["vertices"] == 2000 and out["threads"] >= 1
+    assert out["at_x0"]["within_cutoff"] == 0 and out["at_x0"]["min_distance_m"] > 5e-7
+    assert out["in_the_slit"]["within_cutoff"] > 0 and out["in_the_slit"]["min_distance_m"] < 5e-7
+    assert out["at_x0"]["us_per_call"] > 0 and out["in_the_slit"]["us_per_call"] > 0
+    r = squeezelab("bench", "wall", "--repeats", "0", cwd=tmp_path)
+    assert r.returncode == 2 and "--repeats" in r.stderr
+
+
 def test_bench_lbm_json(tmp_path):
     r = squeezelab("bench", "lbm", "--shape", "8,4,4", "--repeats", "2", "--steps", "3", "--json", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
