@@ -76,19 +76,15 @@ class WallShape:
         """``polygons``: closed [(x, y), ...] extruded along z; ``polygons_xz``: closed [(x, z), ...] extruded
         along y."""
         self.planes = np.asarray(planes, dtype=np.float64).reshape(-1, 3)
-        segs = []
+        segs, boxes = [], []
         for k, (poly, plane) in enumerate([(p, 0.0) for p in polygons] + [(p, 1.0) for p in polygons_xz]):
-            n = len(poly)
+            n, first = len(poly), len(segs)
             for j in range(n):
                 (ax, ay), (bx, by) = poly[j], poly[(j + 1) % n]
                 segs.append((ax, ay, bx, by, float(k), plane))
+            xs, qs = [v[0] for v in poly], [v[1] for v in poly]
+            boxes.append((min(xs), max(xs), min(qs), max(qs), first, len(segs), plane))
         self.segments = np.asarray(segs, dtype=np.float64).reshape(-1, 6)
-        boxes = []
-        for k in np.unique(self.segments[:, 4]) if len(segs) else []:
-            rows = np.flatnonzero(self.segments[:, 4] == k)
-            seg = self.segments[rows]
-            xs, qs = np.concatenate([seg[:, 0], seg[:, 2]]), np.concatenate([seg[:, 1], seg[:, 3]])
-            boxes.append((xs.min(), xs.max(), qs.min(), qs.max(), rows[0], rows[-1] + 1, seg[0, 5]))
         self.boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
         """Per polygon: its bounding box (x min, x max, q min, q max), its segments [first, end) and its plane."""
         self.period = float(period)

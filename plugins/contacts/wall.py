@@ -118,8 +118,7 @@ class SoftSphereWall:
         self.origin = np.asarray(self.geometry.origin, dtype=np.float64)
         self.force_to_lattice = units.to_lattice(1.0, "force")
         """N -> lattice force units, converted once (the kernel works in SI distances and forces)."""
-        self.force_at_cutoff = (cfg.exponent * cfg.strength * cfg.cutoff ** (-cfg.exponent - 1.0)
-                                if cfg.shifted else 0.0)
+        self.force_at_cutoff = SoftSphereLaw(cfg.strength, cfg.exponent).force(cfg.cutoff) if cfg.shifted else 0.0
         """N: what the shifted force subtracts (0 for Eq. 26's cut force)."""
 
     def add_forces(self, sim=None):
