@@ -69,6 +69,41 @@ def signed_distances(points, planes, segments, boxes, period, out):
         out[i] = distance_to_walls(points[i, 0], points[i, 1], points[i, 2], planes, segments, boxes, period)
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def smallest_distance(x, origin, dx, planes, segments, boxes, period):
+    """min over the points origin + dx x[i] (x in lattice coordinates) of ``distance_to_walls`` (the same number
+    to the rounding of the positions, which are formed here), visiting only the points that can be nearer than the nearest so far: a point whose planes are
+    all at least that far and whose every polygon box is farther (the test ``distance_to_walls`` applies to
+    a single point's polygons) cannot lower the minimum. For the study's channel this skips most vertices
+    (the squeeze reporter's min_wall_distance: 250 us per sample over all of them, one thread)."""
+    best = math.inf
+    for i in range(x.shape[0]):
+        px = origin[0] + dx * x[i, 0]
+        py = origin[1] + dx * x[i, 1]
+        pz = origin[2] + dx * x[i, 2]
+        p = (px, py, pz)
+        visit = False
+        for k in range(planes.shape[0]):
+            if planes[k, 2] * (p[int(planes[k, 0])] - planes[k, 1]) < best:
+                visit = True
+                break
+        if not visit and segments.shape[0] > 0:
+            # x into [0, period) as distance_to_walls has it, by floor: a float modulo costs more than this test
+            xp = px - period * math.floor(px / period) if period > 0.0 else px
+            for k in range(boxes.shape[0]):
+                q = py if boxes[k, 6] == 0.0 else pz
+                gx = max(boxes[k, 0] - xp, xp - boxes[k, 1], 0.0)
+                gy = max(boxes[k, 2] - q, q - boxes[k, 3], 0.0)
+                if not ((gx > 0.0 or gy > 0.0) and (best <= 0.0 or gx * gx + gy * gy > best * best * (1.0 + BOX_MARGIN))):
+                    visit = True
+                    break
+        if visit:
+            d = distance_to_walls(px, py, pz, planes, segments, boxes, period)
+            if d < best:
+                best = d
+    return best
+
+
 class WallShape:
     """The walls of a geometry for the kernels above (see the module docstring)."""
 
@@ -88,6 +123,11 @@ class WallShape:
         self.boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
         """Per polygon: its bounding box (x min, x max, q min, q max), its segments [first, end) and its plane."""
         self.period = float(period)
+
+    def smallest_distance(self, x, origin, dx: float) -> float:
+        """The smallest signed distance (m) of the points origin + dx x (x [n, 3] in lattice coordinates)."""
+        return float(smallest_distance(x, np.asarray(origin, dtype=np.float64), float(dx), self.planes, self.segments,
+                                       self.boxes, self.period))
 
     def signed_distance(self, points) -> np.ndarray:
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float64)))

@@ -68,6 +68,10 @@ class SqueezeObservables:
 
     def min_wall_distance(self) -> float:
         """Smallest distance (m) of any membrane vertex to the walls."""
+        walls = self.geometry.walls
+        if walls is not None:
+            return min(walls.smallest_distance(m.x, self.model.origin, self.model.units.grid_spacing)
+                       for m in self.model.membranes)
         return float(min(self.geometry.signed_distance(self.model.positions_si(m)).min() for m in self.model.membranes))
 
     def passed(self, margin: float = 0.0) -> bool:
