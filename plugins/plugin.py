@@ -3,7 +3,7 @@
 from core.hookspecs import hookimpl
 from core.registry import ComponentSpec
 from plugins import integrator, protocols
-from plugins.contacts import pair, tether, wall
+from plugins.contacts import pair, self_contact, tether, wall
 from plugins.couplings import ibm
 from plugins.reporters import shear, squeeze
 
@@ -41,6 +41,11 @@ def squeezelab_components():
                       summary="the nucleus held in its cell: F = -k (d - d0) between the centroids, k = 6 pi G a "
                               "(a departure from the study)",
                       citation="the elastic analogue of Stokes' drag on a sphere (correspondence principle)",
+                      requires={"membrane_model": "oif-neohookean"}),
+        ComponentSpec(kind="contact", name="membrane-self", factory=self_contact.make_self_contact,
+                      config_cls=self_contact.SelfContactConfig,
+                      summary="a membrane's vertices repelled from its own triangles beyond their ring, U = a r^-n "
+                              "less its value at r_cut (a departure from the study)",
                       requires={"membrane_model": "oif-neohookean"}),
         ComponentSpec(kind="reporter", name="squeeze", factory=squeeze.make_squeeze, config_cls=squeeze.SqueezeConfig,
                       summary="cell velocity, D, H, wall distance, constriction crossings and average velocity",

@@ -1,0 +1,99 @@
+"""The contact of a membrane with itself (plugins/contacts/self_contact.py): each vertex repelled from its own
+membrane's triangles beyond its ring, with the soft-sphere force less its value at the cut-off."""
+import numpy as np
+import pytest
+
+from core.errors import SceneError
+from plugins.contacts.laws import SOFT_SPHERE, SoftSphereLaw
+from plugins.contacts.self_contact import add_self_repulsion, vertex_rings
+from tests.system.test_coupling import capsule_scene
+
+
+def sheet(n: int, h: float, z: float, first: int = 0):
+    """A flat n x n grid of spacing h at height z, split into triangles: (positions, triangles, edges)."""
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    x = np.column_stack([i.ravel() * h, j.ravel() * h, np.full(n * n, z)])
+    tri, edges = [], set()
+    for a in range(n - 1):
+        for b in range(n - 1):
+            v = [first + a * n + b, first + (a + 1) * n + b, first + (a + 1) * n + b + 1, first + a * n + b + 1]
+            tri += [(v[0], v[1], v[2]), (v[0], v[2], v[3])]
+            edges |= {tuple(sorted(e)) for e in [(v[0], v[1]), (v[1], v[2]), (v[2], v[0]), (v[2], v[3]), (v[3], v[0])]}
+    return x, np.array(tri, np.int64), np.array(sorted(edges), np.int64)
+
+
+def test_two_sheets_of_one_membrane_repel_with_the_shifted_law():
+    """Two aligned sheets a gap g apart, one membrane: every vertex's closest point beyond its ring is the
+    vertex facing it across the gap, so each gets its own push F(g) - F(r_cut) away from the other sheet and
+    the reaction of the facing vertex's push, in all 2 (F(g) - F(r_cut)) (soft sphere, F = n a r^-(n+1));
+    the forces sum to zero."""
+    n, h, g, r_cut = 6, 1.0, 0.3, 0.5
+    xa, ta, ea = sheet(n, h, 0.0)
+    xb, tb, eb = sheet(n, h, g, first=n * n)
+    x, tri, edges = np.vstack([xa, xb]), np.vstack([ta, tb]), np.vstack([ea, eb])
+    start, ring = vertex_rings(x.shape[0], edges)
+    law = SoftSphereLaw(2e-3, 1.2)
+    f = np.zeros_like(x)
+    fc = law.force(r_cut)
+    hits, rmin = add_self_repulsion(x, tri, start, ring, SOFT_SPHERE, *law.kernel_params(), r_cut, fc, f)
+    assert hits == 2 * n * n and rmin == pytest.approx(g, rel=1e-12)
+    push = 2 * (law.force(g) - fc)
+    np.testing.assert_allclose(f[:n * n, 2], -push, rtol=1e-10)
+    np.testing.assert_allclose(f[n * n:, 2], push, rtol=1e-10)
+    np.testing.assert_allclose(f[:, :2], 0.0, atol=1e-12 * push)
+    assert np.abs(f.sum(axis=0)).max() < 1e-12 * push
+
+
+def test_beyond_the_range_and_within_the_ring_nothing_acts():
+    """The same sheets a gap beyond r_cut apart feel nothing, and so does one sheet on its own (its nearest
+    triangles beyond each vertex's ring lie an edge away, beyond r_cut)."""
+    n, h, r_cut = 5, 1.0, 0.5
+    xa, ta, ea = sheet(n, h, 0.0)
+    xb, tb, eb = sheet(n, h, 0.6, first=n * n)
+    law = SoftSphereLaw(2e-3, 1.2)
+    for x, tri, edges in [(np.vstack([xa, xb]), np.vstack([ta, tb]), np.vstack([ea, eb])), (xa, ta, ea)]:
+        start, ring = vertex_rings(x.shape[0], edges)
+        f = np.zeros_like(x)
+        hits, _ = add_self_repulsion(x, tri, start, ring, SOFT_SPHERE, *law.kernel_params(), r_cut, law.force(r_cut), f)
+        assert hits == 0 and not f.any()
+
+
+def test_vertex_rings_are_each_vertex_and_its_neighbours():
+    start, ring = vertex_rings(4, np.array([[0, 1], [1, 2], [2, 3], [3, 0], [0, 2]]))
+    assert [sorted(ring[start[v]:start[v + 1]]) for v in range(4)] == [[0, 1, 2, 3], [0, 1, 2], [0, 1, 2, 3], [0, 2, 3]]
+
+
+def self_contact_scene(**cfg):
+    scene, _ = capsule_scene("friction-ibm")
+    scene["components"]["contact"] = ["membrane-self"]
+    scene["contact"] = {"membrane-self": cfg}
+    return scene
+
+
+@pytest.mark.parametrize("r_cut", [3e-7, 2e-8])
+def test_a_flattened_cell_is_pushed_apart_and_keeps_its_momentum(make_sim, r_cut):
+    """A 200-vertex cell (radius 3 um) squashed in z until its top and bottom come within the range: the top
+    is pushed up, the bottom down, and the membrane's forces sum to zero; the undeformed cell feels nothing.
+    A range 300 times shorter than the cell works as well (no blow-up is reported for a large cell)."""
+    sim = make_sim(self_contact_scene(r_cut=r_cut))
+    m = sim.components["membrane_model"].membranes[0]
+    contact = sim.components["contact"][0]
+    m.f[...] = 0.0
+    contact.add_forces()
+    assert contact.pairs == 0 and not m.f.any()
+    c = m.x.mean(axis=0)
+    m.x[:, 2] = c[2] + (m.x[:, 2] - c[2]) * 0.5 * r_cut / 3e-6      # 6 um tall -> half the range
+    contact.add_forces()
+    assert contact.pairs > 0
+    up = m.x[:, 2] > c[2]
+    assert m.f[up, 2].sum() > 0 and m.f[~up, 2].sum() < 0
+    assert np.abs(m.f.sum(axis=0)).max() < 1e-10 * np.abs(m.f).max()
+
+
+@pytest.mark.parametrize("cfg, field, match", [({"membrane": "core"}, "membrane", "core"),
+                                               ({"r_cut": -1e-7}, "r_cut", "r_cut"),
+                                               ({"r_cut": 2e-6}, "r_cut", "beyond each vertex's ring")])
+def test_a_contact_that_cannot_work_is_refused_by_name(make_sim, cfg, field, match):
+    with pytest.raises(SceneError, match=match) as err:
+        make_sim(self_contact_scene(**cfg))
+    assert str(err.value).startswith(f"contact.membrane-self.{field} = ")
