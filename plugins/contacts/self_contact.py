@@ -7,8 +7,9 @@ and with the walls closer than the scene's 0.5 um the membrane folds through its
 (docs/validation.md, "How the cell's volume sits in the slit"; docs/pc3_cross_section.py measures it).
 
 Each vertex p is repelled from the closest point q of the membrane's triangles that have none of p's ring as
-a vertex (p and the vertices one edge away: the triangles around p and around its neighbours, which a vertex
-always touches or nearly so), when |p - q| < r_cut. The force is the soft-sphere law U = a r^-n of Eq. 26
+a vertex (p and the vertices up to ``excluded_rings`` edges away, 2 by default: the triangles around p and
+around its nearest neighbours, which lie in p's own sheet), when |p - q| < r_cut. So a fold is felt once its
+two sheets are more than about three edges apart along the membrane. The force is the soft-sphere law U = a r^-n of Eq. 26
 less its value at the cut-off, so it rises from zero at r_cut (the wall contact's ``shifted`` form); it acts
 along p - q, and its reaction goes to the triangle's three vertices with q's barycentric weights, so the
 membrane's momentum is unchanged. Unlike the nucleus-cell surface contact it has no inside: two sheets of
@@ -21,6 +22,7 @@ import math
 import attrs
 import numba
 import numpy as np
+import scipy.sparse
 
 from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
@@ -39,21 +41,10 @@ class SelfContactConfig:
     exponent: float = quantity(1.2, None, "n (Eq. 26's 1.2)", check=positive)
     r_cut: float = quantity(2e-7, "length", "range (m): a vertex closer than this to a sheet of its own membrane "
                                             "beyond its ring is repelled", check=positive)
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
-def _nearer_beyond_ring(x, tri, cen, rad, r_cut, t, px, py, pz, mark, p, best, bt, ba, bb, bc):
-    """``pair._nearer`` for a triangle of p's own membrane: skipped when one of its vertices is in p's ring
-    (mark[v] == p) or p is beyond r_cut of its bounding sphere."""
-    if mark[tri[t, 0]] == p or mark[tri[t, 1]] == p or mark[tri[t, 2]] == p:
-        return best, bt, ba, bb, bc
-    reach = r_cut + rad[t]
-    if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
-        return best, bt, ba, bb, bc
-    dd, wa, wb, wc = _closest_on(x, tri, t, px, py, pz)
-    if dd < best:
-        return dd, t, wa, wb, wc
-    return best, bt, ba, bb, bc
+    excluded_rings: int = quantity(2, None, "a vertex ignores the triangles that have a vertex within this many "
+                                            "edges of it (its ring): 1 leaves the next triangles in the plane within "
+                                            "reach of the search, at about 8 x the cost on the study case",
+                                   check=positive)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
@@ -83,13 +74,31 @@ def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_a
             mark[ring[k]] = p
         px, py, pz = x[p, 0], x[p, 1], x[p, 2]
         best, bt, ba, bb, bc = r_cut * r_cut, -1, 0.0, 0.0, 0.0
-        for k in range(neighbour_bins(px, py, pz, lo, dims, h, bins)):
-            for s in range(start[bins[k]], start[bins[k] + 1]):
-                best, bt, ba, bb, bc = _nearer_beyond_ring(x, tri, cen, rad, r_cut, small[order[s]], px, py, pz,
-                                                           mark, p, best, bt, ba, bb, bc)
-        for t in big:
-            best, bt, ba, bb, bc = _nearer_beyond_ring(x, tri, cen, rad, r_cut, t, px, py, pz, mark, p,
-                                                       best, bt, ba, bb, bc)
+        nb = neighbour_bins(px, py, pz, lo, dims, h, bins)
+        # the bins' triangles, then the large ones; written out rather than through a helper returning the
+        # best so far (measured: 12.3 ms against 3.2 ms for this loop on the study case's cell, one thread)
+        k, s, s_end = 0, 0, 0
+        while True:
+            if s == s_end:
+                if k < nb:
+                    s, s_end = start[bins[k]], start[bins[k] + 1]
+                    k += 1
+                    continue
+                if k - nb >= big.shape[0]:
+                    break
+                t = big[k - nb]
+                k += 1
+            else:
+                t = small[order[s]]
+                s += 1
+            if mark[tri[t, 0]] == p or mark[tri[t, 1]] == p or mark[tri[t, 2]] == p:
+                continue
+            reach = r_cut + rad[t]
+            if (px - cen[t, 0]) ** 2 + (py - cen[t, 1]) ** 2 + (pz - cen[t, 2]) ** 2 >= reach * reach:
+                continue
+            dd, wa, wb, wc = _closest_on(x, tri, t, px, py, pz)
+            if dd < best:
+                best, bt, ba, bb, bc = dd, t, wa, wb, wc
         if bt < 0:
             continue
         ia, ib, ic = tri[bt, 0], tri[bt, 1], tri[bt, 2]
@@ -113,16 +122,18 @@ def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_a
     return hits, rmin
 
 
-def vertex_rings(n: int, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(start [n + 1], members): each vertex and its neighbours one edge away, as compressed rows."""
+def vertex_rings(n: int, edges: np.ndarray, rings: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(start [n + 1], members): each vertex and the vertices up to ``rings`` edges away, as compressed rows."""
     e = np.asarray(edges, dtype=np.int64)
     own = np.arange(n, dtype=np.int64)
-    rows = np.concatenate([own, e[:, 0], e[:, 1]])
-    cols = np.concatenate([own, e[:, 1], e[:, 0]])
-    order = np.argsort(rows, kind="stable")
-    start = np.zeros(n + 1, np.int64)
-    np.add.at(start, rows + 1, 1)
-    return np.cumsum(start), np.ascontiguousarray(cols[order])
+    step = scipy.sparse.csr_matrix((np.ones(n + 2 * len(e)), (np.concatenate([own, e[:, 0], e[:, 1]]),
+                                                              np.concatenate([own, e[:, 1], e[:, 0]]))), shape=(n, n))
+    reach = step
+    for _ in range(rings - 1):
+        reach = reach @ step
+    reach = reach.tocsr()
+    reach.sort_indices()
+    return reach.indptr.astype(np.int64), reach.indices.astype(np.int64)
 
 
 class SelfRepulsion(PairRepulsion):
@@ -133,7 +144,7 @@ class SelfRepulsion(PairRepulsion):
         law = SoftSphereLaw(context.units.strength_to_lattice(cfg.strength, cfg.exponent), cfg.exponent)
         named_membranes(context.component("membrane_model"), (cfg.membrane,), context.path("contact", "membrane"))
         super().__init__(law, cfg.r_cut, (cfg.membrane, cfg.membrane), context, "membrane-self")
-        self.ring_start, self.ring = vertex_rings(self.a.n, self.a.edges)
+        self.ring_start, self.ring = vertex_rings(self.a.n, self.a.edges, cfg.excluded_rings)
         self.force_at_cut = law.force(self.r_cut)
         """The law's force at the cut-off (lattice units), which the contact subtracts: zero force there."""
         # in its starting shape no vertex may reach its own membrane beyond its ring: a range that does pushes

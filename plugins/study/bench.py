@@ -14,7 +14,8 @@ SCENE = SCENE_DIR / "study_squeeze.toml"
 
 GROUPS = {"fluid": ("fluid", "fluid-stability"),
           "membranes": ("zero-forces", "membrane-forces", "integrate", "membrane-check", "nucleus-containment"),
-          "contact": ("wall-repulsion", "contact-morse", "contact-soft-sphere-pair"),
+          "contact": ("wall-repulsion", "contact-morse", "contact-soft-sphere-pair", "contact-membrane-self",
+                      "contact-nucleus-tether"),
           "coupling": ("friction-coupling", "peskin-spread", "peskin-advect"),
           "damage": ("pores-md-cgmd", "pores-cgmd", "pores-threshold"),
           "reporters": ("squeeze-crossings", "series", "keep-good-state", "mesh-snapshots")}

@@ -61,6 +61,9 @@ def test_beyond_the_range_and_within_the_ring_nothing_acts():
 def test_vertex_rings_are_each_vertex_and_its_neighbours():
     start, ring = vertex_rings(4, np.array([[0, 1], [1, 2], [2, 3], [3, 0], [0, 2]]))
     assert [sorted(ring[start[v]:start[v + 1]]) for v in range(4)] == [[0, 1, 2, 3], [0, 1, 2], [0, 1, 2, 3], [0, 2, 3]]
+    start, ring = vertex_rings(5, np.array([[0, 1], [1, 2], [2, 3], [3, 4]]), rings=2)     # a chain
+    assert [sorted(ring[start[v]:start[v + 1]]) for v in range(5)] == [[0, 1, 2], [0, 1, 2, 3], [0, 1, 2, 3, 4],
+                                                                       [1, 2, 3, 4], [2, 3, 4]]
 
 
 def self_contact_scene(**cfg):
