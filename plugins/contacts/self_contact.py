@@ -47,16 +47,22 @@ class SelfContactConfig:
                                    check=positive)
 
 
+FLOOR = 0.1
+"""Closer than this fraction of r_cut the force keeps its value there: (10^(n+1) - 1) F(r_cut), 157 F(r_cut)
+for n = 1.2 (a bounded kick for a vertex that has come through)."""
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_at_cut, f):
     """Add the self-contact (module docstring) to the forces f of the membrane (x, tri): vertex p's ring is
     ring[ring_start[p]:ring_start[p + 1]]. Returns (vertices within r_cut, smallest distance or r_cut);
-    (-1, nan) when the positions have blown up (nothing is added).
+    (-1, nan) when the positions span too many cells to bin (flung apart; nothing is added). x must be finite.
 
     Search as ``pair.add_surface_repulsion``: the triangles' bounding spheres, those up to twice the mean
     radius binned by centroid in cubes of r_cut + that radius, the larger ones tested against every vertex."""
-    # no bound on x / r_cut here (the two-membrane kernels check one): the cell list's side is r_cut plus the
-    # triangles' radius, and build_cell_list refuses a non-finite or flung state itself
+    # positions must be finite (the caller checks: a test inside this fastmath kernel may be folded away). No
+    # bound on x / r_cut here (the two-membrane kernels check one): the cell list's side is r_cut plus the
+    # triangles' radius, and build_cell_list refuses a flung state itself
     cen, rad = _triangle_spheres(x, tri)
     big_r = 2.0 * rad.mean()
     small = np.nonzero(rad <= big_r)[0]
@@ -76,7 +82,7 @@ def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_a
         best, bt, ba, bb, bc = r_cut * r_cut, -1, 0.0, 0.0, 0.0
         nb = neighbour_bins(px, py, pz, lo, dims, h, bins)
         # the bins' triangles, then the large ones; written out rather than through a helper returning the
-        # best so far (measured: 12.3 ms against 3.2 ms for this loop on the study case's cell, one thread)
+        # best so far (measured: 12.3 ms against 3.6 ms for the kernel on the study case's deformed cell, one thread)
         k, s, s_end = 0, 0, 0
         while True:
             if s == s_end:
@@ -106,11 +112,12 @@ def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_a
         dy = py - (ba * x[ia, 1] + bb * x[ib, 1] + bc * x[ic, 1])
         dz = pz - (ba * x[ia, 2] + bb * x[ib, 2] + bc * x[ic, 2])
         r = math.sqrt(best)
-        if r <= 1e-9 * r_cut:
-            continue                               # on the sheet: no direction to push along
-        mag = pair_force(law, max(r, 1e-6 * r_cut), c0, c1, c2) - force_at_cut
         hits += 1
         rmin = min(rmin, r)
+        if r <= 1e-9 * r_cut:
+            continue                               # on the sheet: counted, but no direction to push along
+        # closer than FLOOR r_cut the force keeps its value there (as the wall contact's min_distance)
+        mag = pair_force(law, max(r, FLOOR * r_cut), c0, c1, c2) - force_at_cut
         fx, fy, fz = mag * dx / r, mag * dy / r, mag * dz / r
         f[p, 0] += fx
         f[p, 1] += fy
@@ -156,10 +163,13 @@ class SelfRepulsion(PairRepulsion):
             raise SceneError(context.path("contact", "r_cut"), cfg.r_cut,
                              f"reaches the {cfg.membrane} membrane's own triangles beyond each vertex's ring in its "
                              f"starting shape ({hits} vertices, the closest at {u.from_lattice(rmin, 'length'):.3g} m): "
-                             f"use less than that; the range must be shorter than the mesh's edges")
+                             f"use less than that or raise excluded_rings (now {cfg.excluded_rings}): the range must be shorter "
+                             f"than the distance to the triangles beyond the ring, about {cfg.excluded_rings} edges")
 
     def add_forces(self, sim=None):
         law, (c0, c1, c2) = self.law.law, self.law.kernel_params()
+        if not np.isfinite(self.a.x).all():
+            raise SimulationError(blown_up_message(self.a, self.a, self.units, sim), BLEW_UP)
         self.pairs, rmin = add_self_repulsion(self.a.x, self.a.triangles, self.ring_start, self.ring, law, c0, c1,
                                               c2, self.r_cut, self.force_at_cut, self.a.f)
         if self.pairs < 0:

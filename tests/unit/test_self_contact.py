@@ -100,3 +100,62 @@ def test_a_contact_that_cannot_work_is_refused_by_name(make_sim, cfg, field, mat
     with pytest.raises(SceneError, match=match) as err:
         make_sim(self_contact_scene(**cfg))
     assert str(err.value).startswith(f"contact.membrane-self.{field} = ")
+
+
+def brute_force(x, tri, start, ring, law, r_cut):
+    """The contact by its definition, over every triangle: for each vertex the nearest triangle beyond its ring
+    (closest point by pair.closest_point_on_triangle) and the shifted law, the reaction by barycentric weights."""
+    from plugins.contacts.pair import closest_point_on_triangle
+    f = np.zeros_like(x)
+    fc = law.force(r_cut)
+    for p in range(x.shape[0]):
+        own = set(ring[start[p]:start[p + 1]])
+        best = (r_cut, None)
+        for t, (a, b, c) in enumerate(tri):
+            if own & {a, b, c}:
+                continue
+            w = closest_point_on_triangle(*x[p], *x[a], *x[b], *x[c])
+            q = w[0] * x[a] + w[1] * x[b] + w[2] * x[c]
+            r = np.linalg.norm(x[p] - q)
+            if r < best[0]:
+                best = (r, (t, w, q))
+        if best[1] is None:
+            continue
+        r, (t, w, q) = best
+        force = (law.force(max(r, 0.1 * r_cut)) - fc) * (x[p] - q) / r
+        f[p] += force
+        for v, wv in zip(tri[t], w):
+            f[v] -= wv * force
+    return f
+
+
+def test_the_search_finds_what_every_triangle_would_give_on_a_crumpled_membrane():
+    """A sphere crushed into a crumpled pancake, with some triangles stretched far beyond the others' size
+    (the search's separate list of large triangles): the kernel's forces are those of the contact's definition
+    over every triangle (fractional barycentric weights included)."""
+    from membranes.mesh import sphere
+    mesh = sphere(300, 3.0)
+    rng = np.random.default_rng(4)
+    x = mesh.vertices.copy()
+    x[:, 2] *= 0.05
+    x += rng.normal(0, 0.05, x.shape)
+    x[:5] *= 1.8                                          # a few long edges: large triangles
+    start, ring = vertex_rings(x.shape[0], mesh.edges, 2)
+    law, r_cut = SoftSphereLaw(2e-3, 1.2), 0.35
+    f = np.zeros_like(x)
+    hits, _ = add_self_repulsion(x, mesh.triangles, start, ring, SOFT_SPHERE, *law.kernel_params(), r_cut,
+                                 law.force(r_cut), f)
+    assert hits > 50
+    np.testing.assert_allclose(f, brute_force(x, mesh.triangles, start, ring, law, r_cut), rtol=1e-9,
+                               atol=1e-12 * np.abs(f).max())
+
+
+def test_a_blown_up_membrane_stops_the_run_by_name(make_sim):
+    """A non-finite position is a blow-up (SimulationError, BLEW_UP), found before the kernel bins anything."""
+    from core.errors import BLEW_UP, SimulationError
+    sim = make_sim(self_contact_scene())
+    m = sim.components["membrane_model"].membranes[0]
+    m.x[3, 1] = np.nan
+    with pytest.raises(SimulationError, match="blew up") as err:
+        sim.components["contact"][0].add_forces()
+    assert err.value.outcome == BLEW_UP
