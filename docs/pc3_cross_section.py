@@ -6,9 +6,11 @@ Usage::
 
 Reads the mesh snapshots of ``squeezelab run scenes/pc3_validation.toml`` (output.mesh_interval) and, for the
 snapshot nearest each of the four positions of docs/pc3_validation.py, the area A(x) of the cell's section by
-the plane x = const. A(x) is found by rasterising the closed mesh along lines in x on a (y, z) grid of the
-given spacing (``flowsolvers.inner_fluid.paint_inside`` on a fine grid): A(x) = (inside lines at x) x spacing^2;
-its integral is printed beside the mesh's own volume as a check.
+the plane x = const. The closed mesh is rasterised along lines in x on a (y, z) grid of the given spacing, each
+crossing signed by its triangle's normal, so that every raster node gets its winding number: A(x) is the area
+inside the cell at least once (winding 1 or more). Where the membrane has passed through itself a node is
+enclosed twice (winding 2) or inside out (winding below 0); those volumes are printed apart, and the occupied
+volume plus the first less the second is the mesh's own volume (printed beside it as a check).
 
 Printed per position: the cell's volume before the slit, in it and after it; in the slit, the mean and the
 largest A against the slit's section; and the length a cell of this volume would need at that mean fill.
@@ -22,6 +24,7 @@ import sys
 import tomllib
 from pathlib import Path
 
+import attrs
 import h5py
 import math
 
@@ -32,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from pc3_validation import RULES, TABLE_III, analyse  # noqa: E402
+from plugins.contacts.wall import SoftSphereWallConfig  # noqa: E402
 
 UM = 1e6
 
@@ -99,6 +103,14 @@ def section_profile(x: np.ndarray, triangles: np.ndarray, spacing: float) -> tup
     return lo[0] + np.arange(nx) * spacing, out * spacing ** 2
 
 
+def self_overlap(area_w: np.ndarray, spacing: float) -> tuple[float, float]:
+    """(volume enclosed twice or more, counted once per extra layer: sum over w >= 2 of (w - 1) A_w dx; volume
+    inside out: sum over w < 0 of |w| A_w dx) from ``section_profile``'s areas: zero for a membrane that does not
+    pass through itself. The occupied volume (w >= 1) plus the first less the second is the mesh's volume."""
+    w = np.arange(-2, 4)[:, None]
+    return (float(((w[4:] - 1) * area_w[4:]).sum() * spacing), float((-w[:2] * area_w[:2]).sum() * spacing))
+
+
 def mesh_volume(x: np.ndarray, tri: np.ndarray) -> float:
     a, b, c = x[tri[:, 0]], x[tri[:, 1]], x[tri[:, 2]]
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
@@ -118,56 +130,59 @@ def main(argv=None) -> int:
     scene = tomllib.loads(text.decode() if isinstance(text, bytes) else str(text))
     geometry = scene.get("geometry", {})
     width, depth = float(geometry["constriction_width"]), float(geometry["depth"])
-    cutoff = float(scene.get("contact", {}).get("soft-sphere-wall", {}).get("cutoff", 0.0))
+    walls = scene.get("contact", {}).get("soft-sphere-wall")
+    listed = "soft-sphere-wall" in scene.get("components", {}).get("contact", [])
+    cutoff = float((walls or {}).get("cutoff", attrs.fields(SoftSphereWallConfig).cutoff.default)) if listed else 0.0
     reach = (width - 2 * cutoff) * (depth - 2 * cutoff)
-    """The section the vertices can fill: the slit less the wall contact's cut-off on every side."""
+    """The section the vertices reach before the wall contact pushes: the slit less its cut-off on every side (a
+    soft bound: pressed, vertices come closer)."""
     xs, xe = r["x_s"], r["x_e"]
     cell_volume = mesh_volume(cell[0], tri)
     slit = width * depth
     print(f"slit {xs * UM:.1f}-{xe * UM:.1f} um, section {width * UM:.2f} x {depth * UM:.2f} = {slit * 1e12:.1f} um^2; "
-          f"raster {args.spacing * UM:.2f} um; within the wall cut-off {cutoff * UM:.2f} um of the scene file: "
-          f"{reach * 1e12:.1f} um^2, which a cell of this volume fills over {cell_volume / reach * UM:.1f} um at the least")
+          f"raster {args.spacing * UM:.2f} um; less the wall cut-off {cutoff * UM:.2f} um: {reach * 1e12:.1f} um^2, "
+          f"which a cell of this volume fills over {cell_volume / reach * UM:.1f} um")
     print("| position | rule | snapshot - event (us) | V before / in / after the slit (um^3) | mean A in the slit "
           "(um^2) | largest A in the slit (um^2) at x - x_s (um) | V / mean A (um) | D ours, exp. (um) | "
-          "V at winding 2+ / below 0 (um^3) |")
+          "counted twice / inside out (um^3) |")
     print("|---|---|---|---|---|---|---|---|---|")
     profiles = []
-    windings = np.arange(-2, 4)[:, None]
     for i, te in enumerate(events):
         if te is None:
             continue
         k = int(np.argmin(np.abs(mt - te)))
         xk = cell[k]
         px, area_w = section_profile(xk, tri, args.spacing)
-        area = (windings * area_w).sum(axis=0)                      # the winding-weighted section
+        area = area_w[3:].sum(axis=0)                      # inside the cell at least once (winding 1 or more)
         dv = area * args.spacing
         before, inside, after = dv[px < xs].sum(), dv[(px >= xs) & (px < xe)].sum(), dv[px >= xe].sum()
         total = mesh_volume(xk, tri)
+        twice, inverted = self_overlap(area_w, args.spacing)
         occupied = (px >= xs) & (px < xe) & (area > 0)
         mean_fill = float(area[occupied].mean()) if occupied.any() else 0.0
         in_slit = np.where((px >= xs) & (px < xe), area, -np.inf)
         j = int(np.argmax(in_slit))
-        overlap = (windings[4:] * area_w[4:]).sum() * args.spacing, -(windings[:2] * area_w[:2]).sum() * args.spacing
         profiles.append((i, px, area))
         print(f"| {i + 1} | {RULES[i]} | {(mt[k] - te) * 1e6:+.1f} | {before * 1e18:.0f} / {inside * 1e18:.0f} / "
-              f"{after * 1e18:.0f} (sum {dv.sum() * 1e18:.0f}, mesh {total * 1e18:.0f}) | {mean_fill * 1e12:.1f} | "
+              f"{after * 1e18:.0f} (+ {twice * 1e18:.0f} - {inverted * 1e18:.0f} = {(dv.sum() + twice - inverted) * 1e18:.0f}, "
+              f"mesh {total * 1e18:.0f}) | {mean_fill * 1e12:.1f} | "
               + (f"{area[j] * 1e12:.1f} at {(px[j] - xs) * UM:+.1f}" if occupied.any() else "–") + " | "
               f"{(total / mean_fill * UM) if mean_fill else float('nan'):.1f} | "
               f"{(xk[:, 0].max() - xk[:, 0].min()) * UM:.2f}, {TABLE_III['b'][i][0]:.2f} | "
-              f"{overlap[0] * 1e18:.0f} / {overlap[1] * 1e18:.0f} |")
-    # the membrane through itself over the whole passage: the volume under two or more layers in every snapshot
+              f"{twice * 1e18:.0f} / {inverted * 1e18:.0f} |")
+    # the membrane through itself over the whole passage, in every snapshot
     worst = (0.0, None)
     for k in range(len(mt)):
-        px, area_w = section_profile(cell[k], tri, args.spacing)
-        v2 = float((windings[4:] * area_w[4:]).sum() * args.spacing)
-        if v2 > worst[0]:
-            worst = (v2, k)
-    if worst[1] is None:
-        print("the cell membrane never passes through itself in the snapshots")
+        v = sum(self_overlap(section_profile(cell[k], tri, args.spacing)[1], args.spacing))
+        if v > worst[0]:
+            worst = (v, k)
+    if worst[1] is None or worst[0] < 1e-18:
+        print("the cell membrane never passes through itself in the snapshots (less than 1 um^3 counted twice or "
+              "inside out)")
     else:
         k = worst[1]
-        print(f"largest volume under two or more layers of the cell membrane: {worst[0] * 1e18:.0f} um^3 "
-              f"({worst[0] / mesh_volume(cell[k], tri):.1%} of the cell), at centroid - x_s = "
+        print(f"largest volume the membrane encloses twice or inside out (it has passed through itself): "
+              f"{worst[0] * 1e18:.0f} um^3 ({worst[0] / mesh_volume(cell[k], tri):.1%} of the cell), at centroid - x_s = "
               f"{(cell[k][:, 0].mean() - xs) * UM:+.1f} um (snapshot at {mt[k] * 1e6:.0f} us)")
     if args.plot:
         import matplotlib
@@ -178,6 +193,7 @@ def main(argv=None) -> int:
             ax.plot((px - xs) * UM, area * 1e12, label=f"{i + 1}: {RULES[i]}")
         ax.axhline(slit * 1e12, color="k", lw=0.8, ls="--", label="slit section")
         ax.axhline(reach * 1e12, color="k", lw=0.8, ls=":", label=f"less the {cutoff * UM:g} um wall cut-off")
+        ax.set_title("section inside the cell (counted once where the membrane has folded through itself)", fontsize=8)
         ax.axvspan(0, (xe - xs) * UM, color="0.9", zorder=0)
         ax.set_xlabel("x - x_s (um)")
         ax.set_ylabel("cell section A(x) (um^2)")
