@@ -195,6 +195,21 @@ def _triangle_spheres(xs, tri):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
+def bin_triangles(xs, tri, r_cut):
+    """The surface search's set-up: the triangles' bounding spheres (centroid, radius); those up to twice the
+    mean radius (``small``) binned by centroid in a cell list of side h = r_cut + that radius, the larger ones
+    (``big``) apart. Returns (cen, rad, small, big, h, lo, dims, start, order, ok), the last five
+    ``build_cell_list``'s."""
+    cen, rad = _triangle_spheres(xs, tri)
+    big_r = 2.0 * rad.mean()
+    small = np.nonzero(rad <= big_r)[0]
+    big = np.nonzero(rad > big_r)[0]
+    h = r_cut + big_r
+    lo, dims, start, order, ok = build_cell_list(cen[small], h)
+    return cen, rad, small, big, h, lo, dims, start, order, ok
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _closest_on(xs, tri, t, px, py, pz):
     ia, ib, ic = tri[t, 0], tri[t, 1], tri[t, 2]
     wa, wb, wc = closest_point_on_triangle(px, py, pz, xs[ia, 0], xs[ia, 1], xs[ia, 2], xs[ib, 0], xs[ib, 1],
@@ -231,12 +246,7 @@ def add_surface_repulsion(xs, tri, xp, law, c0, c1, c2, r_cut, fs, fp):
     (-1, nan) when the positions have blown up (``build_cell_list``: nothing is added)."""
     if not (_bounded(xs, r_cut) and _bounded(xp, r_cut)):
         return -1, math.nan
-    cen, rad = _triangle_spheres(xs, tri)
-    big_r = 2.0 * rad.mean()
-    small = np.nonzero(rad <= big_r)[0]
-    big = np.nonzero(rad > big_r)[0]
-    h = r_cut + big_r
-    lo, dims, start, order, ok = build_cell_list(cen[small], h)
+    cen, rad, small, big, h, lo, dims, start, order, ok = bin_triangles(xs, tri, r_cut)
     if not ok:
         return -1, math.nan
     bins = np.empty(27, np.int64)

@@ -27,8 +27,8 @@ import scipy.sparse
 from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
 from plugins.contacts.laws import SoftSphereLaw, pair_force
-from plugins.contacts.pair import (PairRepulsion, _closest_on, _triangle_spheres, blown_up_message,
-                                   build_cell_list, named_membranes, neighbour_bins)
+from plugins.contacts.pair import (PairRepulsion, _closest_on, bin_triangles, blown_up_message, named_membranes,
+                                   neighbour_bins)
 
 
 @attrs.frozen(kw_only=True)
@@ -63,12 +63,7 @@ def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_a
     # positions must be finite (the caller checks: a test inside this fastmath kernel may be folded away). No
     # bound on x / r_cut here (the two-membrane kernels check one): the cell list's side is r_cut plus the
     # triangles' radius, and build_cell_list refuses a flung state itself
-    cen, rad = _triangle_spheres(x, tri)
-    big_r = 2.0 * rad.mean()
-    small = np.nonzero(rad <= big_r)[0]
-    big = np.nonzero(rad > big_r)[0]
-    h = r_cut + big_r
-    lo, dims, start, order, ok = build_cell_list(cen[small], h)
+    cen, rad, small, big, h, lo, dims, start, order, ok = bin_triangles(x, tri, r_cut)
     if not ok:
         return -1, math.nan
     bins = np.empty(27, np.int64)
