@@ -42,8 +42,8 @@ class SelfContactConfig:
     r_cut: float = quantity(2e-7, "length", "range (m): a vertex closer than this to a sheet of its own membrane "
                                             "beyond its ring is repelled", check=positive)
     excluded_rings: int = quantity(2, None, "a vertex ignores the triangles that have a vertex within this many "
-                                            "edges of it (its ring): 1 leaves the next triangles in the plane within "
-                                            "reach of the search, at about 8 x the cost on the study case",
+                                            "edges of it (its ring); with 1 the next triangles of its own sheet lie "
+                                            "one edge away, so r_cut must stay below the shortest edge's height",
                                    check=positive)
 
 
