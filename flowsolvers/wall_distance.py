@@ -20,12 +20,13 @@ times 1 + BOX_MARGIN: its distance is at least the box's, so the minimum is the 
 the rounding of the two ways of computing it)."""
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def distance_to_walls(px, py, pz, planes, segments, boxes, period):
-    """Signed distance of the point (px, py, pz) to the walls (planes, polygon segments, their bounding boxes,
-    period as in WallShape). A polygon whose bounding box is farther than the nearest wall found so far is not
-    visited: it cannot be nearer (the point is outside it), so the distance is the one over all segments."""
-    d = math.inf
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def distance_to_walls_below(px, py, pz, planes, segments, boxes, period, bound):
+    """min(bound, signed distance of the point (px, py, pz) to the walls) (planes, polygon segments, their
+    bounding boxes, period as in WallShape). A polygon whose bounding box is farther than the nearest wall found
+    so far, or than ``bound``, is not visited: it cannot be nearer (the point is outside it), so the result is
+    the one over all segments."""
+    d = bound
     p = (px, py, pz)
     for k in range(planes.shape[0]):
         dk = planes[k, 2] * (p[int(planes[k, 0])] - planes[k, 1])
@@ -63,6 +64,12 @@ def distance_to_walls(px, py, pz, planes, segments, boxes, period):
     return d
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def distance_to_walls(px, py, pz, planes, segments, boxes, period):
+    """Signed distance of the point (px, py, pz) to the walls (``distance_to_walls_below`` without a bound)."""
+    return distance_to_walls_below(px, py, pz, planes, segments, boxes, period, math.inf)
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def signed_distances(points, planes, segments, boxes, period, out):
     for i in numba.prange(points.shape[0]):
@@ -72,35 +79,14 @@ def signed_distances(points, planes, segments, boxes, period, out):
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def smallest_distance(x, origin, dx, planes, segments, boxes, period):
     """min over the points origin + dx x[i] (x in lattice coordinates) of ``distance_to_walls`` (the same number
-    to the rounding of the positions, which are formed here), visiting only the points that can be nearer than the nearest so far: a point whose planes are
-    all at least that far and whose every polygon box is farther (the test ``distance_to_walls`` applies to
-    a single point's polygons) cannot lower the minimum. For the study's channel this skips most vertices
-    (the squeeze reporter's min_wall_distance: 250 us per sample over all of them, one thread)."""
+    to the rounding of the positions, which are formed here): each point's distance is bounded by the nearest so
+    far (``distance_to_walls_below``), so the polygons of a point that cannot be nearer are not visited. For the
+    study's channel that is most vertices (the squeeze reporter's min_wall_distance: 118 us per sample for the
+    study case's 2000 cell vertices over all of them, one thread)."""
     best = math.inf
     for i in range(x.shape[0]):
-        px = origin[0] + dx * x[i, 0]
-        py = origin[1] + dx * x[i, 1]
-        pz = origin[2] + dx * x[i, 2]
-        p = (px, py, pz)
-        visit = False
-        for k in range(planes.shape[0]):
-            if planes[k, 2] * (p[int(planes[k, 0])] - planes[k, 1]) < best:
-                visit = True
-                break
-        if not visit and segments.shape[0] > 0:
-            # x into [0, period) as distance_to_walls has it, by floor: a float modulo costs more than this test
-            xp = px - period * math.floor(px / period) if period > 0.0 else px
-            for k in range(boxes.shape[0]):
-                q = py if boxes[k, 6] == 0.0 else pz
-                gx = max(boxes[k, 0] - xp, xp - boxes[k, 1], 0.0)
-                gy = max(boxes[k, 2] - q, q - boxes[k, 3], 0.0)
-                if not ((gx > 0.0 or gy > 0.0) and (best <= 0.0 or gx * gx + gy * gy > best * best * (1.0 + BOX_MARGIN))):
-                    visit = True
-                    break
-        if visit:
-            d = distance_to_walls(px, py, pz, planes, segments, boxes, period)
-            if d < best:
-                best = d
+        best = distance_to_walls_below(origin[0] + dx * x[i, 0], origin[1] + dx * x[i, 1], origin[2] + dx * x[i, 2],
+                                       planes, segments, boxes, period, best)
     return best
 
 
