@@ -233,6 +233,19 @@ def _nearer(xs, tri, cen, rad, r_cut, t, px, py, pz, best, bt, ba, bb, bc):
     return best, bt, ba, bb, bc
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def push_from_triangle(fp, i, fs, ia, ib, ic, ba, bb, bc, fx, fy, fz):
+    """The force (fx, fy, fz) on vertex i of fp, and its reaction on the triangle (ia, ib, ic) of fs with the
+    barycentric weights (ba, bb, bc) of the closest point (Newton's third law; fs may be fp)."""
+    fp[i, 0] += fx
+    fp[i, 1] += fy
+    fp[i, 2] += fz
+    for k, wk in ((ia, ba), (ib, bb), (ic, bc)):
+        fs[k, 0] -= wk * fx
+        fs[k, 1] -= wk * fy
+        fs[k, 2] -= wk * fz
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def add_surface_repulsion(xs, tri, xp, law, c0, c1, c2, r_cut, fs, fp):
     """Repel each vertex p of xp from the closest point q of the surface (xs, tri) (outward-oriented
@@ -285,14 +298,7 @@ def add_surface_repulsion(xs, tri, xp, law, c0, c1, c2, r_cut, fs, fp):
             mag = pair_force(law, 1e-6 * r_cut, c0, c1, c2)
         hits += 1
         rmin = min(rmin, r)
-        fx, fy, fz = mag * ux, mag * uy, mag * uz
-        fp[i, 0] += fx
-        fp[i, 1] += fy
-        fp[i, 2] += fz
-        for k, wk in ((ia, ba), (ib, bb), (ic, bc)):
-            fs[k, 0] -= wk * fx
-            fs[k, 1] -= wk * fy
-            fs[k, 2] -= wk * fz
+        push_from_triangle(fp, i, fs, ia, ib, ic, ba, bb, bc, mag * ux, mag * uy, mag * uz)
     return hits, rmin
 
 

@@ -28,7 +28,7 @@ from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
 from plugins.contacts.laws import SoftSphereLaw, pair_force
 from plugins.contacts.pair import (PairRepulsion, _closest_on, bin_triangles, blown_up_message, named_membranes,
-                                   neighbour_bins)
+                                   neighbour_bins, push_from_triangle)
 
 
 @attrs.frozen(kw_only=True)
@@ -113,14 +113,7 @@ def add_self_repulsion(x, tri, ring_start, ring, law, c0, c1, c2, r_cut, force_a
             continue                               # on the sheet: counted, but no direction to push along
         # closer than FLOOR r_cut the force keeps its value there (as the wall contact's min_distance)
         mag = pair_force(law, max(r, FLOOR * r_cut), c0, c1, c2) - force_at_cut
-        fx, fy, fz = mag * dx / r, mag * dy / r, mag * dz / r
-        f[p, 0] += fx
-        f[p, 1] += fy
-        f[p, 2] += fz
-        for v, wv in ((ia, ba), (ib, bb), (ic, bc)):
-            f[v, 0] -= wv * fx
-            f[v, 1] -= wv * fy
-            f[v, 2] -= wv * fz
+        push_from_triangle(f, p, f, ia, ib, ic, ba, bb, bc, mag * dx / r, mag * dy / r, mag * dz / r)
     return hits, rmin
 
 
