@@ -350,10 +350,11 @@ def named_membranes(model, names, path: str) -> list:
 class PairRepulsion:
     """A contact between the vertices of two membranes (role 'forces')."""
 
-    def __init__(self, law, r_cut_si: float, between, context, name: str, surface: bool = False):
+    def __init__(self, law, r_cut_si: float, between, context, name: str, surface: bool = False,
+                 names_field: str = "between"):
         self.model = context.component("membrane_model")
         units = context.units
-        self.a, self.b = named_membranes(self.model, between, context.path("contact", "between"))
+        self.a, self.b = named_membranes(self.model, between, context.path("contact", names_field))
         self.law = law
         """The force law in lattice units (laws.MorseLaw or laws.SoftSphereLaw), built once."""
         self.r_cut = units.to_lattice(r_cut_si, "length")

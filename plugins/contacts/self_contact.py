@@ -27,8 +27,8 @@ import scipy.sparse
 from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
 from plugins.contacts.laws import SoftSphereLaw, pair_force
-from plugins.contacts.pair import (PairRepulsion, _closest_on, bin_triangles, blown_up_message, named_membranes,
-                                   neighbour_bins, push_from_triangle)
+from plugins.contacts.pair import (PairRepulsion, _closest_on, bin_triangles, blown_up_message, neighbour_bins,
+                                   push_from_triangle)
 
 
 @attrs.frozen(kw_only=True)
@@ -137,8 +137,7 @@ class SelfRepulsion(PairRepulsion):
 
     def __init__(self, cfg: SelfContactConfig, context):
         law = SoftSphereLaw(context.units.strength_to_lattice(cfg.strength, cfg.exponent), cfg.exponent)
-        named_membranes(context.component("membrane_model"), (cfg.membrane,), context.path("contact", "membrane"))
-        super().__init__(law, cfg.r_cut, (cfg.membrane, cfg.membrane), context, "membrane-self")
+        super().__init__(law, cfg.r_cut, (cfg.membrane, cfg.membrane), context, "membrane-self", names_field="membrane")
         self.ring_start, self.ring = vertex_rings(self.a.n, self.a.edges, cfg.excluded_rings)
         self.force_at_cut = law.force(self.r_cut)
         """The law's force at the cut-off (lattice units), which the contact subtracts: zero force there."""
