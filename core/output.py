@@ -16,6 +16,8 @@ Layout (all SI; every dataset has a ``unit`` attribute)::
     /meshes/<m>/positions [k, n, 3] m
     /meshes/<m>/<field>   [k, t] per-triangle data (areal_strain, ...)
     /meshes/fluid_velocity [k, nx, ny, nz, 3] m/s (only with output.fluid_snapshots)
+    /meshes/fluid_density  [k, nx, ny, nz] kg/m^3 (only with output.fluid_snapshots; the pressure is
+                          c_s^2 (rho - rho_0), c_s^2 = dx^2 / (3 dt^2))
 
     /<group>/<name>       arrays a component returns from ``datasets()`` (e.g. /loading/time)
     /checkpoint           the complete state to resume from (core.checkpoint trees; absent once finished)
@@ -85,13 +87,16 @@ class MeshRecorder:
         self.interval = max(1, int(interval_steps))
         self.sources = [c for c in sim.all_components() if hasattr(c, "meshes")]
         self.extra = [c for c in sim.all_components() if hasattr(c, "mesh_cell_data")]
-        self.fluid = fluid and "velocity" in sim.fields()
+        self.fluid = [f for f in self.FLUID_FIELDS if fluid and f in sim.fields()]
         self.time: list[float] = []
         self.label: list[str] = []
         self.frames: list[dict] = []
         self.triangles: dict = {}
         self.units: dict = {}
-        self.fluid_frames: list = []
+        self.fluid_frames: list = []     # one {field: array} per snapshot
+
+    FLUID_FIELDS = {"velocity": "m/s", "density": "kg/m^3"}
+    """The fluid fields a snapshot keeps with output.fluid_snapshots, and their units."""
 
     def __bool__(self):
         return bool(self.sources)
@@ -117,7 +122,8 @@ class MeshRecorder:
         self.label.append(label)
         self.frames.append(frame)
         if self.fluid:
-            self.fluid_frames.append(np.asarray(self.sim.fields()["velocity"].value(), dtype=np.float32))
+            fields = self.sim.fields()
+            self.fluid_frames.append({f: np.asarray(fields[f].value(), dtype=np.float32) for f in self.fluid})
 
     def truncate(self, time: float):
         """Forget the snapshots after ``time`` (a run rewound to an earlier state)."""
@@ -144,8 +150,10 @@ class MeshRecorder:
                     self.units[key] = m[key].attrs["unit"]
                 for frame, values in zip(self.frames, data):
                     frame.setdefault(name, {})[key] = values
-        if "fluid_velocity" in group:
-            self.fluid_frames = list(group["fluid_velocity"][:n])
+        stored = [f for f in self.FLUID_FIELDS if "fluid_" + f in group]
+        if stored:
+            data = {f: group["fluid_" + f][:n] for f in stored}
+            self.fluid_frames = [{f: data[f][i] for f in stored} for i in range(n)]
 
     def write(self, h5):
         if not self.time:
@@ -164,10 +172,10 @@ class MeshRecorder:
                     d = m.create_dataset(key, data=np.stack([f[name][key] for f in self.frames]),
                                          compression="gzip", compression_opts=1)
                     d.attrs["unit"] = self.units.get(key, "1")
-        if self.fluid_frames:
-            d = g.create_dataset("fluid_velocity", data=np.stack(self.fluid_frames), compression="gzip",
-                                 compression_opts=1)
-            d.attrs["unit"] = "m/s"
+        for field in (self.fluid_frames[0] if self.fluid_frames else {}):
+            d = g.create_dataset("fluid_" + field, data=np.stack([f[field] for f in self.fluid_frames]),
+                                 compression="gzip", compression_opts=1)
+            d.attrs["unit"] = self.FLUID_FIELDS[field]
 
 
 def sidecars(h5_path) -> list[Path]:

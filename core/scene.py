@@ -130,7 +130,7 @@ class OutputConfig:
     mesh_interval: float = quantity(0.0, "time", "simulated time between two mesh snapshots (0: only where a "
                                                  "component marks a position, e.g. the squeeze reporter's "
                                                  "x_s, x_m, x_e, x_f)", check=non_negative)
-    fluid_snapshots: bool = quantity(False, doc="store the fluid velocity with every mesh snapshot")
+    fluid_snapshots: bool = quantity(False, doc="store the fluid velocity and density with every mesh snapshot")
     good_state_interval: float = quantity(1e-6, "time", "simulated time between two in-memory copies of the state "
                                           "that passed its checks; a failed run writes the last one", check=positive)
 

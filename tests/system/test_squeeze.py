@@ -31,7 +31,7 @@ def squeeze_run(registry, tmp_path_factory):
     scene = tomllib.loads(SCENE.read_text())
     scene["membrane_model"]["cell"]["vertices"] = 500           # coarse cell (250-vertex nucleus)
     scene["protocol"].update(target_velocity=0.44, velocity_tolerance=0.04)
-    scene["output"].update(mesh_interval=0.0, fields=False)
+    scene["output"].update(mesh_interval=0.0, fields=False, fluid_snapshots=True)
     out = tmp_path_factory.mktemp("squeeze") / "squeeze.h5"
     runner = Runner(load_scene(scene, registry), registry, out, quiet=True)
     assert runner.execute() == 0
@@ -105,3 +105,26 @@ def test_mesh_snapshots_at_the_study_positions(squeeze_run):
     assert strain[labels.index("x_m")].max() > 0.5                 # stretched inside
     xmf = Path(h5.filename).with_name("squeeze.meshes.xmf").read_text()
     assert xmf.count('CollectionType="Spatial"') == len(t) and "areal_strain" in xmf
+
+
+def test_fluid_snapshots_conserve_mass_and_show_the_pressure_drop(squeeze_run):
+    """output.fluid_snapshots keeps the velocity and the density with every mesh snapshot. The density's
+    integral over the fluid is the fluid's mass at every snapshot (LB conserves it: the fluid_mass series at
+    the release), and the pressure before the constriction exceeds the pressure after it (the body force
+    drives the flow through the narrower section)."""
+    runner, h5 = squeeze_run
+    g = h5["meshes"]
+    rho, u = g["fluid_density"][()], g["fluid_velocity"][()]
+    assert g["fluid_density"].attrs["unit"] == "kg/m^3" and g["fluid_velocity"].attrs["unit"] == "m/s"
+    shape = tuple(h5.attrs["grid_shape"])
+    assert rho.shape == (len(g["time"]),) + shape and u.shape == rho.shape + (3,)
+    fluid = ~runner.sim.fields()["solid"].value()
+    dx = runner.sim.units.grid_spacing
+    mass = h5["series/fluid_mass"][0]
+    for r in rho:
+        assert (r[fluid].astype(np.float64).sum() * dx ** 3) == pytest.approx(mass, rel=1e-5)
+    x = (np.arange(shape[0]) + 0.5) * dx
+    xs, xe = h5.attrs["x_s"], h5.attrs["x_e"]
+    before, after = np.abs(x - (xs - 2e-6)).argmin(), np.abs(x - (xe + 2e-6)).argmin()
+    for r in rho:
+        assert r[before][fluid[before]].mean() > r[after][fluid[after]].mean()
