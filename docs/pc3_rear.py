@@ -3,7 +3,10 @@ fluid around it, at one of Table III's positions (default 3, the centroid at x_m
 
 Usage::
 
-    python docs/pc3_rear.py RUN.h5 [--position 3] [--plot rear.png]
+    python docs/pc3_rear.py RUN.h5 [--position 3] [--plot rear.png] [--passage]
+
+It reads any squeeze run with fluid snapshots (scenes/study_squeeze.toml as well: the positions are then its
+own x_s, x_m crossings by the same rules).
 
 RUN.h5 is ``squeezelab run scenes/pc3_validation.toml ... --set output.fluid_snapshots=true`` (the fluid's
 velocity and density with every mesh snapshot). For the snapshot nearest the position (docs/pc3_validation.py's
@@ -26,6 +29,10 @@ events), along the slit in 1 um bins of x, it prints:
   (x_0: the cell before the slit, the flow of the warm-up);
 * the outline of the rear: the smallest x of the cell's vertices in the middle plane of the slit
   (|y - y_c| < 1 um), in 1 um bins of z.
+
+With ``--passage``, for every mesh snapshot (no fluid needed): the membrane area on the slit walls (triangles
+whose centroid is in the slit within 1 um of a wall), its mean areal strain against the rest of the cell's,
+and the share of the pore area (``pore_area``, where the scene has a pore model) that lies on it.
 """
 from __future__ import annotations
 
@@ -83,12 +90,49 @@ def slit_flow(rho, u, fluid, xn, xs, xe, dx, cs2) -> tuple[float, float]:
     return float(p[i1][fluid[i1]].mean() - p[i2][fluid[i2]].mean()), float(u[im][..., 0][fluid[im]].mean())
 
 
+def wall_membrane_passage(path: str) -> None:
+    """Print, per mesh snapshot, the cell membrane on the slit walls: its area, its areal strain against the
+    rest's (area-weighted means) and its share of the pore area."""
+    with h5py.File(path, "r") as h5:
+        m = h5["meshes"]
+        labels, times = list(m["label"].asstr()[()]), m["time"][:]
+        tri = m["cell/triangles"][:]
+        positions, strain = m["cell/positions"], m["cell/areal_strain"]
+        pores = m["cell/pore_area"] if "pore_area" in m["cell"] else None
+        solid = h5["fluid/solid"][()]
+        origin = np.asarray(h5["fluid"].attrs["origin"], float)
+        text = h5["scene"][()]
+        dx = float(tomllib.loads(text.decode() if isinstance(text, bytes) else str(text))["units"]["grid_spacing"])
+        xs, xe = float(h5.attrs["x_s"]), float(h5.attrs["x_e"])
+        xn = origin[0] + dx * np.arange(solid.shape[0])
+        y_lo, y_hi, _, _ = slit_walls(solid, origin, dx, int(np.argmin(np.abs(xn - 0.5 * (xs + xe)))))
+        print("| t (us) | mark | centroid - x_s (um) | membrane on the walls (um^2, share) | its areal strain | the "
+              "rest's | its share of the pore area (total um^2) |")
+        print("|---|---|---|---|---|---|---|")
+        for k in range(len(times)):
+            x = positions[k]
+            c = x[tri].mean(axis=1)
+            area = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1)
+            on = (c[:, 0] >= xs) & (c[:, 0] < xe) & (np.minimum(c[:, 1] - y_lo, y_hi - c[:, 1]) < NEAR_WALL)
+            e = strain[k]
+            mean = lambda sel: float((e[sel] * area[sel]).sum() / area[sel].sum()) if sel.any() else float("nan")  # noqa
+            pa = pores[k] if pores is not None else None
+            share = (f"{pa[on].sum() / pa.sum():.0%} ({pa.sum() * 1e12:.0f})" if pa is not None and pa.sum() > 0
+                     else "–")
+            print(f"| {times[k] * 1e6:.1f} | {labels[k]} | {(x[:, 0].mean() - xs) * UM:+.2f} | {area[on].sum() * 1e12:.0f} "
+                  f"({area[on].sum() / area.sum():.0%}) | {mean(on):.2f} | {mean(~on):.2f} | {share} |")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", help="HDF5 output of scenes/pc3_validation.toml with output.fluid_snapshots = true")
     p.add_argument("--position", type=int, default=3, choices=(1, 2, 3, 4), help="Table III's position")
     p.add_argument("--plot", help="write the profiles along the slit to this PNG")
+    p.add_argument("--passage", action="store_true", help="the membrane on the walls in every mesh snapshot")
     args = p.parse_args(argv)
+    if args.passage:
+        wall_membrane_passage(args.run)
+        return 0
     r = analyse(args.run)
     mt, cell, _, events = r["_shapes"]
     te = events[args.position - 1]
