@@ -90,6 +90,19 @@ def smallest_distance(x, origin, dx, planes, segments, boxes, period):
     return best
 
 
+def smallest_wall_distance(geometry, points, origin=(0.0, 0.0, 0.0), spacing: float = 1.0) -> float:
+    """The smallest signed distance (m) to the geometry's walls of the points origin + spacing x points
+    (points [n, 3]; SI positions with the defaults): the pruned search of ``smallest_distance`` where the
+    geometry has wall shapes, else the least of its ``signed_distance``. Negative: a point is inside a wall.
+    (It is also the one distance kernel a run compiles before its first step: the membranes' start check and
+    the series' min_wall_distance share it.)"""
+    walls = getattr(geometry, "walls", None)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    if walls is not None:
+        return walls.smallest_distance(pts, origin, spacing)
+    return float(np.min(geometry.signed_distance(np.asarray(origin, dtype=np.float64) + spacing * pts)))
+
+
 class WallShape:
     """The walls of a geometry for the kernels above (see the module docstring)."""
 

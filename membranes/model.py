@@ -17,6 +17,7 @@ from core.threads import partitions
 from core.scene import finite, non_negative, one_of, optional_positive, positive, quantity
 from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
+from flowsolvers.wall_distance import smallest_wall_distance
 from membranes import forces as F
 from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_mesh, sphere
 
@@ -281,8 +282,8 @@ class SpringNetworkMembranes:
                 cfg = attrs.evolve(cfg, vertices=n)
             mesh = build_mesh(cfg, cfg.center, path)
             if geometry is not None:
-                d = geometry.signed_distance(mesh.vertices)
-                if np.any(d <= 0):
+                if smallest_wall_distance(geometry, mesh.vertices) <= 0:
+                    d = geometry.signed_distance(mesh.vertices)
                     room = _largest_wall_distance(geometry)
                     extent = float(np.ptp(mesh.vertices, axis=0).max()) / 2.0
                     if extent >= room:       # it fits nowhere: the size is at fault, not the place

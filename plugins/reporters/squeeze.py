@@ -20,6 +20,7 @@ import numpy as np
 from core.errors import BLEW_UP, SceneError, SimulationError
 from core.scene import positive, quantity
 from core.simulation import Observable, Operation
+from flowsolvers.wall_distance import smallest_wall_distance
 
 
 @attrs.frozen(kw_only=True)
@@ -68,11 +69,8 @@ class SqueezeObservables:
 
     def min_wall_distance(self) -> float:
         """Smallest distance (m) of any membrane vertex to the walls."""
-        walls = self.geometry.walls
-        if walls is not None:
-            return min(walls.smallest_distance(m.x, self.model.origin, self.model.units.grid_spacing)
-                       for m in self.model.membranes)
-        return float(min(self.geometry.signed_distance(self.model.positions_si(m)).min() for m in self.model.membranes))
+        return min(smallest_wall_distance(self.geometry, m.x, self.model.origin, self.model.units.grid_spacing)
+                   for m in self.model.membranes)
 
     def passed(self, margin: float = 0.0) -> bool:
         """The study's stop rule: the whole cell has left the constriction (plus ``margin``, lattice units)."""

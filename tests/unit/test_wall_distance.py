@@ -30,3 +30,22 @@ def test_smallest_distance_is_the_minimum_of_the_full_distances(seed, spread):
 
 def test_smallest_distance_of_no_point_is_infinite():
     assert WALLS.smallest_distance(np.empty((0, 3)), ORIGIN, DX) == np.inf
+
+
+def test_smallest_wall_distance_of_a_geometry_with_or_without_wall_shapes():
+    """flowsolvers.wall_distance.smallest_wall_distance: the walls' pruned search where the geometry has wall
+    shapes, its signed_distance otherwise; both the least signed distance of the SI points."""
+    import types
+
+    from flowsolvers.wall_distance import smallest_wall_distance
+    rng = np.random.default_rng(3)
+    pts = np.column_stack([rng.uniform(20e-6, 70e-6, 500), rng.uniform(7e-6, 14e-6, 500), rng.uniform(0, 21e-6, 500)])
+    full = WALLS.signed_distance(pts).min()
+    with_shapes = types.SimpleNamespace(walls=WALLS, signed_distance=WALLS.signed_distance)
+    without = types.SimpleNamespace(signed_distance=WALLS.signed_distance)        # a geometry of a plugin
+    assert smallest_wall_distance(with_shapes, pts) == pytest.approx(full, rel=1e-13, abs=1e-21)
+    assert smallest_wall_distance(without, pts) == full
+    assert full < 0.0                      # some points lie inside the slit's walls
+    x = (pts - ORIGIN) / DX                # lattice coordinates, as the reporter passes a membrane's
+    assert smallest_wall_distance(with_shapes, x, ORIGIN, DX) == pytest.approx(full, rel=1e-12, abs=1e-20)
+    assert smallest_wall_distance(without, x, ORIGIN, DX) == pytest.approx(full, rel=1e-12, abs=1e-20)
