@@ -150,7 +150,16 @@ class MeshRecorder:
                     self.units[key] = m[key].attrs["unit"]
                 for frame, values in zip(self.frames, data):
                     frame.setdefault(name, {})[key] = values
-        stored = [f for f in self.FLUID_FIELDS if "fluid_" + f in group]
+        stored = [f for f in self.fluid if "fluid_" + f in group]
+        if stored != self.fluid:
+            # the snapshots so far hold other fluid fields (a file written before the density was stored, or
+            # without output.fluid_snapshots): the resumed run keeps to those, so that every fluid dataset has
+            # one entry per snapshot
+            from core import console
+            dropped = [f for f in self.fluid if f not in stored]
+            console.warn(f"the resumed output's mesh snapshots hold no fluid {' or '.join(dropped)}: the new "
+                         f"snapshots do not store {'it' if len(dropped) == 1 else 'them'} either")
+            self.fluid = stored
         if stored:
             data = {f: group["fluid_" + f][:n] for f in stored}
             self.fluid_frames = [{f: data[f][i] for f in stored} for i in range(n)]

@@ -10,7 +10,7 @@ own x_s, x_m crossings by the same rules).
 
 RUN.h5 is ``squeezelab run scenes/pc3_validation.toml ... --set output.fluid_snapshots=true`` (the fluid's
 velocity and density with every mesh snapshot). For the snapshot nearest the position (docs/pc3_validation.py's
-events), along the slit in 1 um bins of x, it prints:
+events), along the slit in bins of one grid spacing in x, it prints:
 
 * the cell's vertices that lie against the slit's walls (nearer than 1 um to the walls y = y_lo, y_hi), their
   x-velocity (central difference of the snapshots either side) against U, the velocity of the centroid of the
@@ -28,7 +28,7 @@ events), along the slit in 1 um bins of x, it prints:
 * the pressure drop over the slit and the mean velocity in its middle, beside the same at the release
   (x_0: the cell before the slit, the flow of the warm-up);
 * the outline of the rear: the smallest x of the cell's vertices in the middle plane of the slit
-  (|y - y_c| < 1 um), in 1 um bins of z.
+  (|y - y_c| < one grid spacing), in bins of one grid spacing in z.
 
 With ``--passage``, for every mesh snapshot (no fluid needed): the membrane area on the slit walls (triangles
 whose centroid is in the slit within 1 um of a wall), its mean areal strain against the rest of the cell's,
@@ -90,7 +90,18 @@ def slit_flow(rho, u, fluid, xn, xs, xe, dx, cs2) -> tuple[float, float]:
     return float(p[i1][fluid[i1]].mean() - p[i2][fluid[i2]].mean()), float(u[im][..., 0][fluid[im]].mean())
 
 
-def wall_membrane_passage(path: str) -> None:
+def scene_units(text) -> tuple[float, float]:
+    """(grid spacing, time step) in SI of the run's scene text (the defaults of core.units where it gives none)."""
+    import attrs
+
+    from core.units import UnitSystem
+    units = tomllib.loads(text.decode() if isinstance(text, bytes) else str(text)).get("units", {})
+    fields = attrs.fields(UnitSystem)
+    return (float(units.get("grid_spacing", fields.grid_spacing.default)),
+            float(units.get("time_step", fields.time_step.default)))
+
+
+def wall_membrane_passage(path: str) -> int:
     """Print, per mesh snapshot, the cell membrane on the slit walls: its area, its areal strain against the
     rest's (area-weighted means) and its share of the pore area."""
     with h5py.File(path, "r") as h5:
@@ -99,10 +110,13 @@ def wall_membrane_passage(path: str) -> None:
         tri = m["cell/triangles"][:]
         positions, strain = m["cell/positions"], m["cell/areal_strain"]
         pores = m["cell/pore_area"] if "pore_area" in m["cell"] else None
+        if "fluid/solid" not in h5:
+            print(f"{path}: no /fluid/solid (output.fields = true writes it when the run ends)", file=sys.stderr)
+            return 1
         solid = h5["fluid/solid"][()]
         origin = np.asarray(h5["fluid"].attrs["origin"], float)
         text = h5["scene"][()]
-        dx = float(tomllib.loads(text.decode() if isinstance(text, bytes) else str(text))["units"]["grid_spacing"])
+        dx = scene_units(text)[0]
         xs, xe = float(h5.attrs["x_s"]), float(h5.attrs["x_e"])
         xn = origin[0] + dx * np.arange(solid.shape[0])
         y_lo, y_hi, _, _ = slit_walls(solid, origin, dx, int(np.argmin(np.abs(xn - 0.5 * (xs + xe)))))
@@ -121,6 +135,7 @@ def wall_membrane_passage(path: str) -> None:
                      else "–")
             print(f"| {times[k] * 1e6:.1f} | {labels[k]} | {(x[:, 0].mean() - xs) * UM:+.2f} | {area[on].sum() * 1e12:.0f} "
                   f"({area[on].sum() / area.sum():.0%}) | {mean(on):.2f} | {mean(~on):.2f} | {share} |")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -131,8 +146,7 @@ def main(argv=None) -> int:
     p.add_argument("--passage", action="store_true", help="the membrane on the walls in every mesh snapshot")
     args = p.parse_args(argv)
     if args.passage:
-        wall_membrane_passage(args.run)
-        return 0
+        return wall_membrane_passage(args.run)
     r = analyse(args.run)
     mt, cell, _, events = r["_shapes"]
     te = events[args.position - 1]
@@ -140,8 +154,10 @@ def main(argv=None) -> int:
         print(f"{args.run}: position {args.position} ({RULES[args.position - 1]}) is not reached", file=sys.stderr)
         return 1
     with h5py.File(args.run, "r") as h5:
-        if "fluid_density" not in h5["meshes"]:
-            print(f"{args.run}: no fluid snapshots (run with --set output.fluid_snapshots=true)", file=sys.stderr)
+        missing = [f for f in ("fluid_velocity", "fluid_density") if f not in h5["meshes"]]
+        if missing:
+            print(f"{args.run}: no /meshes/{' or /meshes/'.join(missing)} (run with --set output.fluid_snapshots=true"
+                  "; the density is stored since 24 December 2026)", file=sys.stderr)
             return 1
         if "fluid/solid" not in h5:
             print(f"{args.run}: no /fluid/solid (output.fields = true writes it when the run ends)", file=sys.stderr)
@@ -162,13 +178,16 @@ def main(argv=None) -> int:
         rho0 = h5["meshes/fluid_density"][k0].astype(np.float64)
         solid = h5["fluid/solid"][()]
         origin = np.asarray(h5["fluid"].attrs["origin"], float)
-        scene = tomllib.loads(h5["scene"][()].decode() if isinstance(h5["scene"][()], bytes) else str(h5["scene"][()]))
-    dx, dt = float(scene["units"]["grid_spacing"]), float(scene["units"]["time_step"])
+        dx, dt = scene_units(h5["scene"][()])
     cs2 = dx * dx / (3.0 * dt * dt)
     xs, xe = r["x_s"], r["x_e"]
     v = (xb - xa) / (tb - ta)                                     # vertex velocities (m/s)
     U_vertices = float(v[:, 0].mean())
     U = float((volume_and_centroid(xb, tri)[1][0] - volume_and_centroid(xa, tri)[1][0]) / (tb - ta))
+    if abs(U) * (tb - ta) > dx:
+        print(f"warning: the velocities are secants over {(tb - ta) * 1e6:.1f} us, in which the cell moves "
+              f"{abs(U) * (tb - ta) * UM:.1f} um (more than a grid spacing): a smaller output.mesh_interval "
+              "gives local ones", file=sys.stderr)
     nx = solid.shape[0]
     xn = origin[0] + dx * np.arange(nx)
     i_mid = int(np.argmin(np.abs(xn - 0.5 * (xs + xe))))
@@ -236,7 +255,7 @@ def main(argv=None) -> int:
     rows = np.array(rows)
     full = rows[:, 10] > 0.5
     if full.any():
-        print(f"where the cell holds more than half of the slit's section ({full.sum()} um of the slit): fluid inside "
+        print(f"where the cell holds more than half of the slit's section ({full.sum() * dx * UM:g} um of the slit): fluid inside "
               f"the cell {np.nanmean(rows[full, 8]):.2f} U, the membrane on the walls {np.nanmean(rows[full, 2]):.2f} U, "
               f"the fluid outside the cell {np.nanmean(rows[full, 9]):.2f} U, all the fluid {rows[full, 5].mean():.2f} U, "
               f"the first node off the walls {rows[full, 6].mean():.2f} U")
@@ -247,7 +266,7 @@ def main(argv=None) -> int:
     print(f"pressure (section mean) 1.5 um behind the rear {axis_p[before]:.0f} Pa, 1.5 um ahead of the front "
           f"{axis_p[after]:.0f} Pa: {axis_p[before] - axis_p[after]:.0f} Pa across the cell")
     mid = np.abs(x[:, 1] - y_c) < dx
-    print("rear outline in the slit's middle plane (|y - y_c| < 1 um): z (um) -> smallest x - x_s (um)")
+    print(f"rear outline in the slit's middle plane (|y - y_c| < {dx * UM:g} um): z (um) -> smallest x - x_s (um)")
     zb = np.arange(np.floor(z_lo / dx) * dx, z_hi, dx)
     outline = []
     for z0 in zb:

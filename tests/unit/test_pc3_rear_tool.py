@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "docs"))
-from pc3_rear import inside_cell, slit_flow, volume_and_centroid  # noqa: E402
+from pc3_rear import inside_cell, slit_flow, slit_walls, volume_and_centroid  # noqa: E402
 
 
 def box(lo, hi):
@@ -33,6 +33,27 @@ def test_a_box_has_its_volume_and_centroid():
     assert x2.mean(axis=0)[0] != pytest.approx(centroid[0])
 
 
+def test_a_tetrahedron_has_its_volume_centroid_a_quarter_up():
+    """Not a symmetric shape: the volume centroid (the mean of the four corners) lies at a quarter of the
+    height, where the surface's area centroid and the vertices' mean along a face would not."""
+    h = 3.0
+    x = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, h]]) + [1.0, 2.0, -1.0]
+    tri = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int64)
+    volume, centroid = volume_and_centroid(x, tri)
+    assert volume == pytest.approx(2.0 * 2.0 * h / 6.0, rel=1e-12)
+    assert centroid == pytest.approx(x.mean(axis=0), abs=1e-12)
+    assert centroid[2] - x[0, 2] == pytest.approx(h / 4.0, rel=1e-12)
+
+
+def test_the_slit_walls_lie_half_a_spacing_beyond_the_last_fluid_nodes():
+    solid = np.ones((6, 9, 5), bool)
+    solid[:, 1:8, 1:4] = False                  # the channel: fluid y 1-7, z 1-3
+    solid[2:4, 1:3, :] = solid[2:4, 6:8, :] = True   # the slit at x 2-3: fluid y 3-5
+    origin, dx = np.array([0.5, 0.5, 0.5]), 1.0
+    assert slit_walls(solid, origin, dx, 2) == (3.0, 6.0, 1.0, 4.0)
+    assert slit_walls(solid, origin, dx, 0) == (1.0, 8.0, 1.0, 4.0)
+
+
 def test_inside_cell_and_the_slit_flow():
     x, tri = box(np.zeros(3), np.ones(3))
     pts = np.array([[0.5, 0.5, 0.5], [0.1, 0.9, 0.2], [1.5, 0.5, 0.5], [0.5, -0.2, 0.5]])
@@ -43,7 +64,9 @@ def test_inside_cell_and_the_slit_flow():
     xn = (np.arange(nx) + 0.5) * dx
     rho = np.broadcast_to((1.0 - 0.01 * xn)[:, None, None], (nx, 3, 4)).copy()
     u = np.zeros((nx, 3, 4, 3))
-    u[..., 0] = 0.2
+    u[..., 0] = 0.01 * xn[:, None, None]              # a different velocity in every plane
     fluid = np.ones((nx, 3, 4), bool)
     drop, mean = slit_flow(rho, u, fluid, xn, 5.0, 15.0, dx, cs2)
-    assert drop == pytest.approx(cs2 * 0.01 * 9.0) and mean == pytest.approx(0.2)
+    assert drop == pytest.approx(cs2 * 0.01 * 9.0)    # from the plane at x = 5.5 to the one at 14.5
+    assert mean == pytest.approx(0.01 * 9.5)          # the middle plane: the nodes at 9.5 and 10.5 are as near
+                                                      # to the slit's middle, 10; the first is taken
