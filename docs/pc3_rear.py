@@ -64,6 +64,18 @@ def slit_walls(solid: np.ndarray, origin, dx: float, i: int) -> tuple[float, flo
             origin[2] + (fz[0] - 0.5) * dx, origin[2] + (fz[-1] + 0.5) * dx)
 
 
+def on_slit_walls(points: np.ndarray, xs: float, xe: float, y_lo: float, y_hi: float) -> np.ndarray:
+    """Which points [m, 3] (vertices, or triangle centroids) lie in the slit (x_s <= x < x_e) within NEAR_WALL of
+    one of its walls y = y_lo, y_hi."""
+    return ((points[:, 0] >= xs) & (points[:, 0] < xe)
+            & (np.minimum(points[:, 1] - y_lo, y_hi - points[:, 1]) < NEAR_WALL))
+
+
+def pressure(rho: np.ndarray, fluid: np.ndarray, cs2: float) -> np.ndarray:
+    """c_s^2 (rho - rho_ref), rho_ref the mean density over the fluid nodes (Pa; LB's pressure up to a constant)."""
+    return cs2 * (rho - rho[fluid].mean())
+
+
 def volume_and_centroid(x: np.ndarray, tri: np.ndarray) -> tuple[float, np.ndarray]:
     """(V, centroid of the enclosed volume) of the closed mesh x [n, 3], tri [t, 3] (divergence theorem over
     the tetrahedra from the origin)."""
@@ -81,10 +93,9 @@ def inside_cell(points: np.ndarray, x: np.ndarray, tri: np.ndarray) -> np.ndarra
     return w > 0.5
 
 
-def slit_flow(rho, u, fluid, xn, xs, xe, dx, cs2) -> tuple[float, float]:
-    """(pressure drop from the slit's first to its last plane of nodes (Pa), mean x-velocity in its middle plane)
-    of one fluid snapshot."""
-    p = cs2 * (rho - rho[fluid].mean())
+def slit_flow(p, u, fluid, xn, xs, xe, dx) -> tuple[float, float]:
+    """(drop of the pressure p (``pressure``) from the slit's first to its last plane of nodes, mean x-velocity
+    in its middle plane) of one fluid snapshot."""
     i1, i2 = int(np.argmin(np.abs(xn - (xs + 0.5 * dx)))), int(np.argmin(np.abs(xn - (xe - 0.5 * dx))))
     im = int(np.argmin(np.abs(xn - 0.5 * (xs + xe))))
     return float(p[i1][fluid[i1]].mean() - p[i2][fluid[i2]].mean()), float(u[im][..., 0][fluid[im]].mean())
@@ -127,7 +138,7 @@ def wall_membrane_passage(path: str) -> int:
             x = positions[k]
             c = x[tri].mean(axis=1)
             area = 0.5 * np.linalg.norm(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]), axis=1)
-            on = (c[:, 0] >= xs) & (c[:, 0] < xe) & (np.minimum(c[:, 1] - y_lo, y_hi - c[:, 1]) < NEAR_WALL)
+            on = on_slit_walls(c, xs, xe, y_lo, y_hi)
             e = strain[k]
             mean = lambda sel: float((e[sel] * area[sel]).sum() / area[sel].sum()) if sel.any() else float("nan")  # noqa
             pa = pores[k] if pores is not None else None
@@ -194,13 +205,10 @@ def main(argv=None) -> int:
     y_lo, y_hi, z_lo, z_hi = slit_walls(solid, origin, dx, i_mid)
     y_c = 0.5 * (y_lo + y_hi)
     fluid = ~solid
-    p_field = cs2 * (rho - rho[fluid].mean())
-    d_wall = np.minimum(x[:, 1] - y_lo, y_hi - x[:, 1])
-    in_slit = (x[:, 0] >= xs) & (x[:, 0] < xe)
-    on_wall = in_slit & (d_wall < NEAR_WALL)
+    p_field, p0 = pressure(rho, fluid, cs2), pressure(rho0, fluid, cs2)
+    on_wall = on_slit_walls(x, xs, xe, y_lo, y_hi)
     centroid_tri = x[tri].mean(axis=1)
-    tri_on_wall = ((centroid_tri[:, 0] >= xs) & (centroid_tri[:, 0] < xe)
-                   & (np.minimum(centroid_tri[:, 1] - y_lo, y_hi - centroid_tri[:, 1]) < NEAR_WALL))
+    tri_on_wall = on_slit_walls(centroid_tri, xs, xe, y_lo, y_hi)
     rear, front = float(x[:, 0].min()), float(x[:, 0].max())
     print(f"{args.run}: position {args.position} ({RULES[args.position - 1]}), snapshot at {times[k] * 1e6:.1f} us "
           f"(velocities from {ta * 1e6:.1f} and {tb * 1e6:.1f} us)")
@@ -212,22 +220,20 @@ def main(argv=None) -> int:
     lo = np.maximum(np.floor((x.min(axis=0) - origin) / dx).astype(int), 0)
     hi = np.minimum(np.ceil((x.max(axis=0) - origin) / dx).astype(int) + 1, solid.shape)
     idx = np.stack(np.meshgrid(*[np.arange(a, b) for a, b in zip(lo, hi)], indexing="ij"), axis=-1).reshape(-1, 3)
-    enclosed = inside_cell(origin + dx * idx, x, tri) & fluid[idx[:, 0], idx[:, 1], idx[:, 2]]
-    u_in = float(u[idx[enclosed, 0], idx[enclosed, 1], idx[enclosed, 2], 0].mean())
+    inside = np.zeros(solid.shape, bool)           # the fluid nodes inside the cell (none beyond its box)
+    inside[idx[:, 0], idx[:, 1], idx[:, 2]] = inside_cell(origin + dx * idx, x, tri)
+    inside &= fluid
+    enclosed = int(inside.sum())
+    u_in = float(u[..., 0][inside].mean())
     volume = volume_and_centroid(x, tri)[0]
-    print(f"fluid inside the cell ({enclosed.sum()} nodes, {enclosed.sum() * dx ** 3 / volume:.2f} of its volume): "
+    print(f"fluid inside the cell ({enclosed} nodes, {enclosed * dx ** 3 / volume:.2f} of its volume): "
           f"mean u_x {u_in * 1e3:.1f} mm/s = {u_in / U:.2f} U")
-    dp, um = slit_flow(rho, u, fluid, xn, xs, xe, dx, cs2)
-    dp0, um0 = slit_flow(rho0, u0, fluid, xn, xs, xe, dx, cs2)
+    dp, um = slit_flow(p_field, u, fluid, xn, xs, xe, dx)
+    dp0, um0 = slit_flow(p0, u0, fluid, xn, xs, xe, dx)
     print(f"the slit: pressure drop {dp:.0f} Pa, mean velocity in its middle {um * 1e3:.1f} mm/s; at the release "
           f"(x_0, the cell before the slit) {dp0:.0f} Pa and {um0 * 1e3:.1f} mm/s")
     print(f"{on_wall.sum()} of {len(x)} cell vertices lie in the slit within {NEAR_WALL * UM:g} um of a wall (y)")
-    # which fluid nodes of the slit lie inside the cell
     planes = np.nonzero((xn >= xs) & (xn < xe))[0]
-    grid = np.stack(np.meshgrid(xn[planes], origin[1] + dx * np.arange(solid.shape[1]),
-                                origin[2] + dx * np.arange(solid.shape[2]), indexing="ij"), axis=-1)
-    inside = np.zeros(solid.shape, bool)
-    inside[planes] = inside_cell(grid.reshape(-1, 3), x, tri).reshape(grid.shape[:3])
     print("| x - x_s (um) | vertices on the walls | their v_x / U | areal strain of their triangles, mean (max) | "
           "fluid flux / section / U | fluid inside the cell: share of the section, mean u_x / U | fluid outside: "
           "share, mean u_x / U | u_x first node off the walls / U | p, section mean (Pa) |")
@@ -293,7 +299,6 @@ def main(argv=None) -> int:
         axs[1].set_xlabel("x - x_s (um)")
         axs[1].set_ylabel("areal strain of the membrane on the walls")
         axs[1].legend(fontsize=7)
-        p0 = cs2 * (rho0 - rho0[fluid].mean())
         axs[2].plot((xn - xs) * UM, [p0[i][fluid[i]].mean() for i in range(nx)], "--", color="0.5",
                     label="at the release (cell before the slit)")
         axs[2].plot((xn - xs) * UM, axis_p, "-", label="at this position")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "docs"))
-from pc3_rear import inside_cell, slit_flow, slit_walls, volume_and_centroid  # noqa: E402
+from pc3_rear import inside_cell, pressure, slit_flow, slit_walls, volume_and_centroid  # noqa: E402
 
 
 def box(lo, hi):
@@ -66,7 +66,7 @@ def test_inside_cell_and_the_slit_flow():
     u = np.zeros((nx, 3, 4, 3))
     u[..., 0] = 0.01 * xn[:, None, None]              # a different velocity in every plane
     fluid = np.ones((nx, 3, 4), bool)
-    drop, mean = slit_flow(rho, u, fluid, xn, 5.0, 15.0, dx, cs2)
+    drop, mean = slit_flow(pressure(rho, fluid, cs2), u, fluid, xn, 5.0, 15.0, dx)
     assert drop == pytest.approx(cs2 * 0.01 * 9.0)    # from the plane at x = 5.5 to the one at 14.5
     assert mean == pytest.approx(0.01 * 9.5)          # the middle plane: the nodes at 9.5 and 10.5 are as near
                                                       # to the slit's middle, 10; the first is taken
