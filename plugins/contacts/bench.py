@@ -23,6 +23,7 @@ def measure(repeats: int = 400) -> dict:
     from core.scene import load_scene
     from core.simulation import Simulation
     from plugins import SCENE_DIR
+    from core.threads import partitions
     from plugins.contacts.wall import SoftSphereWall, add_wall_repulsion
     reg = default_registry()
     sim = Simulation(load_scene(SCENE_DIR / "study_squeeze.toml", reg), reg)
@@ -39,7 +40,7 @@ def measure(repeats: int = 400) -> dict:
         f = np.zeros_like(x)
         args = (x, wall.origin, sim.units.grid_spacing, walls.planes, walls.segments, walls.boxes, walls.period,
                 cfg.strength, cfg.exponent, cfg.cutoff, cfg.min_distance, wall.h, wall.force_to_lattice,
-                wall.force_at_cutoff, f)
+                wall.force_at_cutoff, f, partitions())
         add_wall_repulsion(*args)                         # compiled (or loaded) before the timing
         f[:] = 0.0
         dmin = add_wall_repulsion(*args)

@@ -49,3 +49,31 @@ def test_smallest_wall_distance_of_a_geometry_with_or_without_wall_shapes():
     x = (pts - ORIGIN) / DX                # lattice coordinates, as the reporter passes a membrane's
     assert smallest_wall_distance(with_shapes, x, ORIGIN, DX) == pytest.approx(full, rel=1e-12, abs=1e-20)
     assert smallest_wall_distance(without, x, ORIGIN, DX) == pytest.approx(full, rel=1e-12, abs=1e-20)
+
+
+@pytest.mark.parametrize("parts", [1, 2, 3, 7])
+def test_the_wall_repulsion_searches_below_its_cutoff_and_gets_the_full_searchs_numbers(parts):
+    """plugins.contacts.wall.add_wall_repulsion searches each vertex's distance below max(r_cut, the smallest so
+    far) in each of ``parts`` ranges: its forces and smallest distance are those of Eq. 26 on the full
+    distance of every vertex (computed here from WallShape.signed_distance and central differences of it), for
+    points in the fluid near the slit's walls and points inside them."""
+    from plugins.contacts.wall import add_wall_repulsion
+    rng = np.random.default_rng(parts)
+    n_pts = 2000
+    x = np.column_stack([rng.uniform(25, 70, n_pts), rng.uniform(7.0, 13.0, n_pts), rng.uniform(-0.6, 20.6, n_pts)])
+    x[:40, 1] = rng.uniform(7.48, 7.62, 40)          # within 0.1 um of the slit's lower wall (y = 8 um)
+    a, n, rc, floor, h = 3.15e-26, 1.2, 1e-7, 5e-8, 1e-9
+    f = np.zeros_like(x)
+    dmin = add_wall_repulsion(x, ORIGIN, DX, WALLS.planes, WALLS.segments, WALLS.boxes, WALLS.period, a, n, rc,
+                              floor, h, 1.0, 0.0, f, parts)
+    p = ORIGIN + DX * x
+    d = WALLS.signed_distance(p)
+    assert dmin == pytest.approx(d.min(), rel=1e-12, abs=1e-20)
+    near = d < rc
+    assert 10 < near.sum() < n_pts - 100                # some vertices feel the wall, most do not
+    grad = np.stack([(WALLS.signed_distance(p + h * e) - WALLS.signed_distance(p - h * e)) / (2 * h)
+                     for e in np.eye(3)], axis=1)
+    mag = n * a * np.maximum(d, floor) ** (-n - 1)
+    expected = np.where(near[:, None], mag[:, None] * grad, 0.0)
+    assert np.all(f[~near] == 0.0)
+    np.testing.assert_allclose(f[near], expected[near], rtol=1e-6, atol=1e-9 * mag[near].max())

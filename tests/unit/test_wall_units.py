@@ -63,7 +63,7 @@ def test_the_wall_force_against_its_law_and_the_shifted_force_continuous_at_the_
         x = ((p - wall.origin) / dx)[None, :]
         f = np.zeros((1, 3))
         dist = add_wall_repulsion(x, wall.origin, dx, walls.planes, walls.segments, walls.boxes, walls.period, a, n,
-                                  rc, 1e-9, wall.h, 1.0, wall.force_at_cutoff, f)
+                                  rc, 1e-9, wall.h, 1.0, wall.force_at_cutoff, f, 1)
         assert dist == pytest.approx(d, rel=1e-6)
         expected = (n * a * dist ** (-n - 1) - (f_cut if shifted else 0.0)) if dist < rc else 0.0
         assert f[0, 1] == pytest.approx(expected, rel=1e-6, abs=1e-12 * f_cut), d    # pushes away from the wall
