@@ -97,11 +97,28 @@ def two_step_mean(u, previous, out):
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _delta4_stencil(p, n, w, k):
-    """The 4 weights (Peskin's phi4) and wrapped node indices of one axis for position p."""
-    b = int(math.floor(p)) - 1
-    for a in range(4):
-        w[a] = peskin_phi4(p - (b + a))
-        k[a] = _wrap(b + a, n)
+    """The 4 weights (Peskin's phi4) and wrapped node indices of one axis for position p.
+
+    With f = p - floor(p) the nodes floor(p) - 1 ... floor(p) + 2 lie at the distances 1 + f, f, 1 - f, 2 - f,
+    and phi4 there is (3 - 2f - s, 3 - 2f + s, 1 + 2f + s, 1 + 2f - s) / 8 with the one root
+    s = sqrt(1 + 4f - 4f^2) (both of peskin_phi4's branches reduce to it). The indices wrap by a modulo (an
+    integer division) only where the stencil crosses the lattice's periodic edge. One root and no division
+    instead of four of each: the study case's friction pass 12-14 % faster (docs/performance notes in the
+    README, "Coupled step")."""
+    fl = math.floor(p)
+    f = p - fl
+    s = math.sqrt(1.0 + 4.0 * f - 4.0 * f * f)
+    w[0] = 0.125 * (3.0 - 2.0 * f - s)
+    w[1] = 0.125 * (3.0 - 2.0 * f + s)
+    w[2] = 0.125 * (1.0 + 2.0 * f + s)
+    w[3] = 0.125 * (1.0 + 2.0 * f - s)
+    b = int(fl) - 1
+    if b >= 0 and b + 3 < n:
+        for a in range(4):
+            k[a] = b + a
+    else:
+        for a in range(4):
+            k[a] = _wrap(b + a, n)
 
 
 @numba.njit(cache=True, error_model="numpy", boundscheck=False, parallel=True)
@@ -219,32 +236,75 @@ def friction_delta4(u, pos, v, exchange, force_vertex, field, scale, fluid=None)
                     field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True, fluid)
 
 
+@numba.njit(cache=True, error_model="numpy", boundscheck=False)
+def _stencil_box(pos, n0, n1, n2, box):
+    """Widen ``box`` [6] (z lo, z hi, y lo, y hi, x lo, x hi: node ranges, hi exclusive) to the 4-point delta
+    stencils of the vertices ``pos``, or to a whole axis where a stencil wraps around it or a position is not
+    finite (the membrane check reports those)."""
+    n = (n2, n1, n0)
+    for i in range(pos.shape[0]):
+        for d in range(3):
+            p = pos[i, d]
+            a = 4 - 2 * d                                  # x -> box[4:6], y -> box[2:4], z -> box[0:2]
+            if not math.isfinite(p):
+                box[a], box[a + 1] = 0, n[d]
+                continue
+            b = int(math.floor(p)) - 1
+            if b < 0 or b + 4 > n[d]:
+                box[a], box[a + 1] = 0, n[d]
+            else:
+                box[a] = min(box[a], b)
+                box[a + 1] = max(box[a + 1], b + 4)
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
-def _add_buffers(ff, buffers):
-    """Sum the per-thread spreading buffers [threads, 3, nodes] into the flat field ff [3, nodes]."""
+def _clear_buffers(buffers, box, n1, n2):
+    """Zero the per-thread spreading buffers [threads, 3, nodes] within ``box`` (``_stencil_box``)."""
+    for t in numba.prange(buffers.shape[0]):
+        for k in range(box[0], box[1]):
+            for j in range(box[2], box[3]):
+                row = (k * n1 + j) * n2
+                for i in range(row + box[4], row + box[5]):
+                    buffers[t, 0, i] = 0.0
+                    buffers[t, 1, i] = 0.0
+                    buffers[t, 2, i] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
+def _add_buffers(ff, buffers, box, n1, n2):
+    """Sum the per-thread spreading buffers [threads, 3, nodes] into the flat field ff [3, nodes] within ``box``
+    (outside it the buffers hold nothing of this step)."""
     nt = buffers.shape[0]
-    for o in numba.prange(ff.shape[1]):
-        for t in range(nt):
-            ff[0, o] += buffers[t, 0, o]
-            ff[1, o] += buffers[t, 1, o]
-            ff[2, o] += buffers[t, 2, o]
+    for k in numba.prange(box[0], box[1]):
+        for j in range(box[2], box[3]):
+            row = (k * n1 + j) * n2
+            for o in range(row + box[4], row + box[5]):
+                for t in range(nt):
+                    ff[0, o] += buffers[t, 0, o]
+                    ff[1, o] += buffers[t, 1, o]
+                    ff[2, o] += buffers[t, 2, o]
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
 def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, buffers, fluid=None):
     """friction_delta4 on several threads: each spreads into its own buffer [3, nodes] of ``buffers``
-    [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding)."""
+    [threads, 3, nodes], and the buffers are then summed into the field (same result up to rounding). Only
+    the nodes of the box the stencils cover are cleared and summed (the study case's cell spans about a third of
+    the channel's length)."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
     nodes = n0 * n1 * n2
     uf = u.reshape(3, nodes)
     nt = buffers.shape[0]
     n = pos.shape[0]
+    box = np.empty(6, np.int64)
+    box[0::2] = max(n0, n1, n2)
+    box[1::2] = 0
+    _stencil_box(pos, n0, n1, n2, box)
+    _clear_buffers(buffers, box, n1, n2)
     for t in numba.prange(nt):
-        buf = buffers[t]
-        buf[:, :] = 0.0
-        _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buf, scale, t * n // nt,
+        _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buffers[t], scale, t * n // nt,
                         (t + 1) * n // nt, True, fluid)
-    _add_buffers(field.reshape(3, nodes), buffers)
+    _add_buffers(field.reshape(3, nodes), buffers, box, n1, n2)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
@@ -257,14 +317,19 @@ def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_
     uf = u.reshape(3, nodes)
     nt = buffers.shape[0]
     na, nb = pos_a.shape[0], pos_b.shape[0]
+    box = np.empty(6, np.int64)
+    box[0::2] = max(n0, n1, n2)
+    box[1::2] = 0
+    _stencil_box(pos_a, n0, n1, n2, box)
+    _stencil_box(pos_b, n0, n1, n2, box)
+    _clear_buffers(buffers, box, n1, n2)
     for t in numba.prange(nt):
         buf = buffers[t]
-        buf[:, :] = 0.0
         _friction_range(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt, (t + 1) * na // nt,
                         True, fluid)
         _friction_range(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt,
                         True, fluid)
-    _add_buffers(field.reshape(3, nodes), buffers)
+    _add_buffers(field.reshape(3, nodes), buffers, box, n1, n2)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
