@@ -81,3 +81,54 @@ def test_the_flow_solver_stops_a_run_on_a_growing_mode(make_sim, growth, stops):
         solver.check_stability()
     assert (solver.max_odd_even_seen > 1.0) == (growth is not None)
     assert growth is None or not stops
+
+
+def _zigzag_by_definition(u, solid):
+    """odd_even_amplitude's docstring read literally, node by node in Python (no shared code with the kernel):
+    the largest zig-zag over fluid nodes whose two neighbours along an axis are fluid."""
+    nz, ny, nx = solid.shape
+    shape = (nz, ny, nx)
+    best = 0.0
+
+    def fluid(p):
+        return all(0 <= p[d] < shape[d] for d in range(3)) and not solid[p]
+
+    def step(p, d, s):
+        q = list(p)
+        q[d] += s
+        return tuple(q)
+
+    for p in np.ndindex(shape):
+        if solid[p]:
+            continue
+        for d in range(3):                                 # array axis: z, y, x
+            lo, hi = step(p, d, -1), step(p, d, +1)
+            if not (fluid(lo) and fluid(hi)):
+                continue
+            for c in range(3):
+                d1, d2 = u[(c,) + p] - u[(c,) + lo], u[(c,) + p] - u[(c,) + hi]
+                if d1 * d2 <= 0.0:
+                    continue
+                sign = 1.0 if d1 > 0 else -1.0
+                caps = []
+                for s, m in ((-1, lo), (+1, hi)):          # the neighbour m alternates if m + s lies beyond it
+                    far = step(m, d, s)
+                    if fluid(far) and sign * (u[(c,) + far] - u[(c,) + m]) > 0.0:
+                        caps.append(min(sign * (u[(c,) + far] - u[(c,) + m]), sign * (u[(c,) + p] - u[(c,) + m])))
+                if caps:
+                    best = max(best, min(abs(d1), abs(d2), max(caps)))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_measure_equals_its_definition_on_random_fields(seed):
+    """Random velocities over small lattices (3 to 6 nodes a side, so that lines end often) with random solid
+    nodes (a quarter of them): the kernel's zig-zag equals the docstring's definition evaluated node by node."""
+    rng = np.random.default_rng(seed)
+    solid = rng.random(tuple(rng.integers(3, 7, size=3))) < 0.25
+    u = rng.normal(size=(3,) + solid.shape)
+    zz, rms, c, a, k, j, i = odd_even_amplitude(u, solid)
+    assert zz > 0.0
+    assert zz == pytest.approx(_zigzag_by_definition(u, solid), rel=1e-12)
+    assert rms == pytest.approx(np.sqrt((u[:, ~solid] ** 2).sum(axis=0).mean()), rel=1e-12)
+    assert not solid[k, j, i]
