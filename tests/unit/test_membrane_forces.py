@@ -1,4 +1,7 @@
 """Spring-network forces (Eq. 7-11): zero at rest, momentum conserving, invariant, energy gradients."""
+import math
+
+import numba
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -360,3 +363,32 @@ def test_bending_force_on_a_sliver_triangle_is_bounded_and_sums_to_zero():
     # |grad theta| at a tip is 1 / max(height, SLIVER |e|) = 1 / 0.1 here
     assert np.linalg.norm(f[2]) <= theta / F.SLIVER * (1 + 1e-9)
     np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12)
+
+
+@numba.njit
+def _worst_atan2_error(y, x):
+    """The largest |dihedral_atan2 - math.atan2| / |math.atan2| in units of the double's epsilon (an exact 0
+    must come out 0)."""
+    worst = 0.0
+    for i in range(y.size):
+        exact = math.atan2(y[i], x[i])
+        diff = abs(F.dihedral_atan2(y[i], x[i]) - exact)
+        e = diff / (abs(exact) * 2.220446049250313e-16) if exact != 0.0 else (math.inf if diff != 0.0 else 0.0)
+        worst = max(worst, e)
+    return worst
+
+
+def test_the_dihedral_angles_atan2_agrees_with_libms_to_a_few_ulp():
+    """dihedral_atan2 against math.atan2 (the C library's): points in all four quadrants over 16 decades of
+    magnitude, the unit circle at 10^6 angles, and the axes and octant boundaries, within 4 ulp of the angle."""
+    rng = np.random.default_rng(3)
+    n = 400_000
+    y = rng.normal(size=n) * 10.0 ** rng.uniform(-8, 8, n)
+    x = rng.normal(size=n) * 10.0 ** rng.uniform(-8, 8, n)
+    assert _worst_atan2_error(y, x) <= 4.0
+    th = np.linspace(-np.pi, np.pi, 1_000_001)
+    assert _worst_atan2_error(np.sin(th), np.cos(th)) <= 4.0
+    t8 = math.tan(math.pi / 8)
+    edges = np.array([(0.0, 1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (1.0, 1.0), (-1.0, -1.0), (t8, 1.0),
+                      (1.0, t8), (-t8, -1.0), (1e-300, 1.0), (1.0, -1e-300)])
+    assert _worst_atan2_error(edges[:, 0], edges[:, 1]) <= 4.0
