@@ -200,6 +200,33 @@ def _bending(x, wings, theta0, kb, force, lo, hi):
         force[b, 2] -= fac * (gaz + gcz + gdz)
 
 
+@numba.njit(cache=True, error_model="numpy")        # no fastmath: it would assume the NaNs this looks for away
+def integrity(x, v, edges, l0, max_stretch):
+    """One pass for the membrane checks (MembraneModel.violations): (every position finite, the largest vertex
+    speed (NaN if a velocity is not finite), the number of edges longer than ``max_stretch`` x their rest
+    length ``l0``, the largest l / l0). Numpy took 1.4 ms per check of the study's cell and nucleus for this."""
+    for i in range(x.shape[0]):
+        if not (math.isfinite(x[i, 0]) and math.isfinite(x[i, 1]) and math.isfinite(x[i, 2])):
+            return False, math.nan, 0, math.nan
+    s2 = 0.0
+    for i in range(v.shape[0]):
+        q = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+        if not math.isfinite(q):
+            s2 = math.nan
+            break
+        s2 = max(s2, q)
+    over = 0
+    lam_max = 0.0
+    for e in range(edges.shape[0]):
+        a, b = edges[e, 0], edges[e, 1]
+        dx, dy, dz = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+        lam = math.sqrt(dx * dx + dy * dy + dz * dz) / l0[e]
+        if lam > max_stretch:
+            over += 1
+        lam_max = max(lam_max, lam)
+    return True, math.sqrt(s2), over, lam_max
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def surface_and_volume(x, tri):
     """Total area and enclosed volume in one pass."""

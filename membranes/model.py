@@ -19,7 +19,7 @@ from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
 from flowsolvers.wall_distance import smallest_wall_distance
 from membranes import forces as F
-from membranes.mesh import Mesh, ReferenceGeometry, edge_lengths, read_mesh, sphere
+from membranes.mesh import Mesh, ReferenceGeometry, read_mesh, sphere
 
 
 MAX_SPHERE_VERTICES = 200_000
@@ -345,12 +345,15 @@ class SpringNetworkMembranes:
         ``kind`` names the check and the membrane (e.g. "cell volume drift")."""
         out = []
         c = self.config
+        all_finite = True
         for m in self.membranes:
-            if not np.isfinite(m.x).all():
+            finite_x, speed, n_over, lam_max = F.integrity(m.x, m.v, m.edges, m.reference.edge_length,
+                                                           float(c.max_edge_stretch))
+            if not finite_x:
+                all_finite = False
                 out.append((BLEW_UP, f"{m.name} blow-up", f"the {m.name} membrane blew up (NaN/Inf positions): lower "
                                                           "units.time_step or the moduli"))
                 continue
-            speed = float(np.sqrt((m.v * m.v).sum(axis=1)).max()) if m.n else 0.0
             if not np.isfinite(speed) or speed > c.max_vertex_speed:
                 u = self.units
                 out.append((BLEW_UP, f"{m.name} blow-up",
@@ -359,13 +362,11 @@ class SpringNetworkMembranes:
                                      f"membrane_model.max_vertex_speed = {c.max_vertex_speed:g}: lower "
                                      "units.time_step, the driving force or the moduli"))
                 continue
-            lam = edge_lengths(m.x, m.edges) / m.reference.edge_length
-            n_over = int(np.sum(lam > c.max_edge_stretch))
             if n_over:
                 out.append((LOST_PHYSICS, f"{m.name} edge stretch",
                             f"{n_over} edges of the {m.name} membrane are stretched beyond "
                                           f"membrane_model.max_edge_stretch = {c.max_edge_stretch:g} times their "
-                                          f"rest length (largest {lam.max():.2f})"))
+                                          f"rest length (largest {lam_max:.2f})"))
             drift = m.volume() / m.reference.volume - 1.0
             if abs(drift) > c.max_volume_drift:
                 out.append((LOST_PHYSICS, f"{m.name} volume drift",
@@ -379,7 +380,7 @@ class SpringNetworkMembranes:
                                 f"{int(np.sum(d < 0))} vertices of the {m.name} are inside a wall "
                                               f"(deepest {-d.min():.3g} m): strengthen the wall contact or lower "
                                               "the speed"))
-        if containment and all(np.isfinite(m.x).all() for m in self.membranes):
+        if containment and all_finite:
             outside = self.nucleus_vertices_outside()
             if outside:
                 out.append((LOST_PHYSICS, "nucleus outside the cell",

@@ -392,3 +392,20 @@ def test_the_dihedral_angles_atan2_agrees_with_libms_to_a_few_ulp():
     edges = np.array([(0.0, 1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (1.0, 1.0), (-1.0, -1.0), (t8, 1.0),
                       (1.0, t8), (-t8, -1.0), (1e-300, 1.0), (1.0, -1e-300)])
     assert _worst_atan2_error(edges[:, 0], edges[:, 1]) <= 4.0
+
+
+def test_the_integrity_pass_gives_numpys_numbers_and_finds_nans():
+    """F.integrity against numpy on a deformed sphere: the largest speed, the edges beyond a stretch of 1.2 and
+    the largest stretch; a NaN position, then a NaN velocity, are reported as such."""
+    rng = np.random.default_rng(5)
+    x = deformed(seed=5, amp=0.4)
+    v = rng.normal(size=x.shape)
+    lam = np.linalg.norm(x[MESH.edges[:, 1]] - x[MESH.edges[:, 0]], axis=1) / REF.edge_length
+    finite, speed, over, lam_max = F.integrity(x, v, MESH.edges, REF.edge_length, 1.2)
+    assert finite and over == int(np.sum(lam > 1.2)) and 0 < over < len(lam)
+    assert speed == pytest.approx(np.linalg.norm(v, axis=1).max(), rel=1e-14)
+    assert lam_max == pytest.approx(lam.max(), rel=1e-14)
+    v[7, 1] = np.nan
+    assert np.isnan(F.integrity(x, v, MESH.edges, REF.edge_length, 1.2)[1])
+    x[3, 2] = np.inf
+    assert not F.integrity(x, v, MESH.edges, REF.edge_length, 1.2)[0]
