@@ -103,8 +103,8 @@ def _delta4_stencil(p, n, w, k):
     and phi4 there is (3 - 2f - s, 3 - 2f + s, 1 + 2f + s, 1 + 2f - s) / 8 with the one root
     s = sqrt(1 + 4f - 4f^2) (both of peskin_phi4's branches reduce to it). The indices wrap by a modulo (an
     integer division) only where the stencil crosses the lattice's periodic edge. One root and no division
-    instead of four of each: the study case's friction pass 12-14 % faster (docs/performance notes in the
-    README, "Coupled step")."""
+    instead of four of each: the stencil pass 110 -> 32 us on the study's cell (README, Performance, "The
+    coupled step, 24 December 2026")."""
     fl = math.floor(p)
     f = p - fl
     s = math.sqrt(1.0 + 4.0 * f - 4.0 * f * f)
