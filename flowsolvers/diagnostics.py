@@ -10,7 +10,7 @@ import numba
 import numpy as np
 
 
-@numba.njit(cache=True, error_model="numpy", boundscheck=False, inline="always")
+@numba.njit(cache=True, error_model="numpy", boundscheck=False)
 def _alternating_zigzag(uf, fluid_solid, c, n, d, room, sign):
     """The zig-zag of the neighbour n + d of an extremum of kind ``sign`` (+1 a maximum, -1 a minimum) at the
     flat node n, where that neighbour is an extremum of the opposite kind, else 0: it lies beyond the extremum's

@@ -70,6 +70,13 @@ def distance_to_walls(px, py, pz, planes, segments, boxes, period):
     return distance_to_walls_below(px, py, pz, planes, segments, boxes, period, math.inf)
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def distance_to_walls_within(px, py, pz, planes, segments, boxes, period, bound):
+    """``distance_to_walls_below`` as a call rather than inlined: the wall contact takes seven bounded distances
+    per vertex, and seven inlined copies in its threaded loop took 23 s to compile instead of 1 s."""
+    return distance_to_walls_below(px, py, pz, planes, segments, boxes, period, bound)
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def signed_distances(points, planes, segments, boxes, period, out):
     for i in numba.prange(points.shape[0]):

@@ -14,7 +14,7 @@ from core.units import UnitSystem
 from core.simulation import Operation
 from core.stability import Limit, upper_limit
 from core.threads import partitions
-from flowsolvers.wall_distance import distance_to_walls_below
+from flowsolvers.wall_distance import distance_to_walls_within
 from plugins.contacts.laws import SoftSphereLaw, soft_sphere_force
 
 STUDY_A_MODEL = 0.0005
@@ -33,7 +33,7 @@ def add_wall_repulsion(x, origin, dx, planes, segments, boxes, period, strength,
     forces in N. Returns the smallest distance seen (m).
 
     The vertices are cut into ``parts`` ranges (core.threads.partitions). Within a range each distance is
-    searched below max(r_cut, the smallest so far) (``distance_to_walls_below``): a vertex farther than both
+    searched below max(r_cut, the smallest so far) (``distance_to_walls_within``): a vertex farther than both
     feels no force and cannot lower the minimum, so the walls it cannot be nearer to are not visited; forces
     and minimum are the numbers of the search over every wall (the study case: 0.09 -> 0.05 ms per step). The
     gradient's points lie within d + h < r_cut + h of a wall, and are searched below r_cut + 2 h."""
@@ -46,17 +46,17 @@ def add_wall_repulsion(x, origin, dx, planes, segments, boxes, period, strength,
             px = origin[0] + dx * x[i, 0]
             py = origin[1] + dx * x[i, 1]
             pz = origin[2] + dx * x[i, 2]
-            d = distance_to_walls_below(px, py, pz, planes, segments, boxes, period, max(best, cutoff))
+            d = distance_to_walls_within(px, py, pz, planes, segments, boxes, period, max(best, cutoff))
             if d < best:
                 best = d
             if d >= cutoff:
                 continue
-            gx = (distance_to_walls_below(px + h, py, pz, planes, segments, boxes, period, near)
-                  - distance_to_walls_below(px - h, py, pz, planes, segments, boxes, period, near)) / (2 * h)
-            gy = (distance_to_walls_below(px, py + h, pz, planes, segments, boxes, period, near)
-                  - distance_to_walls_below(px, py - h, pz, planes, segments, boxes, period, near)) / (2 * h)
-            gz = (distance_to_walls_below(px, py, pz + h, planes, segments, boxes, period, near)
-                  - distance_to_walls_below(px, py, pz - h, planes, segments, boxes, period, near)) / (2 * h)
+            gx = (distance_to_walls_within(px + h, py, pz, planes, segments, boxes, period, near)
+                  - distance_to_walls_within(px - h, py, pz, planes, segments, boxes, period, near)) / (2 * h)
+            gy = (distance_to_walls_within(px, py + h, pz, planes, segments, boxes, period, near)
+                  - distance_to_walls_within(px, py - h, pz, planes, segments, boxes, period, near)) / (2 * h)
+            gz = (distance_to_walls_within(px, py, pz + h, planes, segments, boxes, period, near)
+                  - distance_to_walls_within(px, py, pz - h, planes, segments, boxes, period, near)) / (2 * h)
             r = max(d, floor)
             mag = soft_sphere_force(r, strength, exponent, force_scale) - force_scale * force_at_cutoff
             force[i, 0] += mag * gx

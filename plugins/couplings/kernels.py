@@ -257,17 +257,17 @@ def _stencil_box(pos, n0, n1, n2, box):
                 box[a + 1] = max(box[a + 1], b + 4)
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
-def _clear_buffers(buffers, box, n1, n2):
-    """Zero the per-thread spreading buffers [threads, 3, nodes] within ``box`` (``_stencil_box``)."""
-    for t in numba.prange(buffers.shape[0]):
-        for k in range(box[0], box[1]):
-            for j in range(box[2], box[3]):
-                row = (k * n1 + j) * n2
-                for i in range(row + box[4], row + box[5]):
-                    buffers[t, 0, i] = 0.0
-                    buffers[t, 1, i] = 0.0
-                    buffers[t, 2, i] = 0.0
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def _clear_box(buf, box, n1, n2):
+    """Zero one thread's spreading buffer [3, nodes] within ``box`` (``_stencil_box``); called by each thread
+    of the threaded pass on its own buffer (a threaded kernel of its own took 0.9 s more to compile)."""
+    for k in range(box[0], box[1]):
+        for j in range(box[2], box[3]):
+            row = (k * n1 + j) * n2
+            for i in range(row + box[4], row + box[5]):
+                buf[0, i] = 0.0
+                buf[1, i] = 0.0
+                buf[2, i] = 0.0
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, parallel=True)
@@ -300,8 +300,8 @@ def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, bu
     box[0::2] = max(n0, n1, n2)
     box[1::2] = 0
     _stencil_box(pos, n0, n1, n2, box)
-    _clear_buffers(buffers, box, n1, n2)
     for t in numba.prange(nt):
+        _clear_box(buffers[t], box, n1, n2)
         _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buffers[t], scale, t * n // nt,
                         (t + 1) * n // nt, True, fluid)
     _add_buffers(field.reshape(3, nodes), buffers, box, n1, n2)
@@ -322,9 +322,9 @@ def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_
     box[1::2] = 0
     _stencil_box(pos_a, n0, n1, n2, box)
     _stencil_box(pos_b, n0, n1, n2, box)
-    _clear_buffers(buffers, box, n1, n2)
     for t in numba.prange(nt):
         buf = buffers[t]
+        _clear_box(buf, box, n1, n2)
         _friction_range(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt, (t + 1) * na // nt,
                         True, fluid)
         _friction_range(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt,

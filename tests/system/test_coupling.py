@@ -216,3 +216,34 @@ def test_two_membrane_pass_equals_one_pass_per_membrane():
     for a, b in zip(f_pair, f_serial):
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field_pair, field_serial, rtol=1e-12, atol=1e-14)
+
+
+def test_threaded_friction_clears_only_what_its_stencils_cover_and_leaves_nothing_behind():
+    """The threaded passes clear and sum their buffers only over the box the stencils cover: reused after a pass
+    over the whole lattice (stencils wrapping on every axis), a pass over a cluster inside the lattice gives the
+    serial pass's forces and field, and the field is untouched outside the cluster's box."""
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal((3, 12, 13, 14))
+    buffers = np.zeros((3, 3, u[0].size))
+    for kernel in ("single", "pair"):
+        for pos in (rng.uniform(-1, 15, (150, 3)), rng.uniform(4.0, 8.0, (150, 3))):
+            v = rng.standard_normal((150, 3))
+            zeta = np.column_stack([rng.uniform(0.1, 0.5, 150), rng.uniform(0.0, 0.8, 150)])
+            f_serial = rng.standard_normal((150, 3))
+            f_threaded = f_serial.copy()
+            field_serial, field_threaded = np.zeros_like(u), np.zeros_like(u)
+            K.friction_delta4(u, pos, v, zeta, f_serial, field_serial, 0.9)
+            if kernel == "single":
+                K.friction_delta4_parallel(u, pos, v, zeta, f_threaded, field_threaded, 0.9, buffers)
+            else:
+                a, b = f_threaded[:60], f_threaded[60:]
+                K.friction_delta4_parallel_pair(u, pos[:60].copy(), v[:60].copy(), a, zeta[:60].copy(),
+                                                pos[60:].copy(), v[60:].copy(), b, zeta[60:].copy(),
+                                                field_threaded, 0.9, buffers)
+                f_threaded = np.concatenate([a, b])
+            np.testing.assert_allclose(f_threaded, f_serial, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(field_threaded, field_serial, rtol=1e-12, atol=1e-14)
+        lo, hi = int(np.floor(pos.min())) - 1, int(np.floor(pos.max())) + 3        # the cluster's box, every axis
+        outside = np.ones(u[0].shape, bool)
+        outside[lo:hi, lo:hi, lo:hi] = False
+        assert not field_threaded[:, outside].any() and field_threaded[:, ~outside].any()
