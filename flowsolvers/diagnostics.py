@@ -6,6 +6,8 @@ while the fluid between them carries it. The measure here looks at the field its
 """
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -84,4 +86,6 @@ def odd_even_amplitude(u, solid):
                                 best = zz
                                 bc, ba, bz, by, bx = c, a, k, j, i
     rms = np.sqrt(s2 / nf) if nf > 0 else 0.0
+    if not math.isfinite(s2):
+        best = math.nan                 # a field with NaN or Inf has no zig-zag to measure: say so, not a number
     return best, rms, bc, ba, bz, by, bx

@@ -56,10 +56,11 @@ library (atan.c; P of degree 4, Q monic of degree 5), relative error about 2e-16
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
 def dihedral_atan2(y, x):
-    """atan2(y, x) in (-pi, pi] to 2 ulp, for the dihedral angle of Eq. 10: 10 ns against libm's 31 ns on this
-    machine, where libm's atan2 took 70 % of the bending pass (tests/unit/test_membrane_forces.py checks it
-    against math.atan2). The ratio of the smaller to the larger of |y|, |x| lies in [0, 1]; above tan(pi/8)
-    it is shifted by pi/4 (atan t = pi/4 + atan((t - 1)/(t + 1))), then _ATAN_P/_ATAN_Q, then the octant."""
+    """atan2(y, x) in (-pi, pi] within 3 ulp of libm's, for the dihedral angle of Eq. 10: 10 ns against libm's
+    31 ns alone on this machine; in the bending pass libm's took about 45 % and this one saves 8 % of the pass
+    (tests/unit/test_membrane_forces.py checks it against math.atan2). The ratio of the smaller to the larger
+    of |y|, |x| lies in [0, 1]; above tan(pi/8) it is shifted by pi/4 (atan t = pi/4 + atan((t - 1)/(t + 1))),
+    then _ATAN_P/_ATAN_Q, then the octant. The sign of a zero is not read (atan2(-0, -1) gives +pi)."""
     ay, ax = abs(y), abs(x)
     swap = ay > ax
     if swap:
@@ -85,7 +86,7 @@ def dihedral_atan2(y, x):
 def neo_hookean_kappa(lam):
     """kappa(lambda) = (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3) of Eq. 7, written with numerator and
     denominator multiplied by lambda^3: sqrt(lambda) (lambda^3 + 1)/(lambda^4 + 1), one root and one division
-    (the same value to 2e-16 relative; the stretching pass 17 % faster)."""
+    (the same value to 7e-16 relative; the stretching pass 17 % faster)."""
     l2 = lam * lam
     return math.sqrt(lam) * (l2 * lam + 1.0) / (l2 * l2 + 1.0)
 

@@ -35,7 +35,8 @@ def add_wall_repulsion(x, origin, dx, planes, segments, boxes, period, strength,
     The vertices are cut into ``parts`` ranges (core.threads.partitions). Within a range each distance is
     searched below max(r_cut, the smallest so far) (``distance_to_walls_within``): a vertex farther than both
     feels no force and cannot lower the minimum, so the walls it cannot be nearer to are not visited; forces
-    and minimum are the numbers of the search over every wall (the study case: 0.09 -> 0.05 ms per step). The
+    and minimum are the numbers of the search over every wall (the study case's wall operation: 0.15-0.21 ->
+    0.07-0.10 ms per coupled step). The
     gradient's points lie within d + h < r_cut + h of a wall, and are searched below r_cut + 2 h."""
     n = x.shape[0]
     best_of_part = np.empty(parts)

@@ -113,7 +113,7 @@ def _delta4_stencil(p, n, w, k):
     w[2] = 0.125 * (1.0 + 2.0 * f + s)
     w[3] = 0.125 * (1.0 + 2.0 * f - s)
     b = int(fl) - 1
-    if b >= 0 and b + 3 < n:
+    if fl >= 1.0 and fl + 2.0 < n:                      # b >= 0 and b + 3 < n, decided before int(): not NaN
         for a in range(4):
             k[a] = b + a
     else:

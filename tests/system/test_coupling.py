@@ -221,12 +221,17 @@ def test_two_membrane_pass_equals_one_pass_per_membrane():
 def test_threaded_friction_clears_only_what_its_stencils_cover_and_leaves_nothing_behind():
     """The threaded passes clear and sum their buffers only over the box the stencils cover: reused after a pass
     over the whole lattice (stencils wrapping on every axis), a pass over a cluster inside the lattice gives the
-    serial pass's forces and field, and the field is untouched outside the cluster's box."""
+    serial pass's forces and field, and the field is untouched outside the cluster's box. Between them, a cluster
+    whose stencils end on the lattice's last node and one whose stencils wrap by one node on x (floor(x) = n - 2)."""
     rng = np.random.default_rng(4)
     u = rng.standard_normal((3, 12, 13, 14))
     buffers = np.zeros((3, 3, u[0].size))
+    edge = rng.uniform(4.0, 8.0, (150, 3))
+    edge[:, 0] = rng.uniform(11.0, 12.0, 150)                  # x: floor 11 = n - 3, stencil 10..13 = last node
+    wrap = edge.copy()
+    wrap[:, 0] = rng.uniform(12.0, 13.0, 150)                  # x: floor 12 = n - 2, stencil 11..14 -> 11..13, 0
     for kernel in ("single", "pair"):
-        for pos in (rng.uniform(-1, 15, (150, 3)), rng.uniform(4.0, 8.0, (150, 3))):
+        for pos in (rng.uniform(-1, 15, (150, 3)), edge, wrap, rng.uniform(4.0, 8.0, (150, 3))):
             v = rng.standard_normal((150, 3))
             zeta = np.column_stack([rng.uniform(0.1, 0.5, 150), rng.uniform(0.0, 0.8, 150)])
             f_serial = rng.standard_normal((150, 3))

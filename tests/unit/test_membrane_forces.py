@@ -396,7 +396,7 @@ def test_the_dihedral_angles_atan2_agrees_with_libms_to_a_few_ulp():
 
 def test_the_integrity_pass_gives_numpys_numbers_and_finds_nans():
     """F.integrity against numpy on a deformed sphere: the largest speed, the edges beyond a stretch of 1.2 and
-    the largest stretch; a NaN position, then a NaN velocity, are reported as such."""
+    the largest stretch; a NaN velocity (speed NaN), then an infinite position, are reported as such."""
     rng = np.random.default_rng(5)
     x = deformed(seed=5, amp=0.4)
     v = rng.normal(size=x.shape)

@@ -132,3 +132,14 @@ def test_the_measure_equals_its_definition_on_random_fields(seed):
     assert zz == pytest.approx(_zigzag_by_definition(u, solid), rel=1e-12)
     assert rms == pytest.approx(np.sqrt((u[:, ~solid] ** 2).sum(axis=0).mean()), rel=1e-12)
     assert not solid[k, j, i]
+
+
+def test_a_field_with_a_nan_measures_nan():
+    """One NaN node beside an alternation that a NaN comparison would let through (NaN, 1, 0, 0.5, 0.5 along
+    x): the measure is NaN, not a zig-zag read off the NaN (the flow check reports the NaN itself)."""
+    u, solid = slit_flow()
+    u[0] = 0.5
+    u[0, 4, 3, 5:8] = (1.0, 0.0, 0.5)
+    assert odd_even_amplitude(u, solid)[0] == pytest.approx(0.5)       # the genuine dip at x = 6 alone
+    u[0, 4, 3, 4] = np.nan
+    assert np.isnan(odd_even_amplitude(u, solid)[0])
