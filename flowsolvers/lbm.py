@@ -387,8 +387,10 @@ class LatticeBoltzmannSolver:
         return float(u[0].sum() / self.n_fluid)
 
     def max_speed_lattice(self) -> float:
+        """The largest |u| over the lattice (lattice units): the root of the largest |u|^2, the same number as the
+        largest root (the root is monotonic and correctly rounded) without a root per node."""
         rho, u = self.moments()
-        return float(np.sqrt((u * u).sum(axis=0)).max())
+        return math.sqrt(float((u * u).sum(axis=0).max()))
 
     def total_mass_lattice(self) -> float:
         rho, u = self.moments()

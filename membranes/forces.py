@@ -53,14 +53,25 @@ _ATAN_Q = (2.485846490142306297962e+01, 1.650270098316988542046e+02, 4.328810604
 """atan(u) = u + u z P(z)/Q(z), z = u^2, |u| <= tan(pi/8): the rational approximation of Moshier's Cephes
 library (atan.c; P of degree 4, Q monic of degree 5), relative error about 2e-16 there."""
 
+TAN_PI_8 = 0.41421356237309504880
+
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def _atan_reduced(t):
+    """atan(t) for |t| <= tan(pi/8): _ATAN_P/_ATAN_Q."""
+    z = t * t
+    p = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
+    q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4]
+    return t + t * z * p / q
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
 def dihedral_atan2(y, x):
     """atan2(y, x) in (-pi, pi] within 3 ulp of libm's, for the dihedral angle of Eq. 10: 10 ns against libm's
-    31 ns alone on this machine; in the bending pass libm's took about 45 % and this one saves 8 % of the pass
-    (tests/unit/test_membrane_forces.py checks it against math.atan2). The ratio of the smaller to the larger
-    of |y|, |x| lies in [0, 1]; above tan(pi/8) it is shifted by pi/4 (atan t = pi/4 + atan((t - 1)/(t + 1))),
-    then _ATAN_P/_ATAN_Q, then the octant. The sign of a zero is not read (atan2(-0, -1) gives +pi)."""
+    31 ns alone on this machine (tests/unit/test_membrane_forces.py checks it against math.atan2). The ratio
+    of the smaller to the larger of |y|, |x| lies in [0, 1]; above tan(pi/8) it is shifted by pi/4
+    (atan t = pi/4 + atan((t - 1)/(t + 1))), then _ATAN_P/_ATAN_Q, then the octant. The sign of a zero is not
+    read (atan2(-0, -1) gives +pi)."""
     ay, ax = abs(y), abs(x)
     swap = ay > ax
     if swap:
@@ -68,13 +79,10 @@ def dihedral_atan2(y, x):
     else:
         t = ay / ax if ax > 0.0 else 0.0
     base, tail = 0.0, 0.0
-    if t > 0.41421356237309504880:                        # tan(pi/8)
+    if t > TAN_PI_8:
         t = (t - 1.0) / (t + 1.0)
         base, tail = 0.78539816339744830962, 3.061616997868383e-17    # pi/4 as a double, and the rest of it
-    z = t * t
-    p = (((_ATAN_P[0] * z + _ATAN_P[1]) * z + _ATAN_P[2]) * z + _ATAN_P[3]) * z + _ATAN_P[4]
-    q = ((((z + _ATAN_Q[0]) * z + _ATAN_Q[1]) * z + _ATAN_Q[2]) * z + _ATAN_Q[3]) * z + _ATAN_Q[4]
-    r = base + (t + t * z * p / q + tail)
+    r = base + (_atan_reduced(t) + tail)
     if swap:
         r = 1.57079632679489661923 - r
     if x < 0.0:
@@ -82,13 +90,36 @@ def dihedral_atan2(y, x):
     return -r if y < 0.0 else r
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def neo_hookean_kappa(lam):
-    """kappa(lambda) = (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3) of Eq. 7, written with numerator and
-    denominator multiplied by lambda^3: sqrt(lambda) (lambda^3 + 1)/(lambda^4 + 1), one root and one division
-    (the same value to 7e-16 relative; the stretching pass 17 % faster)."""
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def dihedral_change(y, x, theta0, cos0, sin0):
+    """theta - theta0 for the dihedral angle theta = atan2(y, x) of Eq. 10, with (cos0, sin0) those of theta0.
+    Near the reference shape, (x, y) turned back by theta0 lies within pi/8 of the positive x axis, and the
+    difference is one reduced arctangent of that turned vector (no octant search): the bending pass 10-14 %
+    faster on the study's cell. Otherwise, or where theta0 + the difference would leave (-pi, pi], the
+    difference of the two angles, as before (the two agree to rounding: 2e-15 rad in the tests). The near path
+    is inlined; the far one calls ``dihedral_atan2``, which is not (inlined too, the bending pass compiled
+    0.6-1.0 s longer; with neither inlined it ran no faster than before)."""
+    yr = y * cos0 - x * sin0
+    xr = x * cos0 + y * sin0
+    if xr > 0.0 and abs(yr) <= TAN_PI_8 * xr:
+        d = _atan_reduced(yr / xr)
+        if abs(theta0 + d) <= 3.14159265358979323846:
+            return d
+    return dihedral_atan2(y, x) - theta0
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def stretching_factor(l, l0, neo_hookean):
+    """kappa(lambda) (l - l0) / l of Eq. 7, lambda = l / l0, with the neo-Hookean kappa(lambda) =
+    (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3) written with numerator and denominator multiplied by
+    lambda^3: sqrt(lambda) (lambda^3 + 1)/(lambda^4 + 1) (the same value to 7e-16), and its division merged with
+    the one by l: one root and two divisions per edge instead of three (the cell's stretching pass 14 % faster
+    on one thread); kappa = 1 (linear springs) without ``neo_hookean``."""
+    if not neo_hookean:
+        return (l - l0) / l
+    lam = l / l0
     l2 = lam * lam
-    return math.sqrt(lam) * (l2 * lam + 1.0) / (l2 * l2 + 1.0)
+    return math.sqrt(lam) * (l2 * lam + 1.0) * (l - l0) / ((l2 * l2 + 1.0) * l)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
@@ -99,9 +130,7 @@ def _stretching(x, edges, l0, ks, neo_hookean, force, lo, hi):
         dy = x[b, 1] - x[a, 1]
         dz = x[b, 2] - x[a, 2]
         l = math.sqrt(dx * dx + dy * dy + dz * dz)
-        lam = l / l0[e]
-        kap = neo_hookean_kappa(lam) if neo_hookean else 1.0
-        f = ks * kap * (l - l0[e]) / l
+        f = ks * stretching_factor(l, l0[e], neo_hookean)
         force[a, 0] += f * dx
         force[a, 1] += f * dy
         force[a, 2] += f * dz
@@ -151,19 +180,20 @@ def areal_strain(x, tri, area0, out):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def add_bending(x, wings, theta0, kb, force):
+def add_bending(x, wings, theta0, turn0, kb, force):
     """Eq. 10 as F = -grad of k_b/2 (theta - theta0)^2 per wing (a, b, c, d): edge a-b, tips c and d.
 
     Gradient of the dihedral angle from the standard formula (e.g. Bridson et al. 2003): with
     e = b - a, n1 = (b - a) x (c - a), n2 = (a - b) x (d - b),
     dtheta/dc = -|e| n1/|n1|^2, dtheta/dd = -|e| n2/|n2|^2,
     dtheta/da = -((c - b).e/|e|) n1/|n1|^2 - ((d - b).e/|e|) n2/|n2|^2, and dtheta/db = -(sum of the others).
+    ``turn0`` [E, 2]: cos and sin of ``theta0`` (ReferenceGeometry.dihedral_turn; ``dihedral_change``).
     """
-    _bending(x, wings, theta0, kb, force, 0, wings.shape[0])
+    _bending(x, wings, theta0, turn0, kb, force, 0, wings.shape[0])
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
-def _bending(x, wings, theta0, kb, force, lo, hi):
+def _bending(x, wings, theta0, turn0, kb, force, lo, hi):
     for w in range(lo, hi):
         a, b, c, d = wings[w, 0], wings[w, 1], wings[w, 2], wings[w, 3]
         ex, ey, ez = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
@@ -171,7 +201,8 @@ def _bending(x, wings, theta0, kb, force, lo, hi):
         n1x, n1y, n1z = _cross(ex, ey, ez, x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2])
         n2x, n2y, n2z = _cross(-ex, -ey, -ez, x[d, 0] - x[b, 0], x[d, 1] - x[b, 1], x[d, 2] - x[b, 2])
         crx, cry, crz = _cross(n1x, n1y, n1z, n2x, n2y, n2z)
-        theta = dihedral_atan2((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z)
+        change = dihedral_change((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z,
+                                 theta0[w], turn0[w, 0], turn0[w, 1])
         # |n|/|e| is the height of a tip above the edge: the gradient grows as 1/height. A sliver triangle
         # (height below SLIVER x |e|) would get an unbounded kick, so its height is floored there; the
         # forces of the wing still sum to zero.
@@ -186,7 +217,7 @@ def _bending(x, wings, theta0, kb, force, lo, hi):
         gax = -(t1 * n1x / n1sq + t2 * n2x / n2sq)
         gay = -(t1 * n1y / n1sq + t2 * n2y / n2sq)
         gaz = -(t1 * n1z / n1sq + t2 * n2z / n2sq)
-        fac = -kb * (theta - theta0[w])
+        fac = -kb * change
         force[a, 0] += fac * gax
         force[a, 1] += fac * gay
         force[a, 2] += fac * gaz
@@ -231,16 +262,23 @@ def integrity(x, v, edges, l0, max_stretch):
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def surface_and_volume(x, tri):
     """Total area and enclosed volume in one pass."""
+    s, v6 = _area_and_six_volumes(x, tri, 0, tri.shape[0])
+    return s, v6 / 6.0
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def _area_and_six_volumes(x, tri, lo, hi):
+    """(area, 6 x the signed volume) of the triangles lo..hi-1: their sums over a closed mesh give S and 6 V."""
     s = 0.0
     v = 0.0
-    for t in range(tri.shape[0]):
+    for t in range(lo, hi):
         i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
         cx, cy, cz = _cross(x[j, 0] - x[i, 0], x[j, 1] - x[i, 1], x[j, 2] - x[i, 2],
                             x[k, 0] - x[i, 0], x[k, 1] - x[i, 1], x[k, 2] - x[i, 2])
         s += 0.5 * math.sqrt(cx * cx + cy * cy + cz * cz)
         # x_i . (x_j x x_k) = x_i . ((x_j - x_i) x (x_k - x_i))
         v += x[i, 0] * cx + x[i, 1] * cy + x[i, 2] * cz
-    return s, v / 6.0
+    return s, v
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
@@ -386,29 +424,41 @@ def crossing_numbers(points, x, tri, out):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
-def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag, v0, kv, wings, theta0, kb,
-                        force, buffers):
+def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag, v0, kv, wings, theta0, turn0,
+                        kb, force, buffers):
     """All of Eq. 7-11 on ``buffers.shape[0]`` threads: each thread adds a share of the edges, triangles
     and wings into its own buffer [N, 3]; the buffers are then summed into ``force``. Same forces as
-    add_stretching + add_area_and_volume + add_bending (up to rounding)."""
-    s, v = surface_and_volume(x, tri)
-    cg = -AREA_CONVENTION * kag * (s - s0) / s0 * 0.5    # 0.5: grad A = 0.5 n x (opposite edge)
-    cv = -kv * (v - v0) / v0 / 6.0
+    add_stretching + add_area_and_volume + add_bending (up to rounding).
+
+    The threads first add the stretching and bending and sum their share of the area and volume; the area and
+    volume terms, which need the totals, follow. The totals' serial pass took 54 of the 400 us of the study's
+    cell and nucleus on two threads."""
     nt = buffers.shape[0]
     ne, ntri, nw = edges.shape[0], tri.shape[0], wings.shape[0]
+    partial = np.empty((nt, 2))
     for t in numba.prange(nt):
         buf = buffers[t]
         buf[:, :] = 0.0
+        partial[t, 0], partial[t, 1] = _area_and_six_volumes(x, tri, t * ntri // nt, (t + 1) * ntri // nt)
         if ks != 0.0:
             _stretching(x, edges, l0, ks, neo_hookean, buf, t * ne // nt, (t + 1) * ne // nt)
-        _area_and_volume(x, tri, area0, kal, cg, cv, buf, t * ntri // nt, (t + 1) * ntri // nt)
         if kb != 0.0:
-            _bending(x, wings, theta0, kb, buf, t * nw // nt, (t + 1) * nw // nt)
-    for i in numba.prange(x.shape[0]):
-        for t in range(nt):
-            force[i, 0] += buffers[t, i, 0]
-            force[i, 1] += buffers[t, i, 1]
-            force[i, 2] += buffers[t, i, 2]
+            _bending(x, wings, theta0, turn0, kb, buf, t * nw // nt, (t + 1) * nw // nt)
+    s, v = 0.0, 0.0
+    for t in range(nt):                 # in order: the totals never depend on which thread ran which share
+        s += partial[t, 0]
+        v += partial[t, 1]
+    v /= 6.0
+    cg = -AREA_CONVENTION * kag * (s - s0) / s0 * 0.5    # 0.5: grad A = 0.5 n x (opposite edge)
+    cv = -kv * (v - v0) / v0 / 6.0
+    for t in numba.prange(nt):
+        _area_and_volume(x, tri, area0, kal, cg, cv, buffers[t], t * ntri // nt, (t + 1) * ntri // nt)
+    for t in range(nt):                 # serial: a third threaded loop compiled 1.6-2.6 s longer
+        buf = buffers[t]
+        for i in range(x.shape[0]):
+            force[i, 0] += buf[i, 0]
+            force[i, 1] += buf[i, 1]
+            force[i, 2] += buf[i, 2]
 
 
 # --------------------------------------------------------------------------------------------------

@@ -53,6 +53,12 @@ class ReferenceGeometry:
     dihedral_angle: np.ndarray
     area: float
     volume: float
+    dihedral_turn: np.ndarray = attrs.field(init=False)
+    """[E, 2]: cos and sin of each dihedral_angle (the bending kernel's forces.dihedral_change)."""
+
+    def __attrs_post_init__(self):
+        turn = np.stack([np.cos(self.dihedral_angle), np.sin(self.dihedral_angle)], axis=1)
+        object.__setattr__(self, "dihedral_turn", turn)
 
     @classmethod
     def of(cls, positions, mesh: Mesh) -> "ReferenceGeometry":

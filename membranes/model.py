@@ -211,7 +211,7 @@ class Membrane:
                 self._buffers = np.zeros((threads,) + x.shape)
             F.add_internal_forces(x, self.edges, ref.edge_length, k_s, neo_hookean, self.triangles,
                                   ref.triangle_area, self.k_al, ref.area, self.k_ag, ref.volume, self.k_v,
-                                  self.wings, ref.dihedral_angle, self.k_b, f, self._buffers)
+                                  self.wings, ref.dihedral_angle, ref.dihedral_turn, self.k_b, f, self._buffers)
             return
         if k_s:
             F.add_stretching(x, self.edges, ref.edge_length, k_s, neo_hookean, f)
@@ -219,7 +219,7 @@ class Membrane:
             F.add_area_and_volume(x, self.triangles, ref.triangle_area, self.k_al, ref.area, self.k_ag,
                                   ref.volume, self.k_v, f)
         if self.k_b:
-            F.add_bending(x, self.wings, ref.dihedral_angle, self.k_b, f)
+            F.add_bending(x, self.wings, ref.dihedral_angle, ref.dihedral_turn, self.k_b, f)
 
     def volume(self) -> float:
         return F.volume(self.x, self.triangles)

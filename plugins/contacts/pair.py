@@ -107,7 +107,16 @@ def add_pair_repulsion(xa, xb, law, c0, c1, c2, r_cut, fa, fb):
     bins = np.empty(27, np.int64)
     pairs = 0
     rmin = r_cut
+    # a point of xa farther than r_cut from the box of xb along an axis has no pair: skip it before its bins
+    # (the study's cell about the nucleus: 220 of its 2000 vertices are looked up; the same pairs in the same
+    # order). The box is widened by 1e-3 r_cut more, so that a distance rounded below r_cut is never skipped.
+    blo, bhi = np.empty(3), np.empty(3)
+    for d in range(3):
+        blo[d] = xb[:, d].min() - 1.001 * r_cut
+        bhi[d] = xb[:, d].max() + 1.001 * r_cut
     for i in range(xa.shape[0]):
+        if not (blo[0] < xa[i, 0] < bhi[0] and blo[1] < xa[i, 1] < bhi[1] and blo[2] < xa[i, 2] < bhi[2]):
+            continue
         for k in range(neighbour_bins(xa[i, 0], xa[i, 1], xa[i, 2], lo, dims, r_cut, bins)):
             cell = bins[k]
             for s in range(start[cell], start[cell + 1]):

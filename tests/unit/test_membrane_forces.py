@@ -19,7 +19,7 @@ def all_forces(x, ks=0.7, kal=0.5, kag=0.3, kb=0.05, kv=0.9, neo=True):
     F.add_stretching(x, MESH.edges, REF.edge_length, ks, neo, f)
     R.add_local_area(x, MESH.triangles, REF.triangle_area, kal, f)
     R.add_global_area(x, MESH.triangles, REF.area, kag, f)
-    F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)
+    F.add_bending(x, MESH.wings, REF.dihedral_angle, REF.dihedral_turn, kb, f)
     R.add_volume(x, MESH.triangles, REF.volume, kv, f)
     return f
 
@@ -100,7 +100,7 @@ def test_stretching_volume_global_area_and_bending_are_energy_gradients():
                         / (2 * REF.area),
                         lambda f: R.add_global_area(x, MESH.triangles, REF.area, kag, f)),
         "bending": (lambda y: 0.5 * kb * ((dihedral_angles(y, MESH.wings) - REF.dihedral_angle) ** 2).sum(),
-                    lambda f: F.add_bending(x, MESH.wings, REF.dihedral_angle, kb, f)),
+                    lambda f: F.add_bending(x, MESH.wings, REF.dihedral_angle, REF.dihedral_turn, kb, f)),
     }
     rng = np.random.default_rng(5)
     for name, (energy, add) in energies.items():
@@ -133,7 +133,7 @@ def test_threaded_internal_forces_equal_the_separate_terms(threads):
     x = deformed()
     f = np.zeros_like(x)
     F.add_internal_forces(x, MESH.edges, REF.edge_length, 0.7, True, MESH.triangles, REF.triangle_area, 0.5,
-                          REF.area, 0.3, REF.volume, 0.9, MESH.wings, REF.dihedral_angle, 0.05, f,
+                          REF.area, 0.3, REF.volume, 0.9, MESH.wings, REF.dihedral_angle, REF.dihedral_turn, 0.05, f,
                           np.zeros((threads,) + x.shape))
     np.testing.assert_allclose(f, all_forces(x), atol=1e-12 * np.abs(f).max())
 
@@ -358,7 +358,7 @@ def test_bending_force_on_a_sliver_triangle_is_bounded_and_sums_to_zero():
     x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.5, 1e-6, 1e-7], [0.5, -0.8, 0.3]])
     wings = np.array([[0, 1, 2, 3]])
     f = np.zeros_like(x)
-    F.add_bending(x, wings, np.array([0.0]), 1.0, f)
+    F.add_bending(x, wings, np.array([0.0]), np.array([[1.0, 0.0]]), 1.0, f)
     theta = abs(dihedral_angles(x, wings)[0])
     # |grad theta| at a tip is 1 / max(height, SLIVER |e|) = 1 / 0.1 here
     assert np.linalg.norm(f[2]) <= theta / F.SLIVER * (1 + 1e-9)
@@ -392,6 +392,38 @@ def test_the_dihedral_angles_atan2_agrees_with_libms_to_a_few_ulp():
     edges = np.array([(0.0, 1.0), (1.0, 0.0), (-1.0, 0.0), (0.0, -1.0), (1.0, 1.0), (-1.0, -1.0), (t8, 1.0),
                       (1.0, t8), (-t8, -1.0), (1e-300, 1.0), (1.0, -1e-300)])
     assert _worst_atan2_error(edges[:, 0], edges[:, 1]) <= 4.0
+
+
+@numba.njit
+def _dihedral_changes(y, x, theta0, out):
+    for i in range(y.shape[0]):
+        out[i] = F.dihedral_change(y[i], x[i], theta0[i], math.cos(theta0[i]), math.sin(theta0[i]))
+
+
+def test_the_bending_angle_change_is_the_difference_of_the_two_angles_and_is_never_wrapped():
+    """dihedral_change(y, x, theta0) against math.atan2(y, x) - theta0 (libm's): near the reference angle (its
+    reduced-arctangent path), far from it and across the +-pi seam (the difference of two angles, unwrapped as
+    in the energy of Eq. 10: theta0 = 3, theta = -3 gives -6, not 2 pi - 6), within 2e-15 rad."""
+    rng = np.random.default_rng(11)
+    n = 200_000
+    theta0 = rng.uniform(-np.pi, np.pi, n)
+    near = theta0 + rng.normal(scale=0.05, size=n)
+    far = rng.uniform(-np.pi, np.pi, n)
+    for theta in (np.clip(near, -np.pi, np.pi), far):
+        r = 10.0 ** rng.uniform(-6, 6, n)
+        y, x = r * np.sin(theta), r * np.cos(theta)
+        got = np.empty(n)
+        _dihedral_changes(y, x, theta0, got)
+        exact = np.array([math.atan2(y[i], x[i]) for i in range(n)]) - theta0
+        assert np.abs(got - exact).max() <= 2e-15
+    seam = np.array([3.0, -3.0, 3.1, -3.1, np.pi, -np.pi + 1e-12])
+    theta = np.array([-3.0, 3.0, -3.12, 3.12, -np.pi + 1e-12, np.pi])
+    y, x = np.sin(theta), np.cos(theta)
+    got = np.empty(seam.size)
+    _dihedral_changes(y, x, seam, got)
+    exact = np.arctan2(y, x) - seam
+    np.testing.assert_allclose(got, exact, rtol=0, atol=2e-15)
+    assert got[0] == pytest.approx(-6.0, abs=1e-12)
 
 
 def test_the_integrity_pass_gives_numpys_numbers_and_finds_nans():

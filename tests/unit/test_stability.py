@@ -95,7 +95,7 @@ def fd_jacobian_max_eigenvalue(mesh, k):
         F.add_stretching(x, mesh.edges, ref.edge_length, k["k_s"], True, f)
         F.add_area_and_volume(x, mesh.triangles, ref.triangle_area, k["k_al"], ref.area, k["k_ag"], ref.volume,
                               k["k_v"], f)
-        F.add_bending(x, mesh.wings, ref.dihedral_angle, k["k_b"], f)
+        F.add_bending(x, mesh.wings, ref.dihedral_angle, ref.dihedral_turn, k["k_b"], f)
         return f.ravel()
 
     n, eps = x0.size, 1e-6
