@@ -121,26 +121,6 @@ def _delta4_stencil(p, n, w, k):
             k[a] = _wrap(b + a, n)
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")
-def _delta4_weights(px, py, pz, n0, n1, n2, axis_w, axis_k, w, off):
-    """The 64 weights ``w`` and flat node offsets ``off`` of the 4-point delta at (px, py, pz) (x fastest);
-    returns 64. axis_w, axis_k: scratch [3, 4] for the per-axis weights and nodes (``_delta4_stencil``).
-    Inlined, so its callers' loops over the stencil run to a count the compiler sees."""
-    _delta4_stencil(px, n2, axis_w[0], axis_k[0])
-    _delta4_stencil(py, n1, axis_w[1], axis_k[1])
-    _delta4_stencil(pz, n0, axis_w[2], axis_k[2])
-    m = 0
-    for a in range(4):
-        for b in range(4):
-            wab = axis_w[2, a] * axis_w[1, b]
-            base = (axis_k[2, a] * n1 + axis_k[1, b]) * n2
-            for c in range(4):
-                w[m] = wab * axis_w[0, c]
-                off[m] = base + axis_k[0, c]
-                m += 1
-    return 64
-
-
 @numba.njit(cache=True, error_model="numpy", boundscheck=False, parallel=True)
 def after_force_velocity(u, force, rho, fluid, gx, gy, gz, out):
     """out = u + (F + g) / (2 rho) on fluid nodes, 0 on solid ones: the half-force velocity u of the last
@@ -194,14 +174,26 @@ def _fluid_only(w, off, m, fluid):
 def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4, fluid=None):
     """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
     force onto the vertex, its opposite spread with the same weights. uf, ff are the flat [3, nodes] fields.
-    The 4-point delta's weights come from the inlined ``_delta4_weights`` rather than through ``_stencil``:
-    through it (a call with a count the compiler cannot see) this pass took 0.82 instead of 0.64 ms on the
-    study case."""
+    The 4-point delta's weights are built here rather than through ``_stencil``: through it (a call with
+    a count the compiler cannot see) this pass took 0.82 instead of 0.64 ms on the study case."""
+    wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
+    kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(lo, hi):
         if delta4:
-            m = _delta4_weights(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, axis_w, axis_k, w, off)
+            _delta4_stencil(pos[i, 0], n2, wx, kx)
+            _delta4_stencil(pos[i, 1], n1, wy, ky)
+            _delta4_stencil(pos[i, 2], n0, wz, kz)
+            m = 0
+            for a in range(4):
+                for b in range(4):
+                    wab = wz[a] * wy[b]
+                    base = (kz[a] * n1 + ky[b]) * n2
+                    for c in range(4):
+                        w[m] = wab * wx[c]
+                        off[m] = base + kx[c]
+                        m += 1
         else:
             # bool(delta4), not False or delta4: the callers pass a constant, a literal type to numba, which
             # would compile _stencil once more for it beside interpolate's plain bool (0.5 s of a first run)
@@ -345,7 +337,19 @@ def _stencil(px, py, pz, n0, n1, n2, delta4, axis_w, axis_k, w, off):
     """The weights ``w`` and flat node offsets ``off`` of one vertex's stencil (64 for the 4-point delta,
     8 trilinear); returns their count. axis_w, axis_k: scratch [3, 4] for the per-axis weights and nodes."""
     if delta4:
-        return _delta4_weights(px, py, pz, n0, n1, n2, axis_w, axis_k, w, off)
+        _delta4_stencil(px, n2, axis_w[0], axis_k[0])
+        _delta4_stencil(py, n1, axis_w[1], axis_k[1])
+        _delta4_stencil(pz, n0, axis_w[2], axis_k[2])
+        m = 0
+        for a in range(4):
+            for b in range(4):
+                wab = axis_w[2, a] * axis_w[1, b]
+                base = (axis_k[2, a] * n1 + axis_k[1, b]) * n2
+                for c in range(4):
+                    w[m] = wab * axis_w[0, c]
+                    off[m] = base + axis_k[0, c]
+                    m += 1
+        return 64
     ix, iy, iz = math.floor(px), math.floor(py), math.floor(pz)
     fx, fy, fz = px - ix, py - iy, pz - iz
     m = 0
@@ -371,10 +375,7 @@ def interpolate(field, pos, delta4, out, fluid=None):
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
     w, off = np.empty(64), np.empty(64, np.int64)
     for i in range(pos.shape[0]):
-        if delta4:          # inlined, the gather's count seen: the leak observable's 2000 vertices 306-312 -> 255-267 us
-            m = _delta4_weights(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, axis_w, axis_k, w, off)
-        else:
-            m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
+        m = _stencil(pos[i, 0], pos[i, 1], pos[i, 2], n0, n1, n2, delta4, axis_w, axis_k, w, off)
         if fluid is not None:
             _fluid_only(w, off, m, fluid)
         ax, ay, az = _gather(ff, w, off, m)
