@@ -55,6 +55,10 @@ library (atan.c; P of degree 4, Q monic of degree 5), relative error about 2e-16
 
 TAN_PI_8 = 0.41421356237309504880
 
+SEAM = 1e-12
+"""``dihedral_change`` takes the two-angle form for angles within this of +-pi (rad): far above the rounding of
+theta0 + d, so both forms put the angle on the same side of the seam."""
+
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
 def _atan_reduced(t):
@@ -94,16 +98,17 @@ def dihedral_atan2(y, x):
 def dihedral_change(y, x, theta0, cos0, sin0):
     """theta - theta0 for the dihedral angle theta = atan2(y, x) of Eq. 10, with (cos0, sin0) those of theta0.
     Near the reference shape, (x, y) turned back by theta0 lies within pi/8 of the positive x axis, and the
-    difference is one reduced arctangent of that turned vector (no octant search): the bending pass 10-14 %
-    faster on the study's cell. Otherwise, or where theta0 + the difference would leave (-pi, pi], the
-    difference of the two angles, as before (the two agree to rounding: 2e-15 rad in the tests). The near path
-    is inlined; the far one calls ``dihedral_atan2``, which is not (inlined too, the bending pass compiled
-    0.6-1.0 s longer; with neither inlined it ran no faster than before)."""
+    difference is one reduced arctangent of that turned vector (no octant search): the cell's bending pass
+    229-246 -> 216-222 us on one thread. Otherwise, or where theta0 + the difference comes within SEAM of +-pi
+    (where the two-angle form may take the angle on the other side of the seam), the difference of the two
+    angles, as before, never wrapped (the two agree to rounding: 2e-15 rad in the tests). The near path is
+    inlined; the far one calls ``dihedral_atan2``, which is not (inlined too, ``add_bending`` compiled in
+    2.6-2.7 s instead of 1.6 s; with neither inlined it ran no faster than before)."""
     yr = y * cos0 - x * sin0
     xr = x * cos0 + y * sin0
     if xr > 0.0 and abs(yr) <= TAN_PI_8 * xr:
         d = _atan_reduced(yr / xr)
-        if abs(theta0 + d) <= 3.14159265358979323846:
+        if abs(theta0 + d) <= 3.14159265358979323846 - SEAM:
             return d
     return dihedral_atan2(y, x) - theta0
 
@@ -113,8 +118,9 @@ def stretching_factor(l, l0, neo_hookean):
     """kappa(lambda) (l - l0) / l of Eq. 7, lambda = l / l0, with the neo-Hookean kappa(lambda) =
     (lambda^0.5 + lambda^-2.5)/(lambda + lambda^-3) written with numerator and denominator multiplied by
     lambda^3: sqrt(lambda) (lambda^3 + 1)/(lambda^4 + 1) (the same value to 7e-16), and its division merged with
-    the one by l: one root and two divisions per edge instead of three (the cell's stretching pass 14 % faster
-    on one thread); kappa = 1 (linear springs) without ``neo_hookean``."""
+    the one by l: one root and two divisions per edge instead of three (the cell's stretching pass 82-85 -> 70-73
+    us on one thread; the merged denominator overflows beyond lambda ~ 1e61, a state the membrane check has long
+    failed); kappa = 1 (linear springs) without ``neo_hookean``."""
     if not neo_hookean:
         return (l - l0) / l
     lam = l / l0

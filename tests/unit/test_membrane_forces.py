@@ -403,7 +403,8 @@ def _dihedral_changes(y, x, theta0, out):
 def test_the_bending_angle_change_is_the_difference_of_the_two_angles_and_is_never_wrapped():
     """dihedral_change(y, x, theta0) against math.atan2(y, x) - theta0 (libm's): near the reference angle (its
     reduced-arctangent path), far from it and across the +-pi seam (the difference of two angles, unwrapped as
-    in the energy of Eq. 10: theta0 = 3, theta = -3 gives -6, not 2 pi - 6), within 2e-15 rad."""
+    in the energy of Eq. 10: theta0 = 3, theta = -3 gives -6, not 2 pi - 6; an angle on the seam is where atan2
+    puts it), within 2e-15 rad."""
     rng = np.random.default_rng(11)
     n = 200_000
     theta0 = rng.uniform(-np.pi, np.pi, n)
@@ -419,11 +420,17 @@ def test_the_bending_angle_change_is_the_difference_of_the_two_angles_and_is_nev
     seam = np.array([3.0, -3.0, 3.1, -3.1, np.pi, -np.pi + 1e-12])
     theta = np.array([-3.0, 3.0, -3.12, 3.12, -np.pi + 1e-12, np.pi])
     y, x = np.sin(theta), np.cos(theta)
+    # and angles on the seam itself (a wing folded flat onto itself), a reference angle within pi/8 of it:
+    # atan2 puts them at +pi or -pi, and so must the change
+    seam = np.concatenate([seam, [-3.0, 3.0, -np.pi, 3.0, -3.0, np.pi - 1e-13]])
+    y = np.concatenate([y, [0.0, -1e-17, 0.0, -1e-300, 1e-300, 1e-17]])
+    x = np.concatenate([x, [-1.0, -1.0, -1.0, -1.0, -1.0, -1.0]])
     got = np.empty(seam.size)
     _dihedral_changes(y, x, seam, got)
     exact = np.arctan2(y, x) - seam
     np.testing.assert_allclose(got, exact, rtol=0, atol=2e-15)
     assert got[0] == pytest.approx(-6.0, abs=1e-12)
+    assert got[6] == pytest.approx(np.pi + 3.0, abs=1e-12) and got[8] == pytest.approx(2 * np.pi, abs=1e-12)
 
 
 def test_the_integrity_pass_gives_numpys_numbers_and_finds_nans():
