@@ -5,7 +5,7 @@ found through the registry (entry-point group ``squeezelab``).
 """
 from core.kernel_cache import use_keyed_cache
 
-use_keyed_cache()           # before any kernel module is imported (core.kernel_cache says why)
+use_keyed_cache(claims=False)  # before any kernel module is imported (core.kernel_cache says why); numba not yet
 
 from core.errors import SceneError, SimulationError  # noqa: E402
 from core.hookspecs import hookimpl  # noqa: E402

@@ -95,15 +95,19 @@ def wanted(scene_path: Path, overrides: list[str], scene=None) -> Path | None:
     return m if m is not None and not m.exists() else None
 
 
-def start(scene_path: Path, overrides: list[str], scene=None) -> subprocess.Popen | None:
-    """Launch the helper for the scene (as ``squeezelab run`` loads it; ``scene`` the loaded one, for its
-    size) when ``wanted``; None otherwise or when it cannot be started. Its output is discarded: it is best
-    effort, and the run reports everything itself."""
+def start(scene_path: Path, overrides: list[str], scene=None):
+    """Launch the helper for the scene (as ``squeezelab run`` loads it; ``scene`` the loaded one) when
+    ``wanted``; None otherwise or when it cannot be started. On Linux, with the scene given and numba's threads
+    not yet started, it is a fork of this process (no second import, about 2 s sooner); else a new Python
+    process. Its output is discarded: it is best effort, and the run reports everything itself. The handle
+    has Popen's ``poll``, ``terminate``, ``wait`` and ``kill``."""
     try:
         scene_path = Path(scene_path).resolve()
         m = wanted(scene_path, overrides, scene)
         if m is None:
             return None
+        if scene is not None and _can_fork():
+            return _fork(scene_path, overrides, scene, m)
         root = str(Path(__file__).resolve().parents[1])
         env = dict(os.environ)
         # the code this process runs: appended, so that an environment that finds it elsewhere keeps doing so
@@ -119,6 +123,79 @@ def start(scene_path: Path, overrides: list[str], scene=None) -> subprocess.Pope
         return None
 
 
+def _can_fork() -> bool:
+    """A fork is safe: Linux, and no numba thread pool started in this process (a fork copies no threads)."""
+    if not sys.platform.startswith("linux") or not hasattr(os, "fork"):
+        return False
+    par = sys.modules.get("numba.np.ufunc.parallel")
+    return not getattr(par, "_is_initialized", False)
+
+
+class _Forked:
+    """The forked helper's handle, with the part of Popen's interface ``stop`` and the tests use."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+        self.returncode = None
+
+    def poll(self):
+        if self.returncode is None:
+            try:
+                pid, status = os.waitpid(self.pid, os.WNOHANG)
+            except ChildProcessError:
+                self.returncode = -1
+                return self.returncode
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None):
+        import time
+        end = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if end is not None and time.monotonic() > end:
+                raise subprocess.TimeoutExpired("compile-ahead helper", timeout)
+            time.sleep(0.02)
+        return self.returncode
+
+    def terminate(self):
+        self._signal(15)
+
+    def kill(self):
+        self._signal(9)
+
+    def _signal(self, sig: int):
+        if self.poll() is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:
+                pass
+
+
+def _fork(scene_path: Path, overrides: list[str], scene, marker_path: Path) -> _Forked:
+    pid = os.fork()
+    if pid:
+        return _Forked(pid)
+    code = 1                                   # the child: never returns into the run's code
+    try:
+        os.setsid()
+        null = os.open(os.devnull, os.O_RDWR)
+        for fd in (0, 1, 2):
+            os.dup2(null, fd)
+        os.environ[ENV] = "0"
+        code = helper(str(scene_path), list(overrides), str(marker_path), scene=scene)
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    except BaseException:
+        code = 1
+    finally:
+        try:
+            from core.compile_claims import release_all
+            release_all()
+        finally:
+            os._exit(code)
+
+
 def stop(proc: subprocess.Popen | None) -> None:
     """End the helper if it is still compiling (the run it served is over)."""
     if proc is None or proc.poll() is not None:
@@ -131,32 +208,64 @@ def stop(proc: subprocess.Popen | None) -> None:
         proc.wait()
 
 
-def helper(scene_path: str, overrides: list[str], marker_path: str) -> int:
-    """In the helper process: build the scene as a run does and call each operation outside SKIPPED_ROLES twice
-    (some operations call a kernel from their second call on, e.g. the two-step fluid velocity), in the order
-    of a time step; then, if every call ran, write the marker. An operation that fails on the unreleased state
-    is skipped: the run meets it itself. Returns the number of operations that raised."""
+def helper(scene_path: str, overrides: list[str], marker_path: str, scene=None) -> int:
+    """In the helper process. First the components' kernels that can be compiled from the scene alone
+    (``ComponentSpec.compile_ahead``: the flow solver's, which the run needs right after building its scene);
+    then build the scene as a run does (the set-up kernels the run is compiling are waited for, core/
+    compile_claims.py) and call each operation outside SKIPPED_ROLES twice, in the reverse order of a time
+    step (the run meets them in time-step order from the cell's release on: the two meet in the middle; some
+    operations call a kernel from their second call on, e.g. the two-step fluid velocity). An operation whose
+    kernel another process is compiling is put off to the end (claims in 'skip' mode), then called while
+    waiting. Then, if every call ran, write the marker. An operation that fails on the unreleased state is
+    skipped: the run meets it itself. Returns the number of operations that raised."""
     import signal
     import tempfile
 
+    from core import compile_claims
     from core.registry import default_registry
     from core.runner import Runner
     from core.scene import load_scene
+    from core.simulation import BuildContext
 
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))     # stopped by the run: clean up the temporary folder
     registry = default_registry()
-    scene = load_scene(scene_path, registry, overrides)
+    if scene is None:
+        scene = load_scene(scene_path, registry, overrides)
     failed = 0
+    compile_claims.set_mode("skip")
+    context = BuildContext(scene, registry)
+    for kind, chosen in scene.components.items():
+        for name in (chosen if isinstance(chosen, tuple) else (chosen,)):
+            spec = registry.get(kind, name)
+            if spec.compile_ahead is not None:
+                config = scene.configs[kind][name] if isinstance(chosen, tuple) else scene.configs[kind]
+                try:
+                    spec.compile_ahead(config, context)
+                except Exception:        # claimed by the run, or types it cannot foresee: the run's own
+                    pass
     with tempfile.TemporaryDirectory(prefix="squeezelab-ahead-") as tmp:
+        compile_claims.set_mode("wait")
         sim = Runner(scene, registry, Path(tmp) / "ahead.h5", quiet=True).sim
+        compile_claims.set_mode("skip")
+        ops = [op for op in reversed(sim.operations) if op.role not in SKIPPED_ROLES]
+        later = []
         for _ in range(2):
-            for op in sim.operations:
-                if op.role in SKIPPED_ROLES:
-                    continue
+            for op in ops:
+                skips = compile_claims.SKIPS[0]
                 try:
                     op.action(sim)
                 except Exception:
-                    failed += 1
+                    if compile_claims.SKIPS[0] > skips:      # (numba may wrap it in a typing error)
+                        later.append(op)
+                    else:
+                        failed += 1
+        compile_claims.set_mode("wait")
+        for op in later:
+            try:
+                op.action(sim)
+            except Exception:
+                failed += 1
+    compile_claims.release_all()
     if not failed:
         m = Path(marker_path)
         m.parent.mkdir(parents=True, exist_ok=True)

@@ -60,9 +60,14 @@ def kernel_digest(base: Path | None = None) -> str:
     return h.hexdigest()[:16]
 
 
-def use_keyed_cache() -> None:
+def use_keyed_cache(claims: bool = True) -> None:
     """Point numba's cache at ``<cache root>/numba/<kernel_digest>`` unless NUMBA_CACHE_DIR is set (also for a
-    numba imported before us: its config is read when each cached kernel is created)."""
+    numba imported before us: its config is read when each cached kernel is created); ``claims``: install the
+    compile claims (core/compile_claims.py: processes sharing the cache do not compile a kernel twice at the
+    same time), which imports numba (the kernel packages ask for them; ``core`` alone does not)."""
+    if claims:
+        from core import compile_claims
+        compile_claims.install()
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     try:

@@ -49,6 +49,10 @@ class ComponentSpec:
     """kind -> default component name, for kinds this component needs (built on demand)."""
     provider: str = ""
     """Distribution that registered it (filled in by the registry)."""
+    compile_ahead: Callable[[Any, Any], None] | None = None
+    """``compile_ahead(config, context)``: compile the kernels the component's first step calls from the scene
+    alone, before (and without) building the component; core/compile_ahead.py's helper calls it first, while
+    the run builds its scene. None: nothing to compile ahead of the build."""
 
 
 @attrs.frozen(kw_only=True)

@@ -767,6 +767,35 @@ def lubrication_estimate(solid: np.ndarray, body_force: float = 0.0, nu: float =
             "where": f"Poiseuille estimate in the narrowest section, {int((~solid[:, :, i]).sum())} nodes"}
 
 
+def stream_collide_types(dtype, coupled: bool, variable_rates: bool = False) -> tuple:
+    """numba's types of the arguments ``step`` hands the stream-collide kernel (src, dst, fluid mask, the two
+    rates, the body force, the force, density and velocity fields, the thread count, the copy tables):
+    the fields are arrays once a coupling asked for them (``coupled``), else None. Shape-free: numba
+    specialises on dtype, rank and layout only (tests/unit/test_compile_ahead_types.py holds it to ``step``'s
+    call)."""
+    from numba import typeof
+    one = np.zeros((1, 1, 1), dtype)
+    four = np.zeros((1, 1, 1, 1), dtype)
+    rate = typeof(one) if variable_rates else typeof(dtype(1.0))
+    field = (typeof(four), typeof(one), typeof(four)) if coupled else (typeof(None),) * 3
+    return (typeof(four), typeof(four), typeof(one), rate, rate, *(typeof(dtype(0.0)),) * 3, *field,
+            typeof(1), typeof(kernels.copy_tables("pull")))
+
+
+def compile_kernel_ahead(config: LBMConfig, context) -> None:
+    """Compile the stream-collide kernel a solver of this scene will call, from the scene alone: the grid from
+    the geometry (numpy only, no kernel), the argument types from ``stream_collide_types`` (coupled when the
+    scene has a fluid coupling), nothing run. For core/compile_ahead.py's helper, which does this while the
+    run builds its scene (the bounce-back links, wall distances and containment come before the run's first
+    step), so that the run loads the kernel instead of compiling it. A scene whose solver calls other types
+    (per-node rates, a coupling that asks for no field) compiles its own as before."""
+    solid = context.component("geometry").solid
+    shape = (solid.shape[2], solid.shape[1], solid.shape[0])     # the solver's [z, y, x]
+    types = stream_collide_types(DTYPES[config.precision], context.has("fluid_coupling"))
+    for pattern in (("aa-shift", "aa-local") if config.streaming == "aa" else ("pull",)):
+        kernels.StreamCollide(config.precision, shape, pattern=pattern).kernel.compile(types)  # one, if rolled
+
+
 def make_lbm(config: LBMConfig, context) -> LatticeBoltzmannSolver:
     geometry = context.component("geometry")
     collision = context.component("collision")

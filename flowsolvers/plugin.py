@@ -11,7 +11,8 @@ def squeezelab_components():
     return [
         ComponentSpec(kind="flow_solver", name="lbm-d3q19", factory=lbm.make_lbm, config_cls=lbm.LBMConfig,
                       summary="D3Q19 lattice Boltzmann, Guo forcing, halfway bounce-back, periodic in x",
-                      citation=LBM_CITATION, requires={"collision": "trt", "geometry": "channel"}),
+                      citation=LBM_CITATION, requires={"collision": "trt", "geometry": "channel"},
+                      compile_ahead=lbm.compile_kernel_ahead),
         ComponentSpec(kind="collision", name="bgk", factory=collision.make_bgk, config_cls=None,
                       summary="single relaxation time (the study's Eq. 3)", citation="Bhatnagar, Gross, Krook 1954"),
         ComponentSpec(kind="collision", name="trt", factory=collision.make_trt, config_cls=collision.TRTConfig,

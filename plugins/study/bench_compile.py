@@ -66,7 +66,9 @@ def probe(argv: list[str]) -> None:
     code = main(["-q", "run", *argv])
     wall = time.perf_counter() - t0
     kernels = [{"kernel": n, "seconds": t, "compilations": count[n]} for n, t in exclusive.most_common()]
+    from core.compile_claims import WAITED
     print(MARK + json.dumps({"exit_code": code, "wall_seconds": wall, "compile_seconds": outer[0],
+                             "waited_seconds": WAITED[0],
                              "threads": numba.get_num_threads(), "kernels": kernels}), file=sys.stderr)
 
 
@@ -117,7 +119,8 @@ def run(args) -> int:
         return 0
     k = res["kernels"]
     print(f"{Path(res['scene']).name}, first run on an empty cache, {res['threads']} thread(s): "
-          f"{res['compile_seconds']:.1f} s compiling ({len(k)} kernels) of {res['wall_seconds']:.1f} s")
+          f"{res['compile_seconds']:.1f} s compiling ({len(k)} kernels) and {res['waited_seconds']:.1f} s waiting "
+          f"for kernels another process was compiling, of {res['wall_seconds']:.1f} s")
     for r in k[:args.top]:
         print(f"  {r['seconds']:6.2f} s  {r['kernel']}" + (f" (x{r['compilations']})" if r["compilations"] > 1 else ""))
     rest = sum(r["seconds"] for r in k[args.top:])

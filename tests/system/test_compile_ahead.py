@@ -1,5 +1,5 @@
-"""The compile-ahead helper (core/compile_ahead.py): on an empty cache it compiles the main stage's kernels, not
-the flow solver's; it starts only when it can help, and the run stops it when the run ends."""
+"""The compile-ahead helper (core/compile_ahead.py): on an empty cache it compiles the flow solver's kernel and the
+main stage's; it starts only when it can help, and the run stops it when the run ends."""
 import json
 import os
 import subprocess
@@ -17,27 +17,41 @@ SMALL = ["membrane_model.cell.vertices=200", "membrane_model.nucleus.vertices=10
 """The study case with a coarse cell: the kernels' types do not depend on the vertex count."""
 
 
-def test_the_helper_fills_an_empty_cache_with_the_main_stage_kernels_and_leaves_the_flow_solver_to_the_run(
-        tmp_path, monkeypatch):
-    """``start`` as ``squeezelab run`` calls it: the helper process it launches exits 0, leaves the cell's kernels in
-    the empty cache, not the LB kernel, and writes its marker, after which ``start`` launches nothing."""
+def test_the_helper_fills_an_empty_cache_with_the_flow_solvers_and_the_main_stage_kernels(tmp_path, monkeypatch):
+    """``start`` as ``squeezelab run`` calls it (the loaded scene given, in a process whose numba threads have not
+    started: a fork): the helper exits 0, leaves in the empty cache the flow solver's kernel (compiled from the
+    scene alone, ``ComponentSpec.compile_ahead``) and the cell's kernels, and writes its marker. Then, the
+    marker removed, the other way (no scene: a new Python process) loads them all and writes it again, after
+    which ``start`` launches nothing."""
     cache = tmp_path / "numba"
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
     monkeypatch.setenv("SQUEEZELAB_CACHE_DIR", str(tmp_path / "root"))
     monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     monkeypatch.setenv(compile_ahead.ENV, "1")
-    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 2)
-    proc = compile_ahead.start(SCENE, SMALL)
-    assert proc is not None
-    assert proc.wait(timeout=600) == 0
+    code = ("import sys, json; from core import compile_ahead; from core.registry import default_registry; "
+            "from core.scene import load_scene; compile_ahead.usable_cpus = lambda: 2; "
+            "scene = load_scene(sys.argv[1], default_registry(), json.loads(sys.argv[2])); "
+            "h = compile_ahead.start(sys.argv[1], json.loads(sys.argv[2]), scene); "
+            "print(type(h).__name__, h.wait(600))")
+    out = subprocess.run([sys.executable, "-c", code, str(SCENE), json.dumps(SMALL)], capture_output=True,
+                         text=True, cwd=ROOT, timeout=900)
+    assert out.stdout.split() == ["_Forked", "0"], (out.stdout, out.stderr[-2000:])
     cached = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
-    # what the cell's release calls first: the membrane forces, the friction exchange, the contacts, the step
+    # what the cell's release calls first (one thread: the serial membrane forces), the friction exchange, the
+    # contacts, the step
     for kernel in ("forces.add_stretching", "kernels.friction_delta4", "wall.add_wall_repulsion",
                    "pair.add_pair_repulsion", "integrator.leapfrog"):
         assert any(name.startswith(kernel) for name in cached), (kernel, sorted(cached))
-    # the flow solver's generated kernel is the run's own (it needs it first, for the warm-up)
-    assert not any("stream_collide" in name for name in cached), sorted(cached)
-    assert compile_ahead.marker(SCENE, SMALL).is_file()
+    # the flow solver's generated kernel, compiled before the scene was built
+    assert any("stream_collide" in name for name in cached), sorted(cached)
+    assert not list(cache.rglob("*.claim"))
+    m = compile_ahead.marker(SCENE, SMALL)
+    assert m.is_file()
+    m.unlink()
+    monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 2)
+    proc = compile_ahead.start(SCENE, SMALL)
+    assert isinstance(proc, subprocess.Popen) and proc.wait(timeout=600) == 0
+    assert m.is_file()
     assert compile_ahead.start(SCENE, SMALL) is None     # done: the next run of this scene starts no helper
 
 

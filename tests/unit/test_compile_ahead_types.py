@@ -1,0 +1,51 @@
+"""The flow solver's ahead-of-build compile (flowsolvers.lbm.compile_kernel_ahead, called first by the
+compile-ahead helper, core/compile_ahead.py) compiles the very signature the solver's step then calls: the
+types of ``stream_collide_types`` against numba's types of the arguments a real step hands the kernel."""
+import numba
+import pytest
+
+from core.simulation import BuildContext
+from flowsolvers import kernels, lbm
+from tests.unit.test_aa_streaming import slab
+
+SHAPE = (81, 6, 3)
+"""Lines of 81 nodes: one block of 88, the study case's kernel (no extra compile)."""
+
+
+def _record(dispatcher, seen):
+    def call(*args):
+        seen.append(tuple(numba.typeof(a) for a in args))
+        return dispatcher(*args)
+    return call
+
+
+@pytest.mark.parametrize("streaming", ["two-array", "aa"])
+@pytest.mark.parametrize("coupled", [False, True])
+def test_the_types_compiled_ahead_are_those_a_step_passes(make_sim, streaming, coupled):
+    solver = make_sim(slab(SHAPE, "trt", "f64", streaming)).components["flow_solver"]
+    if coupled:                                   # what a fluid coupling asks for when it is built
+        solver.request_force_field()
+        solver.request_velocity_field()
+    seen = []
+    steps = [solver.kernel.shift, solver.kernel.local] if streaming == "aa" else [solver.kernel]
+    for s in steps:
+        s.kernel = _record(s.kernel, seen)
+    for _ in range(2):                            # AA: both of its steps
+        solver.step()
+    assert seen and all(t == lbm.stream_collide_types(solver.dtype, coupled) for t in seen), seen
+
+
+def test_compile_kernel_ahead_compiles_the_solvers_signature_for_its_grid(make_sim):
+    """From the scene alone (no solver built): the kernel of the grid's block length holds the step's
+    signature afterwards, and the step then compiles nothing more."""
+    from core.scene import load_scene
+    from core.registry import default_registry
+    registry = default_registry()
+    scene = load_scene(slab(SHAPE, "trt", "f64", "two-array"), registry)
+    lbm.compile_kernel_ahead(scene.configs["flow_solver"], BuildContext(scene, registry))
+    kernel = kernels.stream_collide_kernel("f64", kernels.block_length(SHAPE[0]))
+    assert lbm.stream_collide_types(lbm.DTYPES["f64"], False) in kernel.signatures
+    before = list(kernel.signatures)
+    solver = make_sim(slab(SHAPE, "trt", "f64", "two-array")).components["flow_solver"]
+    solver.step()
+    assert solver.kernel.kernel is kernel and list(kernel.signatures) == before
