@@ -1,14 +1,21 @@
-"""Compiling ahead: on a cold kernel cache, a helper process compiles the main stage's kernels while the run
-compiles and runs its warm-up.
+"""Compiling ahead: on a cold kernel cache, a helper process compiles kernels on a second core while the run
+compiles what it needs first and runs its warm-up.
 
-numba compiles a kernel at its first call, and its compiling is Python work that holds one core. A run's
-first steps are the flow alone (the warm-up); the membrane, coupling, contact and check kernels are first
-called when the cell is released, seconds later. So ``start`` launches, beside a run, a process that builds
-the same scene and calls every operation but the flow solver's twice, with their results thrown away: its
-compiled kernels land in the shared cache (``core/kernel_cache.py``; numba writes each entry to a temporary
-file and renames it), and the run loads what is there when it gets to them. A kernel the helper has not
-finished is compiled by the run itself as before. The run never waits for the helper, and the helper is
-stopped when the run ends, so the result is the run's own work either way.
+numba compiles a kernel at its first call, and its compiling is Python work that holds one core. A run first
+builds its scene (the set-up kernels: bounce-back links, wall distances, containment), then runs the flow
+alone (the warm-up: the LB kernel and the series' kernels), and calls the membrane, coupling, contact and
+check kernels when the cell is released, seconds later. So ``start`` launches, beside a run, a helper that
+first compiles what a component can compile from the scene alone (``ComponentSpec.compile_ahead``: the flow
+solver's LB kernel, from the grid and the argument types, while the run builds its scene), then builds the
+same scene and calls every operation but the flow solver's twice, in the reverse order of a time step, with
+their results thrown away. Its kernels land in the shared cache (``core/kernel_cache.py``), and the two
+processes share the work through compile claims (core/compile_claims.py): a kernel one of them is
+compiling, the other does not compile again. The run waits for it and loads it; the helper puts the
+operation off and calls the others first. The run meets the cell's kernels in time-step order and the
+helper in the reverse, so they meet in the middle. The helper is stopped when the run ends.
+
+On Linux the helper is a fork of the run (taken when the run's scene is loaded and numba's threads have not
+started: no second import, about 2 s sooner), elsewhere a new Python process.
 
 Started only when it can help: ``squeezelab run`` of a scene with two or more CPUs this process may run on,
 a numba cache folder (``NUMBA_CACHE_DIR``, set by core/kernel_cache.py), a lattice of at most MAX_NODES
@@ -17,10 +24,6 @@ scene's kernels were compiled ahead in this cache before (``<cache>/compiled-ahe
 the scene file, its --set values, the thread count and the Python, numba and CPU it was compiled for; the
 helper writes it only when every operation it called ran). ``SQUEEZELAB_COMPILE_AHEAD=0`` switches it off
 (the test suite does, tests/conftest.py).
-
-numba writes each cache file to a temporary file and renames it; an index and its data are two files,
-so two processes saving different signatures of one kernel at the same moment could pair them wrongly. Here
-both compile the same signatures, and the sweeps' worker processes share a cache the same way.
 
 Measured with ``squeezelab bench compile``: README, Performance, "Compile time".
 
@@ -39,7 +42,8 @@ from pathlib import Path
 
 ENV = "SQUEEZELAB_COMPILE_AHEAD"
 SKIPPED_ROLES = ("fluid",)
-"""The roles the helper does not call: the run compiles the flow solver's kernel for its warm-up itself."""
+"""The roles whose operations the helper does not call (the flow solver's kernel is compiled from the scene,
+``ComponentSpec.compile_ahead``; stepping the helper's fluid would only cost time)."""
 MAX_NODES = 4_000_000
 """Largest lattice (nodes, from [geometry] length x width or height x depth / dx^3) the helper is started for:
 about 0.6 GB of populations in float64, which the helper holds a second copy of."""
@@ -114,7 +118,7 @@ def start(scene_path: Path, overrides: list[str], scene=None):
         env["PYTHONPATH"] = (env["PYTHONPATH"] + os.pathsep + root) if env.get("PYTHONPATH") else root
         env[ENV] = "0"                                   # the helper starts no helper of its own
         code = ("import sys, json; from core.compile_ahead import helper; "
-                "helper(sys.argv[1], json.loads(sys.argv[2]), sys.argv[3])")
+                "sys.exit(1 if helper(sys.argv[1], json.loads(sys.argv[2]), sys.argv[3]) else 0)")
         # -P: not the current folder first on the path (a user's core/ or json.py there)
         return subprocess.Popen([sys.executable, "-P", "-c", code, str(scene_path), json.dumps(list(overrides)),
                                  str(m)], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
@@ -124,8 +128,10 @@ def start(scene_path: Path, overrides: list[str], scene=None):
 
 
 def _can_fork() -> bool:
-    """A fork is safe: Linux, and no numba thread pool started in this process (a fork copies no threads)."""
-    if not sys.platform.startswith("linux") or not hasattr(os, "fork"):
+    """A fork is safe: Linux, this process has one thread, and numba's thread pool has not started (a fork
+    copies no threads, and a lock another thread held would stay held in the child)."""
+    import threading
+    if not sys.platform.startswith("linux") or not hasattr(os, "fork") or threading.active_count() != 1:
         return False
     par = sys.modules.get("numba.np.ufunc.parallel")
     return not getattr(par, "_is_initialized", False)
@@ -178,12 +184,26 @@ def _fork(scene_path: Path, overrides: list[str], scene, marker_path: Path) -> _
         return _Forked(pid)
     code = 1                                   # the child: never returns into the run's code
     try:
+        import signal
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # stopped by the run
+        signal.signal(signal.SIGINT, signal.SIG_IGN)              # the run's Ctrl-C is the run's
+        from core.compile_claims import forget_inherited
+        forget_inherited()
+        parent = os.getppid()
+        try:                                   # end with the run even if it is killed (Linux)
+            import ctypes
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)     # PR_SET_PDEATHSIG
+        except Exception:
+            pass
+        if os.getppid() != parent:
+            raise SystemExit(143)
         os.setsid()
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
+        os.closerange(3, 1024)                 # the run's files (its output's lock) are the run's
         os.environ[ENV] = "0"
-        code = helper(str(scene_path), list(overrides), str(marker_path), scene=scene)
+        code = 1 if helper(str(scene_path), list(overrides), str(marker_path), scene=scene) else 0
     except SystemExit as e:
         code = e.code if isinstance(e.code, int) else 1
     except BaseException:
@@ -196,7 +216,7 @@ def _fork(scene_path: Path, overrides: list[str], scene, marker_path: Path) -> _
             os._exit(code)
 
 
-def stop(proc: subprocess.Popen | None) -> None:
+def stop(proc) -> None:
     """End the helper if it is still compiling (the run it served is over)."""
     if proc is None or proc.poll() is not None:
         return
@@ -248,23 +268,20 @@ def helper(scene_path: str, overrides: list[str], marker_path: str, scene=None) 
         sim = Runner(scene, registry, Path(tmp) / "ahead.h5", quiet=True).sim
         compile_claims.set_mode("skip")
         ops = [op for op in reversed(sim.operations) if op.role not in SKIPPED_ROLES]
-        later = []
-        for _ in range(2):
-            for op in ops:
-                skips = compile_claims.SKIPS[0]
-                try:
-                    op.action(sim)
-                except Exception:
-                    if compile_claims.SKIPS[0] > skips:      # (numba may wrap it in a typing error)
-                        later.append(op)
-                    else:
-                        failed += 1
-        compile_claims.set_mode("wait")
-        for op in later:
-            try:
-                op.action(sim)
-            except Exception:
-                failed += 1
+        calls = [0] * len(ops)                               # calls that ran; -1: it failed
+        for want, mode in ((1, "skip"), (2, "skip"), (2, "wait")):   # the last: what was put off, waited for
+            compile_claims.set_mode(mode)
+            for i, op in enumerate(ops):
+                while 0 <= calls[i] < want:
+                    skips = compile_claims.SKIPS[0]
+                    try:
+                        op.action(sim)
+                        calls[i] += 1
+                    except Exception:
+                        if compile_claims.SKIPS[0] == skips:   # not put off: it fails on this state
+                            failed += 1
+                            calls[i] = -1
+                        break
     compile_claims.release_all()
     if not failed:
         m = Path(marker_path)

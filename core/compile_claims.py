@@ -3,21 +3,27 @@
 numba looks a kernel's signature up in its cache and, on a miss, compiles it and saves it. Two processes
 that meet the same missing kernel (a run and its compile-ahead helper, core/compile_ahead.py, or the worker
 processes of a sweep on a cold cache) would each compile it: the same seconds spent twice. With claims, the
-first process to miss writes a claim file beside the cache index (``<index>.<digest of the signature>.claim``,
-created exclusively, holding its process id) and compiles; another process that misses the same signature
-finds the claim and waits, looking the signature up again every POLL seconds, until the holder has saved it
-(then it loads it) or the claim is gone (the holder failed or saved nothing: it then claims and compiles it itself). A claim
-whose process has ended, or older than STALE seconds (a process stopped or stuck),, is taken over. A process never waits for its own claim
-(a kernel that calls itself with other types). In 'skip' mode (``set_mode``; the compile-ahead
-helper) a claim held elsewhere raises ClaimedElsewhere instead of waiting. Waiting cannot deadlock while no kernel calls itself through
-another one: a process waits only for a kernel that is not on its own chain of nested compilations.
+first process to miss puts a claim file beside the cache index (``<index>.<digest of the signature>.claim``:
+written with its process id, locked with ``flock`` for as long as it compiles, then linked into place, so
+it never exists unlocked or empty) and compiles; another process that misses the same signature finds the
+claim and waits, looking the signature up again every POLL seconds, until the holder has saved it (then it
+loads it) or the claim is gone (the holder failed or saved nothing: it then claims and compiles it itself).
+A claim whose lock is free belongs to a process that has ended (the system drops a dead process's locks,
+also while it is a zombie) and is taken over; one older than STALE seconds as well (a holder that is stuck,
+or a file system without locks). A process never waits for its own claim (a kernel that calls itself with
+other types). In 'skip' mode (``set_mode``; the compile-ahead helper) a claim held elsewhere raises
+ClaimedElsewhere instead of waiting. Waiting cannot deadlock while no kernel calls itself through another
+one: a process waits only for a kernel that is not on its own chain of nested compilations.
 
-The waiting is not compiling: ``squeezelab bench compile`` reports it on its own (``WAITED``).
+Only numba's ``Dispatcher.compile`` (the jitted functions) takes claims; the cache's other users (cfunc,
+vectorize) are left as they were. The waiting is not compiling: ``squeezelab bench compile`` reports it on
+its own (``WAITED``). ``install()`` wraps numba's ``Cache.load_overload`` and ``save_overload`` and
+``Dispatcher.compile`` (a compilation releases, when it ends, the claims it made and still holds);
+core/kernel_cache.py calls it. numba versions whose classes lack these methods are left as they are (no
+claims). ``SQUEEZELAB_COMPILE_CLAIMS=0`` switches it off.
 
-``install()`` wraps numba's ``Cache.load_overload`` and ``save_overload``, and ``Dispatcher.compile`` (a
-compilation that raises releases the claims it made); core/kernel_cache.py calls it. numba versions whose
-cache class lacks these methods are left as they are (no claims). ``SQUEEZELAB_COMPILE_CLAIMS=0`` switches
-it off.
+Not closed by claims (numba's own): two processes saving *different* signatures of one kernel at the same
+moment can lose one of them from the index (it is then compiled again by a later run).
 """
 from __future__ import annotations
 
@@ -26,24 +32,28 @@ import os
 import threading
 import time
 
+try:
+    import fcntl
+except ImportError:                      # not POSIX: claims age out instead (STALE)
+    fcntl = None
+
 ENV = "SQUEEZELAB_COMPILE_CLAIMS"
 POLL = 0.02
 """Seconds between two looks at the cache while another process compiles the kernel."""
-STALE = 120.0
-"""A claim older than this (seconds) is taken over: no kernel of ours compiles in more than half a minute."""
+STALE = 600.0
+"""A claim older than this (seconds) is taken over even while locked: a stuck holder. The longest kernel of
+ours (the unrolled LB kernel) compiles in under a minute."""
 WAITED = [0.0]
 """Seconds this process has waited for other processes' compilations (read by bench compile's probe)."""
 MODE = ["wait"]
 """'wait': meet another process's claim by waiting for its kernel (a run, a sweep's worker); 'skip': raise
 ClaimedElsewhere instead (the compile-ahead helper, which then calls its other operations first)."""
+SKIPS = [0]
+"""ClaimedElsewhere raised so far."""
 
 
 class ClaimedElsewhere(RuntimeError):
     """In 'skip' mode: another process is compiling this kernel now."""
-
-
-SKIPS = [0]
-"""ClaimedElsewhere raised so far (numba may wrap it in its own error when a kernel's callee raises it)."""
 
 
 def set_mode(mode: str) -> None:
@@ -51,9 +61,12 @@ def set_mode(mode: str) -> None:
         raise ValueError(f"compile claims mode {mode!r}: 'wait' or 'skip'")
     MODE[0] = mode
 
-_held: dict[str, int] = {}
-"""Claim files this process holds: path -> the thread that made it. Released when the signature is saved or
-the compilation that made it ends."""
+
+_held: dict[str, tuple[int, int]] = {}
+"""Claims this process holds: path -> (the thread that made it, the locked descriptor). Released when the
+signature is saved or the compilation that made it ends."""
+_local = threading.local()
+"""``depth``: how many Dispatcher.compile calls this thread is inside (claims are taken only there)."""
 _installed = [False]
 
 
@@ -67,61 +80,92 @@ def _claim_path(cache, sig, codegen) -> str | None:
     return f"{index}.{digest}.claim"
 
 
-def _holder(path: str) -> int | None:
-    """The process id in a claim file (None: unreadable or gone)."""
-    try:
-        with open(path) as fh:
-            return int(fh.read().strip() or 0)
-    except (OSError, ValueError):
-        return None
-
-
-def _alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:              # another user's process
-        return True
-    return True
-
-
-def _try_claim(path: str) -> bool:
-    try:
-        fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-    except FileExistsError:
-        return False
-    except OSError:                      # an unwritable cache: compile without a claim
-        return True
-    with os.fdopen(fd, "w") as fh:
-        fh.write(str(os.getpid()))
-    _held[path] = threading.get_ident()
-    return True
-
-
-def _release(path: str) -> None:
-    if _held.pop(path, None) is not None:
-        try:
-            os.unlink(path)
-        except OSError:
-            pass
-
-
-def _stale(path: str, pid: int | None) -> bool:
-    if pid is not None and not _alive(pid):
+def _lock(fd: int, blocking: bool) -> bool:
+    if fcntl is None:
         return True
     try:
-        return time.time() - os.stat(path).st_mtime > STALE
+        fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        return True
     except OSError:
         return False
 
 
+def _try_claim(path: str) -> bool:
+    """Put our claim in place (True), or find another there (False). The file is written and locked before it
+    is linked under its name, so a claim is never seen empty or unlocked."""
+    tmp = f"{path}.{os.getpid()}.{threading.get_ident()}.tmp"
+    try:
+        fd = os.open(tmp, os.O_CREAT | os.O_TRUNC | os.O_WRONLY, 0o644)
+    except OSError:                      # an unwritable cache: compile without a claim
+        return True
+    try:
+        os.write(fd, str(os.getpid()).encode())
+        _lock(fd, blocking=True)
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            os.close(fd)
+            return False
+        except OSError:                  # no hard links here: compile without a claim
+            os.close(fd)
+            return True
+        _held[path] = (threading.get_ident(), fd)
+        return True
+    finally:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+
+
+def _release(path: str) -> None:
+    held = _held.pop(path, None)
+    if held is None:
+        return
+    try:
+        st, mine = os.stat(path), os.fstat(held[1])
+        if (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino):
+            os.unlink(path)              # only our own file (not one that took over a stale claim)
+    except OSError:
+        pass
+    try:
+        os.close(held[1])
+    except OSError:
+        pass
+
+
+def _holder_state(path: str) -> str:
+    """'gone' (no claim), 'dead' (its lock is free or it is older than STALE) or 'live'."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        return "gone"
+    except OSError:
+        return "live"
+    try:
+        if fcntl is not None and _lock(fd, blocking=False):
+            return "dead"                # a held claim is always locked: its holder has ended
+        try:
+            return "dead" if time.time() - os.fstat(fd).st_mtime > STALE else "live"
+        except OSError:
+            return "live"
+    finally:
+        os.close(fd)
+
+
+def _take_over(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
 def _load_or_claim(original, cache, sig, target_context):
-    """numba's lookup; on a miss, claim the signature or wait for the process that holds its claim."""
+    """numba's lookup; on a miss (inside Dispatcher.compile), claim the signature or wait for the process
+    that holds its claim."""
     cres = original(cache, sig, target_context)
-    if cres is not None or os.environ.get(ENV, "1").strip().lower() in ("0", "false", "no", "off"):
+    if cres is not None or not getattr(_local, "depth", 0) \
+            or os.environ.get(ENV, "1").strip().lower() in ("0", "false", "no", "off"):
         return cres
     path = _claim_path(cache, sig, target_context.codegen())
     if path is None or path in _held:
@@ -130,23 +174,23 @@ def _load_or_claim(original, cache, sig, target_context):
     try:
         while True:
             if _try_claim(path):
-                return None                  # ours: the caller compiles and saves it
-            pid = _holder(path)
-            if pid == os.getpid():
-                return None
-            if _stale(path, pid):
-                try:
-                    os.unlink(path)
-                except OSError:
-                    pass
+                cres = original(cache, sig, target_context)   # saved between our last look and the claim
+                if cres is not None:
+                    _release(path)
+                return cres              # None: ours, the caller compiles and saves it
+            state = _holder_state(path)
+            if state == "gone":
+                continue
+            if state == "dead":
+                _take_over(path)
                 continue
             if MODE[0] == "skip":
                 SKIPS[0] += 1
-                raise ClaimedElsewhere(f"{cache._name} {sig} is being compiled by process {pid}")
+                raise ClaimedElsewhere(f"{cache._name} {sig} is being compiled by another process")
             time.sleep(POLL)
             cres = original(cache, sig, target_context)
             if cres is not None:
-                return cres                  # the holder saved it
+                return cres              # the holder saved it
     finally:
         WAITED[0] += time.perf_counter() - start
 
@@ -175,11 +219,13 @@ def install() -> bool:
 
     def compile(self, sig):
         me = threading.get_ident()
-        before = {p for p, t in list(_held.items()) if t == me}
+        before = {p for p, (t, _) in list(_held.items()) if t == me}
+        _local.depth = getattr(_local, "depth", 0) + 1
         try:
             return compile_(self, sig)
-        finally:                                 # its compile failed (or saved nothing): others may take it
-            for path in {p for p, t in list(_held.items()) if t == me} - before:
+        finally:                         # its compile failed (or saved nothing): others may take it
+            _local.depth -= 1
+            for path in {p for p, (t, _) in list(_held.items()) if t == me} - before:
                 _release(path)
 
     load_overload.__doc__ = load.__doc__
@@ -196,3 +242,14 @@ def release_all() -> None:
     """Drop every claim this process holds (a helper that is stopped mid-compile)."""
     for path in list(_held):
         _release(path)
+
+
+def forget_inherited() -> None:
+    """In a forked child: the parent's claims are the parent's (close our copies of their descriptors, whose
+    locks the parent still holds, without removing the files)."""
+    for path, (_, fd) in list(_held.items()):
+        _held.pop(path, None)
+        try:
+            os.close(fd)
+        except OSError:
+            pass

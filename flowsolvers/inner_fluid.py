@@ -141,6 +141,16 @@ class InnerFluid:
         """Nodes each membrane set at the last update: those inside it whose rates were not already its own."""
         self.update()
 
+    @staticmethod
+    def wanted(model_config) -> bool:
+        """Whether a [membrane_model] table gives a membrane an ``inner_viscosity`` (``build`` then makes an inner
+        fluid, which asks the solver for per-node rates), read from the table alone."""
+        import attrs
+        if model_config is None or not attrs.has(type(model_config)):
+            return False
+        return any(getattr(getattr(model_config, f.name), "inner_viscosity", None) is not None
+                   for f in attrs.fields(type(model_config)))
+
     @classmethod
     def build(cls, solver, model, context):
         """The inner fluid of the membranes that give an ``inner_viscosity`` (None: the buffer everywhere)."""

@@ -787,13 +787,17 @@ def compile_kernel_ahead(config: LBMConfig, context) -> None:
     the geometry (numpy only, no kernel), the argument types from ``stream_collide_types`` (coupled when the
     scene has a fluid coupling), nothing run. For core/compile_ahead.py's helper, which does this while the
     run builds its scene (the bounce-back links, wall distances and containment come before the run's first
-    step), so that the run loads the kernel instead of compiling it. A scene whose solver calls other types
-    (per-node rates, a coupling that asks for no field) compiles its own as before."""
+    step), so that the run loads the kernel instead of compiling it. Per-node rates where a membrane has an
+    inner viscosity (flowsolvers.inner_fluid). Both couplings ask for the force and the velocity field; a
+    solver that calls other types compiles its own kernel as before."""
+    from flowsolvers.inner_fluid import InnerFluid
     solid = context.component("geometry").solid
     shape = (solid.shape[2], solid.shape[1], solid.shape[0])     # the solver's [z, y, x]
-    types = stream_collide_types(DTYPES[config.precision], context.has("fluid_coupling"))
+    rates = context.has("membrane_model") and InnerFluid.wanted(context.scene.configs.get("membrane_model"))
+    types = stream_collide_types(DTYPES[config.precision], context.has("fluid_coupling"), rates)
     for pattern in (("aa-shift", "aa-local") if config.streaming == "aa" else ("pull",)):
-        kernels.StreamCollide(config.precision, shape, pattern=pattern).kernel.compile(types)  # one, if rolled
+        kernels.StreamCollide(config.precision, shape, pattern=pattern,      # one kernel, if rolled
+                              variable_rates=rates).kernel.compile(types)
 
 
 def make_lbm(config: LBMConfig, context) -> LatticeBoltzmannSolver:

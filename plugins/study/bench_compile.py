@@ -6,7 +6,9 @@ nothing compiled before is loaded and the user's own cache is not touched. numba
 as a ``numba:compile`` event (numba.core.event); a kernel that calls another compiles the callee inside its
 own compilation, so each kernel is charged its time less that of the compilations nested in it (the
 "exclusive" time), and the total is the time of the outermost ones: the wall time the run spent in the
-compiler.
+compiler. Waiting for a kernel another process is compiling (the compile-ahead helper, core/compile_claims.py)
+is not compiling: it is reported on its own (``waited_seconds``), also where a callee is waited for inside a
+kernel's compilation.
 """
 from __future__ import annotations
 
@@ -43,14 +45,16 @@ def probe(argv: list[str]) -> None:
     count: Counter = Counter()
     outer = [0.0]
 
+    from core.compile_claims import WAITED
+
     class Listener(event.Listener):
         def on_start(self, ev):
             f = ev.data["dispatcher"].py_func
-            stack.append([f"{f.__module__}.{f.__qualname__}", time.perf_counter(), 0.0])
+            stack.append([f"{f.__module__}.{f.__qualname__}", time.perf_counter(), 0.0, WAITED[0]])
 
         def on_end(self, ev):
-            name, t0, nested = stack.pop()
-            dt = time.perf_counter() - t0
+            name, t0, nested, w0 = stack.pop()
+            dt = time.perf_counter() - t0 - (WAITED[0] - w0)    # less the waits for a callee another compiles
             exclusive[name] += dt - nested
             count[name] += 1
             if stack:
@@ -66,7 +70,6 @@ def probe(argv: list[str]) -> None:
     code = main(["-q", "run", *argv])
     wall = time.perf_counter() - t0
     kernels = [{"kernel": n, "seconds": t, "compilations": count[n]} for n, t in exclusive.most_common()]
-    from core.compile_claims import WAITED
     print(MARK + json.dumps({"exit_code": code, "wall_seconds": wall, "compile_seconds": outer[0],
                              "waited_seconds": WAITED[0],
                              "threads": numba.get_num_threads(), "kernels": kernels}), file=sys.stderr)

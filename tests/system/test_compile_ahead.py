@@ -144,3 +144,25 @@ def test_the_switch_reads_the_usual_spellings_of_off(monkeypatch, tmp_path, valu
     monkeypatch.setattr(compile_ahead, "usable_cpus", lambda: 4)
     monkeypatch.setenv(compile_ahead.ENV, value)
     assert compile_ahead.wanted(SCENE, []) is None
+
+
+def test_a_forked_helper_stopped_while_compiling_exits_143_and_leaves_no_claim(tmp_path, monkeypatch):
+    """The fork (as ``squeezelab run`` starts it), stopped while compiling the LB kernel: its SIGTERM handler
+    ends it cleanly, the claims it held are gone, and it wrote no marker."""
+    cache = tmp_path / "numba"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    monkeypatch.setenv(compile_ahead.ENV, "1")
+    code = ("import sys, json, time; from core import compile_ahead; from core.registry import default_registry; "
+            "from core.scene import load_scene; compile_ahead.usable_cpus = lambda: 2; "
+            "scene = load_scene(sys.argv[1], default_registry(), json.loads(sys.argv[2])); "
+            "h = compile_ahead.start(sys.argv[1], json.loads(sys.argv[2]), scene); "
+            "end = time.monotonic() + 60\n"
+            "while not list(__import__('pathlib').Path(sys.argv[3]).rglob('*.claim')) and time.monotonic() < end:\n"
+            "    time.sleep(0.02)\n"
+            "compile_ahead.stop(h); print(type(h).__name__, h.returncode)")
+    out = subprocess.run([sys.executable, "-c", code, str(SCENE), json.dumps(SMALL), str(cache)],
+                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert out.stdout.split() == ["_Forked", "143"], (out.stdout, out.stderr[-2000:])
+    assert not list(cache.rglob("*.claim")) and not list(cache.rglob("*.tmp"))
+    assert not compile_ahead.marker(SCENE, SMALL).exists()

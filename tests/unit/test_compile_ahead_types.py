@@ -6,7 +6,7 @@ import pytest
 
 from core.simulation import BuildContext
 from flowsolvers import kernels, lbm
-from tests.unit.test_aa_streaming import slab
+from tests.unit.test_aa_streaming import channel, slab
 
 SHAPE = (81, 6, 3)
 """Lines of 81 nodes: one block of 88, the study case's kernel (no extra compile)."""
@@ -19,27 +19,37 @@ def _record(dispatcher, seen):
     return call
 
 
-@pytest.mark.parametrize("streaming", ["two-array", "aa"])
-@pytest.mark.parametrize("coupled", [False, True])
-def test_the_types_compiled_ahead_are_those_a_step_passes(make_sim, streaming, coupled):
-    solver = make_sim(slab(SHAPE, "trt", "f64", streaming)).components["flow_solver"]
+@pytest.mark.parametrize("streaming, coupled, rates, scene", [
+    ("two-array", False, False, "slab"), ("aa", False, False, "slab"), ("two-array", True, False, "slab"),
+    ("aa", True, False, "slab"), ("two-array", True, True, "slab"), ("two-array", True, False, "channel-f32")])
+def test_the_types_compiled_ahead_are_those_a_step_passes(make_sim, streaming, coupled, rates, scene):
+    """Uncoupled and coupled, both streaming patterns, per-node rates (an inner viscosity), float32 (the
+    channel of tests/unit/test_aa_streaming.py, whose kernel is compiled there)."""
+    table = slab(SHAPE, "trt", "f64", streaming) if scene == "slab" else channel("f32", streaming)
+    solver = make_sim(table).components["flow_solver"]
     if coupled:                                   # what a fluid coupling asks for when it is built
         solver.request_force_field()
         solver.request_velocity_field()
+    if rates:                                     # what an inner fluid asks for
+        solver.request_rate_fields()
     seen = []
     steps = [solver.kernel.shift, solver.kernel.local] if streaming == "aa" else [solver.kernel]
     for s in steps:
         s.kernel = _record(s.kernel, seen)
     for _ in range(2):                            # AA: both of its steps
         solver.step()
-    assert seen and all(t == lbm.stream_collide_types(solver.dtype, coupled) for t in seen), seen
+    assert seen and all(t == lbm.stream_collide_types(solver.dtype, coupled, rates) for t in seen), seen
 
 
-def test_compile_kernel_ahead_compiles_the_solvers_signature_for_its_grid(make_sim):
+def test_compile_kernel_ahead_compiles_the_solvers_signature_for_its_grid(make_sim, monkeypatch):
     """From the scene alone (no solver built): the kernel of the grid's block length holds the step's
-    signature afterwards, and the step then compiles nothing more."""
-    from core.scene import load_scene
+    signature afterwards (a kernel object of its own: no other test's call counts), and the step then
+    compiles nothing more."""
     from core.registry import default_registry
+    from core.scene import load_scene
+    monkeypatch.setattr(kernels, "_LOADED", {})           # a fresh kernel object, without signatures
+    assert not kernels.stream_collide_kernel("f64", kernels.block_length(SHAPE[0])).signatures
+    monkeypatch.setattr(kernels, "_LOADED", {})
     registry = default_registry()
     scene = load_scene(slab(SHAPE, "trt", "f64", "two-array"), registry)
     lbm.compile_kernel_ahead(scene.configs["flow_solver"], BuildContext(scene, registry))

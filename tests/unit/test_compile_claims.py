@@ -1,6 +1,7 @@
 """Compile claims (core/compile_claims.py): a process that misses a kernel another live process has claimed
-waits for it and loads it instead of compiling it; a dead holder's claim is taken over; the helper's 'skip'
-mode raises instead of waiting; a compilation that fails leaves no claim behind."""
+waits for it and loads it instead of compiling it; a dead holder's claim (its lock free) is taken over; the
+helper's 'skip' mode raises instead of waiting; a compilation that fails leaves no claim behind."""
+import fcntl
 import importlib
 import os
 import subprocess
@@ -45,36 +46,40 @@ def compile_in_another_process(mod):
     subprocess.run([sys.executable, "-c", code], check=True, env=dict(os.environ))
 
 
-def test_a_kernel_claimed_by_a_live_process_is_waited_for_and_loaded(module):
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
-    try:
-        path = claim_of(module.kernel)
-        with open(path, "w") as fh:
-            fh.write(str(holder.pid))
+def hold(path):
+    """A claim as a live holder keeps it: the file, locked (a lock on another open file conflicts in this
+    process too)."""
+    fh = open(path, "w")
+    fh.write("12345")
+    fh.flush()
+    fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+    return fh
 
-        def holder_saves():
-            time.sleep(0.6)
-            compile_in_another_process(module)
-            os.unlink(path)
-        t = threading.Thread(target=holder_saves)
-        waited = compile_claims.WAITED[0]
-        t.start()
-        assert module.kernel(1.0) == 2.5
-        t.join()
-    finally:
-        holder.kill()
-        holder.wait()
+
+def test_a_kernel_claimed_by_a_live_process_is_waited_for_and_loaded(module):
+    path = claim_of(module.kernel)
+    fh = hold(path)
+
+    def holder_saves():
+        time.sleep(0.6)
+        compile_in_another_process(module)
+        os.unlink(path)
+        fh.close()
+    t = threading.Thread(target=holder_saves)
+    waited = compile_claims.WAITED[0]
+    t.start()
+    assert module.kernel(1.0) == 2.5
+    t.join()
     assert compile_claims.WAITED[0] - waited >= 0.5
     disp = module.kernel
     assert sum(disp._cache_hits.values()) == 1 and sum(disp._cache_misses.values()) == 0   # loaded, not compiled
 
 
 def test_a_dead_holders_claim_is_taken_over_and_ours_is_released_after_saving(module):
-    dead = subprocess.Popen([sys.executable, "-c", "pass"])
-    dead.wait()
+    """A claim file nobody holds the lock of: its process has ended."""
     path = claim_of(module.kernel)
     with open(path, "w") as fh:
-        fh.write(str(dead.pid))
+        fh.write("12345")
     t0 = time.perf_counter()
     assert module.kernel(1.0) == 2.5
     assert time.perf_counter() - t0 < 30
@@ -83,19 +88,15 @@ def test_a_dead_holders_claim_is_taken_over_and_ours_is_released_after_saving(mo
 
 
 def test_skip_mode_raises_where_another_process_compiles(module):
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    fh = hold(claim_of(module.kernel))
     try:
-        path = claim_of(module.kernel)
-        with open(path, "w") as fh:
-            fh.write(str(holder.pid))
         compile_claims.set_mode("skip")
         skips = compile_claims.SKIPS[0]
         with pytest.raises(compile_claims.ClaimedElsewhere):
             module.kernel(1.0)
         assert compile_claims.SKIPS[0] == skips + 1
     finally:
-        holder.kill()
-        holder.wait()
+        fh.close()
 
 
 def test_a_failed_compilation_leaves_no_claim(module):
