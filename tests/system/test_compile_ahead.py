@@ -17,6 +17,17 @@ SMALL = ["membrane_model.cell.vertices=200", "membrane_model.nucleus.vertices=10
 """The study case with a coarse cell: the kernels' types do not depend on the vertex count."""
 
 
+def start_as_the_run_does(then: str, *args: str) -> subprocess.CompletedProcess:
+    """In a new Python process (numba's threads not started, as in ``squeezelab run``): load the small study
+    scene, ``start`` the helper for it as the handle ``h``, then run the code ``then`` (sys.argv[3:]: ``args``)."""
+    code = ("import sys, json; from core import compile_ahead; from core.registry import default_registry; "
+            "from core.scene import load_scene; compile_ahead.usable_cpus = lambda: 2; "
+            "scene = load_scene(sys.argv[1], default_registry(), json.loads(sys.argv[2])); "
+            "h = compile_ahead.start(sys.argv[1], json.loads(sys.argv[2]), scene)\n" + then)
+    return subprocess.run([sys.executable, "-c", code, str(SCENE), json.dumps(SMALL), *args], capture_output=True,
+                          text=True, cwd=ROOT, timeout=900)
+
+
 def test_the_helper_fills_an_empty_cache_with_the_flow_solvers_and_the_main_stage_kernels(tmp_path, monkeypatch):
     """``start`` as ``squeezelab run`` calls it (the loaded scene given, in a process whose numba threads have not
     started: a fork): the helper exits 0, leaves in the empty cache the flow solver's kernel (compiled from the
@@ -28,13 +39,7 @@ def test_the_helper_fills_an_empty_cache_with_the_flow_solvers_and_the_main_stag
     monkeypatch.setenv("SQUEEZELAB_CACHE_DIR", str(tmp_path / "root"))
     monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     monkeypatch.setenv(compile_ahead.ENV, "1")
-    code = ("import sys, json; from core import compile_ahead; from core.registry import default_registry; "
-            "from core.scene import load_scene; compile_ahead.usable_cpus = lambda: 2; "
-            "scene = load_scene(sys.argv[1], default_registry(), json.loads(sys.argv[2])); "
-            "h = compile_ahead.start(sys.argv[1], json.loads(sys.argv[2]), scene); "
-            "print(type(h).__name__, h.wait(600))")
-    out = subprocess.run([sys.executable, "-c", code, str(SCENE), json.dumps(SMALL)], capture_output=True,
-                         text=True, cwd=ROOT, timeout=900)
+    out = start_as_the_run_does("print(type(h).__name__, h.wait(600))")
     assert out.stdout.split() == ["_Forked", "0"], (out.stdout, out.stderr[-2000:])
     cached = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
     # what the cell's release calls first (one thread: the serial membrane forces), the friction exchange, the
@@ -153,16 +158,11 @@ def test_a_forked_helper_stopped_while_compiling_exits_143_and_leaves_no_claim(t
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache))
     monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     monkeypatch.setenv(compile_ahead.ENV, "1")
-    code = ("import sys, json, time; from core import compile_ahead; from core.registry import default_registry; "
-            "from core.scene import load_scene; compile_ahead.usable_cpus = lambda: 2; "
-            "scene = load_scene(sys.argv[1], default_registry(), json.loads(sys.argv[2])); "
-            "h = compile_ahead.start(sys.argv[1], json.loads(sys.argv[2]), scene); "
-            "end = time.monotonic() + 60\n"
-            "while not list(__import__('pathlib').Path(sys.argv[3]).rglob('*.claim')) and time.monotonic() < end:\n"
-            "    time.sleep(0.02)\n"
-            "compile_ahead.stop(h); print(type(h).__name__, h.returncode)")
-    out = subprocess.run([sys.executable, "-c", code, str(SCENE), json.dumps(SMALL), str(cache)],
-                         capture_output=True, text=True, cwd=ROOT, timeout=300)
+    out = start_as_the_run_does(
+        "import time, pathlib; end = time.monotonic() + 60\n"
+        "while not list(pathlib.Path(sys.argv[3]).rglob('*.claim')) and time.monotonic() < end:\n"
+        "    time.sleep(0.02)\n"
+        "compile_ahead.stop(h); print(type(h).__name__, h.returncode)", str(cache))
     assert out.stdout.split() == ["_Forked", "143"], (out.stdout, out.stderr[-2000:])
     assert not list(cache.rglob("*.claim")) and not list(cache.rglob("*.tmp"))
     assert not compile_ahead.marker(SCENE, SMALL).exists()
