@@ -234,7 +234,9 @@ def helper(scene_path: str, overrides: list[str], marker_path: str, scene=None) 
     then build the scene as a run does (the set-up kernels the run is compiling are waited for, core/
     compile_claims.py) and call each operation outside SKIPPED_ROLES twice, in the reverse order of a time
     step (the run meets them in time-step order from the cell's release on: the two meet in the middle; some
-    operations call a kernel from their second call on, e.g. the two-step fluid velocity). An operation whose
+    operations call a kernel from their second call on, e.g. the two-step fluid velocity), the warm-up's
+    (core.runner.WARMUP_ROLES: the run meets those first and compiles them while the helper compiles the
+    cell's) last. An operation whose
     kernel another process is compiling is put off to the end (claims in 'skip' mode), then called while
     waiting. Then, if every call ran, write the marker. An operation that fails on the unreleased state is
     skipped: the run meets it itself. Returns the number of operations that raised."""
@@ -243,7 +245,7 @@ def helper(scene_path: str, overrides: list[str], marker_path: str, scene=None) 
 
     from core import compile_claims
     from core.registry import default_registry
-    from core.runner import Runner
+    from core.runner import WARMUP_ROLES, Runner
     from core.scene import load_scene
     from core.simulation import BuildContext
 
@@ -267,7 +269,9 @@ def helper(scene_path: str, overrides: list[str], marker_path: str, scene=None) 
         compile_claims.set_mode("wait")
         sim = Runner(scene, registry, Path(tmp) / "ahead.h5", quiet=True).sim
         compile_claims.set_mode("skip")
+        # the run compiles the warm-up's kernels itself (it meets them first): the helper takes them last
         ops = [op for op in reversed(sim.operations) if op.role not in SKIPPED_ROLES]
+        ops = [op for op in ops if op.role not in WARMUP_ROLES] + [op for op in ops if op.role in WARMUP_ROLES]
         calls = [0] * len(ops)                               # calls that ran; -1: it failed
         for want, mode in ((1, "skip"), (2, "skip"), (2, "wait")):   # the last: what was put off, waited for
             compile_claims.set_mode(mode)

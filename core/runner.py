@@ -39,6 +39,9 @@ STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
 """Signals that stop a run at the end of the step under way, writing the state reached (exit 128 + the
 signal's number: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
 INTERRUPTED_EXIT_CODES = tuple(128 + int(s) for s in STOP_SIGNALS)
+WARMUP_ROLES = ("fluid", "reporter")
+"""The roles of the operations a warm-up calls (the flow and what records it): a run meets their kernels
+before the cell's (core/compile_ahead.py's helper leaves them to the run)."""
 """Exit codes of ``Runner.execute`` for a run stopped by one of STOP_SIGNALS: a sweep stops at them."""
 
 
@@ -181,7 +184,7 @@ class Runner(Resumable):
         """Called at every step boundary of every stage (after the stage's stop check); nothing by default.
         A subclass may raise KeyboardInterrupt here: the run then stops as on Ctrl-C."""
 
-    def warm_up(self, steady, roles=("fluid", "reporter"), label: str = "warm-up") -> int:
+    def warm_up(self, steady, roles=WARMUP_ROLES, label: str = "warm-up") -> int:
         """Run the flow alone (``roles``) until ``steady(sim)`` (a flow solver's ``steady_state`` check, its
         ``state`` kept in checkpoints), checked every run.warmup.check_interval; an error if it is not steady
         within run.warmup.max_time."""
