@@ -179,6 +179,7 @@ class _Forked:
 
 
 def _fork(scene_path: Path, overrides: list[str], scene, marker_path: Path) -> _Forked:
+    parent = os.getpid()
     pid = os.fork()
     if pid:
         return _Forked(pid)
@@ -189,7 +190,6 @@ def _fork(scene_path: Path, overrides: list[str], scene, marker_path: Path) -> _
         signal.signal(signal.SIGINT, signal.SIG_IGN)              # the run's Ctrl-C is the run's
         from core.compile_claims import forget_inherited
         forget_inherited()
-        parent = os.getppid()
         try:                                   # end with the run even if it is killed (Linux)
             import ctypes
             ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)     # PR_SET_PDEATHSIG
@@ -201,11 +201,20 @@ def _fork(scene_path: Path, overrides: list[str], scene, marker_path: Path) -> _
         null = os.open(os.devnull, os.O_RDWR)
         for fd in (0, 1, 2):
             os.dup2(null, fd)
-        os.closerange(3, 1024)                 # the run's files (its output's lock) are the run's
+        try:                                   # the run's files are the run's
+            for fd in sorted(int(f) for f in os.listdir("/proc/self/fd") if int(f) > 2):
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        except OSError:
+            os.closerange(3, 1024)
+        sys.stdin, sys.stdout, sys.stderr = (open(0, closefd=False), open(1, "w", closefd=False),
+                                             open(2, "w", closefd=False))
         os.environ[ENV] = "0"
         code = 1 if helper(str(scene_path), list(overrides), str(marker_path), scene=scene) else 0
     except SystemExit as e:
-        code = e.code if isinstance(e.code, int) else 1
+        code = 0 if e.code is None else (e.code if isinstance(e.code, int) else 1)
     except BaseException:
         code = 1
     finally:

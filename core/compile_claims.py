@@ -9,8 +9,10 @@ it never exists unlocked or empty) and compiles; another process that misses the
 claim and waits, looking the signature up again every POLL seconds, until the holder has saved it (then it
 loads it) or the claim is gone (the holder failed or saved nothing: it then claims and compiles it itself).
 A claim whose lock is free belongs to a process that has ended (the system drops a dead process's locks,
-also while it is a zombie) and is taken over; one older than STALE seconds as well (a holder that is stuck,
-or a file system without locks). A process never waits for its own claim (a kernel that calls itself with
+also while it is a zombie) and is taken over (while the taker holds its lock, and only if the name still
+points at that file); one older than STALE seconds as well (a holder that is stuck, or a file system without
+locks). Where no claim can be made or read (an unwritable cache, no locks or links, a name that is not a
+claim) the kernel is compiled without one. A process never waits for its own claim (a kernel that calls itself with
 other types). In 'skip' mode (``set_mode``; the compile-ahead helper) a claim held elsewhere raises
 ClaimedElsewhere instead of waiting. Waiting cannot deadlock while no kernel calls itself through another
 one: a process waits only for a kernel that is not on its own chain of nested compilations.
@@ -92,21 +94,26 @@ def _lock(fd: int, blocking: bool) -> bool:
 
 def _try_claim(path: str) -> bool:
     """Put our claim in place (True), or find another there (False). The file is written and locked before it
-    is linked under its name, so a claim is never seen empty or unlocked."""
+    is linked under its name, so a claim is never seen empty or unlocked. True also where no claim can be
+    made (an unwritable cache, no locks or links): the caller then compiles without one."""
+    if os.path.lexists(path):
+        return False
     tmp = f"{path}.{os.getpid()}.{threading.get_ident()}.tmp"
     try:
         fd = os.open(tmp, os.O_CREAT | os.O_TRUNC | os.O_WRONLY, 0o644)
-    except OSError:                      # an unwritable cache: compile without a claim
+    except OSError:
         return True
     try:
-        os.write(fd, str(os.getpid()).encode())
-        _lock(fd, blocking=True)
         try:
+            os.write(fd, str(os.getpid()).encode())
+            if not _lock(fd, blocking=True):
+                os.close(fd)
+                return True
             os.link(tmp, path)
         except FileExistsError:
             os.close(fd)
             return False
-        except OSError:                  # no hard links here: compile without a claim
+        except OSError:
             os.close(fd)
             return True
         _held[path] = (threading.get_ident(), fd)
@@ -135,29 +142,40 @@ def _release(path: str) -> None:
 
 
 def _holder_state(path: str) -> str:
-    """'gone' (no claim), 'dead' (its lock is free or it is older than STALE) or 'live'."""
+    """'live' (its holder compiles), 'gone' (no claim now: a dead or stale one was removed here, or the name
+    changed meanwhile) or 'stuck' (a claim that cannot be read or removed: compile without one). A claim is
+    taken over while its lock is held here, and only if the name still points at the file locked."""
     try:
         fd = os.open(path, os.O_RDONLY)
     except FileNotFoundError:
         return "gone"
     except OSError:
-        return "live"
+        return "stuck"
     try:
-        if fcntl is not None and _lock(fd, blocking=False):
-            return "dead"                # a held claim is always locked: its holder has ended
+        mine = os.fstat(fd)
         try:
-            return "dead" if time.time() - os.fstat(fd).st_mtime > STALE else "live"
-        except OSError:
+            now = os.stat(path)
+        except FileNotFoundError:
+            return "gone"
+        if (mine.st_dev, mine.st_ino) != (now.st_dev, now.st_ino):
+            return "gone"                # replaced since we opened it: look again
+        free = fcntl is not None and _lock(fd, blocking=False)
+        if not free and time.time() - mine.st_mtime <= STALE:
             return "live"
+        try:
+            os.unlink(path)              # its holder has ended (its lock free) or is stuck (STALE)
+        except OSError:
+            return "stuck"
+        return "gone"
+    except OSError:
+        return "stuck"
     finally:
         os.close(fd)
 
 
-def _take_over(path: str) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
+ROUNDS = 50
+"""Claim attempts in a row that find no live holder and still fail (a name that is not a claim, e.g. a
+dangling link) before the kernel is compiled without a claim."""
 
 
 def _load_or_claim(original, cache, sig, target_context):
@@ -171,6 +189,7 @@ def _load_or_claim(original, cache, sig, target_context):
     if path is None or path in _held:
         return cres
     start = time.perf_counter()
+    rounds = 0
     try:
         while True:
             if _try_claim(path):
@@ -179,11 +198,16 @@ def _load_or_claim(original, cache, sig, target_context):
                     _release(path)
                 return cres              # None: ours, the caller compiles and saves it
             state = _holder_state(path)
+            if state == "stuck":
+                return cres                  # compile without a claim
             if state == "gone":
+                rounds += 1
+                if rounds >= ROUNDS:
+                    return cres
+                if rounds > 1:
+                    time.sleep(POLL)
                 continue
-            if state == "dead":
-                _take_over(path)
-                continue
+            rounds = 0
             if MODE[0] == "skip":
                 SKIPS[0] += 1
                 raise ClaimedElsewhere(f"{cache._name} {sig} is being compiled by another process")

@@ -39,10 +39,10 @@ STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
 """Signals that stop a run at the end of the step under way, writing the state reached (exit 128 + the
 signal's number: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
 INTERRUPTED_EXIT_CODES = tuple(128 + int(s) for s in STOP_SIGNALS)
+"""Exit codes of ``Runner.execute`` for a run stopped by one of STOP_SIGNALS: a sweep stops at them."""
 WARMUP_ROLES = ("fluid", "reporter")
 """The roles of the operations a warm-up calls (the flow and what records it): a run meets their kernels
 before the cell's (core/compile_ahead.py's helper leaves them to the run)."""
-"""Exit codes of ``Runner.execute`` for a run stopped by one of STOP_SIGNALS: a sweep stops at them."""
 
 
 class Runner(Resumable):

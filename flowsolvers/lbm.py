@@ -788,12 +788,13 @@ def compile_kernel_ahead(config: LBMConfig, context) -> None:
     scene has a fluid coupling), nothing run. For core/compile_ahead.py's helper, which does this while the
     run builds its scene (the bounce-back links, wall distances and containment come before the run's first
     step), so that the run loads the kernel instead of compiling it. Per-node rates where a membrane has an
-    inner viscosity (flowsolvers.inner_fluid). Both couplings ask for the force and the velocity field; a
+    inner viscosity (flowsolvers.inner_fluid, which a fluid coupling builds). Both couplings ask for the force and the velocity field; a
     solver that calls other types compiles its own kernel as before."""
     from flowsolvers.inner_fluid import InnerFluid
     solid = context.component("geometry").solid
     shape = (solid.shape[2], solid.shape[1], solid.shape[0])     # the solver's [z, y, x]
-    rates = context.has("membrane_model") and InnerFluid.wanted(context.scene.configs.get("membrane_model"))
+    rates = (context.has("fluid_coupling") and context.has("membrane_model")      # the couplings build it
+             and InnerFluid.wanted(context.scene.configs.get("membrane_model")))
     types = stream_collide_types(DTYPES[config.precision], context.has("fluid_coupling"), rates)
     for pattern in (("aa-shift", "aa-local") if config.streaming == "aa" else ("pull",)):
         kernels.StreamCollide(config.precision, shape, pattern=pattern,      # one kernel, if rolled

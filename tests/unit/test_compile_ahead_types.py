@@ -59,3 +59,34 @@ def test_compile_kernel_ahead_compiles_the_solvers_signature_for_its_grid(make_s
     solver = make_sim(slab(SHAPE, "trt", "f64", "two-array")).components["flow_solver"]
     solver.step()
     assert solver.kernel.kernel is kernel and list(kernel.signatures) == before
+
+
+@pytest.mark.parametrize("overrides, coupled, rates", [
+    ([], True, False), (["membrane_model.cell.inner_viscosity=0.01"], True, True),
+    (["membrane_model.nucleus.inner_viscosity=0.02"], True, True)])
+def test_compile_kernel_ahead_reads_coupling_and_inner_viscosity_from_the_scene(monkeypatch, overrides, coupled,
+                                                                                rates):
+    """The study scene (a fluid coupling: the force and velocity fields) with and without a membrane's inner
+    viscosity (per-node rates): what compile_kernel_ahead asks for, recorded instead of compiled."""
+    from core.registry import default_registry
+    from core.scene import load_scene
+    from plugins import SCENE_DIR
+    asked = []
+
+    class Recorder:
+        def __init__(self, precision, shape, threads=None, pattern="pull", unroll=None, variable_rates=False):
+            asked.append((precision, shape, variable_rates))
+            self.kernel = self
+
+        def compile(self, types):
+            asked.append(types)
+
+    monkeypatch.setattr(kernels, "StreamCollide", Recorder)
+    registry = default_registry()
+    scene = load_scene(SCENE_DIR / "study_squeeze.toml", registry, overrides)
+    lbm.compile_kernel_ahead(scene.configs["flow_solver"], BuildContext(scene, registry))
+    nx, ny, nz = BuildContext(scene, registry).component("geometry").solid.shape
+    steps = 2 if scene.configs["flow_solver"].streaming == "aa" else 1     # AA: its two steps (one kernel)
+    assert asked == steps * [("f64", (nz, ny, nx), rates), lbm.stream_collide_types(lbm.DTYPES["f64"], coupled,
+                                                                                    rates)]
+

@@ -104,3 +104,18 @@ def test_a_failed_compilation_leaves_no_claim(module):
         module.kernel("not a number")
     assert not compile_claims._held
     assert not list(Path(module.kernel._cache._cache_path).glob("*.claim"))
+
+
+@pytest.mark.parametrize("thing", ["dangling link", "folder"])
+def test_a_name_that_is_not_a_claim_is_compiled_past_not_spun_on(module, thing):
+    """A dangling link or a folder where the claim would go (no holder to wait for, nothing to take over): the
+    kernel is compiled without a claim, within about ROUNDS x POLL seconds."""
+    path = claim_of(module.kernel)
+    if thing == "folder":
+        os.mkdir(path)
+    else:
+        os.symlink(path + ".nowhere", path)
+    t0 = time.perf_counter()
+    assert module.kernel(1.0) == 2.5
+    assert time.perf_counter() - t0 < 20
+    assert sum(module.kernel._cache_misses.values()) == 1 and not compile_claims._held
