@@ -31,12 +31,44 @@ radii, so a state that needs more has blown up (vertices flung far apart between
 MAX_BINS_FLOOR = 1 << 20
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=False)
+def _box(x):
+    """The lowest and the highest coordinate of the points x [N, 3] along each axis (two 3-tuples), and whether
+    every coordinate is finite: one pass, where numpy's min and max of each column compiled in about 0.9 s.
+    ``fastmath=False`` is explicit: a kernel called from a fastmath one (add_pair_repulsion) otherwise inherits
+    fastmath, under which LLVM may take ``isfinite`` to be always true (measured: a NaN passed)."""
+    lo0 = lo1 = lo2 = math.inf
+    hi0 = hi1 = hi2 = -math.inf
+    finite = True
+    for i in range(x.shape[0]):
+        a, b, c = x[i, 0], x[i, 1], x[i, 2]
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
+            finite = False
+        if a < lo0:
+            lo0 = a
+        if a > hi0:
+            hi0 = a
+        if b < lo1:
+            lo1 = b
+        if b > hi1:
+            hi1 = b
+        if c < lo2:
+            lo2 = c
+        if c > hi2:
+            hi2 = c
+    return (lo0, lo1, lo2), (hi0, hi1, hi2), finite
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _bounded(x, h):
-    """True when the points x fit a cell list of side h (``build_cell_list``'s bound), finite included."""
+    """True when the points x fit a cell list of side h (``build_cell_list``'s bound), finite included (and
+    at least one point)."""
+    lo, hi, finite = _box(x)
+    if not finite:
+        return False
     span = 1.0
     for d in range(3):
-        ext = (x[:, d].max() - x[:, d].min()) / h + 3.0
+        ext = (hi[d] - lo[d]) / h + 3.0
         if not math.isfinite(ext):
             return False
         span *= ext
@@ -54,9 +86,10 @@ def build_cell_list(x, h):
     dims = np.zeros(3, np.int64)
     if not _bounded(x, h):
         return lo, dims, np.zeros(1, np.int64), np.empty(0, np.int64), False
+    xlo, xhi, _ = _box(x)
     for d in range(3):
-        lo[d] = x[:, d].min() - h
-        dims[d] = int((x[:, d].max() + h - lo[d]) / h) + 1
+        lo[d] = xlo[d] - h
+        dims[d] = int((xhi[d] + h - lo[d]) / h) + 1
     nb = dims[0] * dims[1] * dims[2]
     count = np.zeros(nb + 1, np.int64)
     bins = np.empty(x.shape[0], np.int64)
@@ -111,9 +144,10 @@ def add_pair_repulsion(xa, xb, law, c0, c1, c2, r_cut, fa, fb):
     # (the study's cell about the nucleus: 220 of its 2000 vertices are looked up; the same pairs in the same
     # order). The box is widened by 1e-3 r_cut more, so that a distance rounded below r_cut is never skipped.
     blo, bhi = np.empty(3), np.empty(3)
+    xlo, xhi, _ = _box(xb)
     for d in range(3):
-        blo[d] = xb[:, d].min() - 1.001 * r_cut
-        bhi[d] = xb[:, d].max() + 1.001 * r_cut
+        blo[d] = xlo[d] - 1.001 * r_cut
+        bhi[d] = xhi[d] + 1.001 * r_cut
     for i in range(xa.shape[0]):
         if not (blo[0] < xa[i, 0] < bhi[0] and blo[1] < xa[i, 1] < bhi[1] and blo[2] < xa[i, 2] < bhi[2]):
             continue

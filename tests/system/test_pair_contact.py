@@ -242,3 +242,25 @@ def test_morse_contact_force_in_si_is_minus_dU_dr_of_eq17(make_sim):
         np.testing.assert_allclose(f_cell, -magnitude * direction, rtol=1e-6)     # pushed away from the nucleus
         np.testing.assert_allclose(f_nuc, -f_cell, rtol=1e-12)                     # action = reaction
         assert np.count_nonzero(cell.f) == 3 and np.count_nonzero(nucleus.f) == 3
+
+
+def test_the_box_of_the_points_is_numpys_min_and_max_and_a_blow_up_is_not_bounded():
+    """``_box`` (one pass) against numpy's column min and max on random points; a NaN or an infinite
+    coordinate anywhere makes ``_bounded`` false, ``build_cell_list`` empty and the pair kernel report a
+    blow-up (-1), as numpy's extent did."""
+    from plugins.contacts.pair import _box, _bounded, build_cell_list
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(500, 3)) * [3.0, 0.5, 10.0]
+    lo, hi, finite = _box(x)
+    assert finite and lo == tuple(x.min(axis=0)) and hi == tuple(x.max(axis=0))
+    assert _bounded(x, 0.5)
+    for bad in (np.nan, np.inf, -np.inf):
+        for axis in range(3):
+            y = x.copy()
+            y[123, axis] = bad
+            assert not _bounded(y, 0.5)
+            assert not build_cell_list(y, 0.5)[4]
+            # inside the fastmath pair kernel too (its callees inherit fastmath unless they set it off)
+            f = np.zeros_like(x)
+            assert P.add_pair_repulsion(y, x + 0.1, L.MORSE, 1.0, 1.0, 1.0, 0.5, f, f.copy())[0] == -1
+            assert P.add_pair_repulsion(x + 0.1, y, L.MORSE, 1.0, 1.0, 1.0, 0.5, f, f.copy())[0] == -1
