@@ -236,11 +236,12 @@ def friction_delta4(u, pos, v, exchange, force_vertex, field, scale, fluid=None)
                     field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True, fluid)
 
 
-@numba.njit(cache=True, error_model="numpy", boundscheck=False)
+@numba.njit(cache=True, error_model="numpy", boundscheck=False, fastmath=False)
 def _stencil_box(pos, n0, n1, n2, box):
     """Widen ``box`` [6] (z lo, z hi, y lo, y hi, x lo, x hi: node ranges, hi exclusive) to the 4-point delta
     stencils of the vertices ``pos``, or to a whole axis where a stencil wraps around it or a position is not
-    finite (the membrane check reports those)."""
+    finite (the membrane check reports those). ``fastmath=False`` is explicit: called from the fastmath
+    friction kernels it would inherit fastmath, under which LLVM may drop the ``isfinite`` test."""
     n = (n2, n1, n0)
     for i in range(pos.shape[0]):
         for d in range(3):

@@ -252,3 +252,23 @@ def test_threaded_friction_clears_only_what_its_stencils_cover_and_leaves_nothin
         outside = np.ones(u[0].shape, bool)
         outside[lo:hi, lo:hi, lo:hi] = False
         assert not field_threaded[:, outside].any() and field_threaded[:, ~outside].any()
+
+
+def test_a_non_finite_position_widens_the_stencils_box_to_its_whole_axis_inside_the_friction_kernel():
+    """``_stencil_box`` as the threaded friction kernels (fastmath) call it: a NaN or Inf coordinate widens
+    the cleared and summed box to the whole of that axis instead of giving it an index from int(floor(NaN))."""
+    n0, n1, n2 = 10, 12, 14
+    rng = np.random.default_rng(0)
+    pa = rng.uniform(3.0, 8.0, (20, 3))
+    u = np.zeros((3, n0, n1, n2))
+    K.friction_delta4_parallel_pair(u, pa, np.zeros_like(pa), np.zeros_like(pa), np.zeros((20, 2)), pa[:5].copy(),
+                                    np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((5, 2)), np.zeros_like(u), 1.0,
+                                    np.zeros((2, 3, n0 * n1 * n2)))
+    for bad in (np.nan, np.inf):
+        for axis, (lo, hi, n) in enumerate([(4, 5, n2), (2, 3, n1), (0, 1, n0)]):     # x, y, z columns
+            box = np.empty(6, np.int64)
+            box[0::2], box[1::2] = max(n0, n1, n2), 0
+            p = pa.copy()
+            p[3, axis] = bad
+            K._stencil_box(p, n0, n1, n2, box)
+            assert (box[lo], box[hi]) == (0, n), (bad, axis, box)
