@@ -153,13 +153,13 @@ def _holder_state(path: str) -> str:
         return "stuck"
     try:
         mine = os.fstat(fd)
-        try:
+        free = fcntl is not None and _lock(fd, blocking=False)
+        try:                             # after the lock: a holder unlinks its name before it unlocks
             now = os.stat(path)
         except FileNotFoundError:
             return "gone"
         if (mine.st_dev, mine.st_ino) != (now.st_dev, now.st_ino):
-            return "gone"                # replaced since we opened it: look again
-        free = fcntl is not None and _lock(fd, blocking=False)
+            return "gone"                # released and replaced since we opened it: look again
         if not free and time.time() - mine.st_mtime <= STALE:
             return "live"
         try:
