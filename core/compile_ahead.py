@@ -246,8 +246,9 @@ def helper(scene_path: str, overrides: list[str], marker_path: str, scene=None) 
     operations call a kernel from their second call on, e.g. the two-step fluid velocity), the warm-up's
     (core.runner.WARMUP_ROLES: the run meets those first and compiles them while the helper compiles the
     cell's) last. An operation whose kernel another process is compiling is put off (claims in 'skip'
-    mode), and called again in the next pass, the last one waiting. Then, if every call ran, write the marker. An operation that fails on the unreleased state is
-    skipped: the run meets it itself. Returns the number of operations that raised."""
+    mode), and called again in the next pass, the last one waiting. Then, if every call ran, write the
+    marker. An operation that fails on the unreleased state is skipped: the run meets it itself. Returns the
+    number of operations that raised."""
     import signal
     import tempfile
 

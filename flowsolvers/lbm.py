@@ -788,8 +788,8 @@ def compile_kernel_ahead(config: LBMConfig, context) -> None:
     scene has a fluid coupling), nothing run. For core/compile_ahead.py's helper, which does this while the
     run builds its scene (the bounce-back links, wall distances and containment come before the run's first
     step), so that the run loads the kernel instead of compiling it. Per-node rates where a membrane has an
-    inner viscosity (flowsolvers.inner_fluid, which a fluid coupling builds). Both couplings ask for the force and the velocity field; a
-    solver that calls other types compiles its own kernel as before."""
+    inner viscosity (flowsolvers.inner_fluid, which a fluid coupling builds). Both couplings ask for the
+    force and the velocity field; a solver that calls other types compiles its own kernel as before."""
     from flowsolvers.inner_fluid import InnerFluid
     solid = context.component("geometry").solid
     shape = (solid.shape[2], solid.shape[1], solid.shape[0])     # the solver's [z, y, x]

@@ -59,11 +59,10 @@ def _box(x):
     return (lo0, lo1, lo2), (hi0, hi1, hi2), finite
 
 
-@numba.njit(cache=True, error_model="numpy")
-def _bounded(x, h):
-    """True when the points x fit a cell list of side h (``build_cell_list``'s bound), finite included (and
-    at least one point)."""
-    lo, hi, finite = _box(x)
+@numba.njit(cache=True, error_model="numpy", fastmath=False)
+def _fits(lo, hi, finite, n, h):
+    """True when n points of box (lo, hi) (``_box``) fit a cell list of side h: finite, and at most
+    MAX_BINS_PER_POINT n + MAX_BINS_FLOOR bins (``fastmath=False``: its isfinite test, as in ``_box``)."""
     if not finite:
         return False
     span = 1.0
@@ -72,7 +71,15 @@ def _bounded(x, h):
         if not math.isfinite(ext):
             return False
         span *= ext
-    return span <= MAX_BINS_PER_POINT * x.shape[0] + MAX_BINS_FLOOR
+    return span <= MAX_BINS_PER_POINT * n + MAX_BINS_FLOOR
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _bounded(x, h):
+    """True when the points x fit a cell list of side h (``build_cell_list``'s bound), finite included (and
+    at least one point)."""
+    lo, hi, finite = _box(x)
+    return _fits(lo, hi, finite, x.shape[0], h)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -84,9 +91,9 @@ def build_cell_list(x, h):
     so no neighbour is found; the caller reports the blow-up."""
     lo = np.empty(3)
     dims = np.zeros(3, np.int64)
-    if not _bounded(x, h):
+    xlo, xhi, finite = _box(x)
+    if not _fits(xlo, xhi, finite, x.shape[0], h):
         return lo, dims, np.zeros(1, np.int64), np.empty(0, np.int64), False
-    xlo, xhi, _ = _box(x)
     for d in range(3):
         lo[d] = xlo[d] - h
         dims[d] = int((xhi[d] + h - lo[d]) / h) + 1
