@@ -170,6 +170,104 @@ def _fluid_only(w, off, m, fluid):
         w[q] = w[q] * inv if fluid[off[q]] != 0 else 0.0
 
 
+ONE, TWO, THREE = np.uint64(1), np.uint64(2), np.uint64(3)
+"""Unsigned offsets for ``_delta4_rows``: numba turns a negative signed index into one from the end (a compare
+and a select per index), which an unsigned index skips, and which kept LLVM from seeing a row's four nodes as
+contiguous."""
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi):
+    """Eq. 18 for vertices lo..hi-1 with the whole 4-point delta (no fluid mask), row by row: the stencil is 16 rows of
+    4 nodes along x, row (a, b) weighted wz_a wy_b and its nodes wx_c. The velocity read is
+    sum_c wx_c sum_ab wz_a wy_b u(row ab, node c); the spread adds wz_a wy_b wx_c times the opposite force.
+    Where the stencil does not wrap in x a row's nodes are contiguous and addressed by one unsigned offset
+    (ONE, TWO, THREE). The same numbers as ``_friction_range``'s general path to rounding; the study case's
+    friction pass 15 % faster (README, Performance, "The friction's rows")."""
+    wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
+    kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
+    u0, u1, u2 = uf[0], uf[1], uf[2]
+    f0, f1, f2 = ff[0], ff[1], ff[2]
+    for i in range(lo, hi):
+        _delta4_stencil(pos[i, 0], n2, wx, kx)
+        _delta4_stencil(pos[i, 1], n1, wy, ky)
+        _delta4_stencil(pos[i, 2], n0, wz, kz)
+        w0, w1, w2, w3 = wx[0], wx[1], wx[2], wx[3]
+        x0 = kx[0]
+        straight = kx[3] == x0 + 3
+        if straight:
+            p0 = p1 = p2 = p3 = 0.0
+            q0 = q1 = q2 = q3 = 0.0
+            r0 = r1 = r2 = r3 = 0.0
+            for a in range(4):
+                for b in range(4):
+                    o = np.uint64((kz[a] * n1 + ky[b]) * n2 + x0)
+                    wab = wz[a] * wy[b]
+                    p0 += wab * u0[o]
+                    p1 += wab * u0[o + ONE]
+                    p2 += wab * u0[o + TWO]
+                    p3 += wab * u0[o + THREE]
+                    q0 += wab * u1[o]
+                    q1 += wab * u1[o + ONE]
+                    q2 += wab * u1[o + TWO]
+                    q3 += wab * u1[o + THREE]
+                    r0 += wab * u2[o]
+                    r1 += wab * u2[o + ONE]
+                    r2 += wab * u2[o + TWO]
+                    r3 += wab * u2[o + THREE]
+            ax = w0 * p0 + w1 * p1 + w2 * p2 + w3 * p3
+            ay = w0 * q0 + w1 * q1 + w2 * q2 + w3 * q3
+            az = w0 * r0 + w1 * r1 + w2 * r2 + w3 * r3
+        else:
+            ax, ay, az = 0.0, 0.0, 0.0
+            for a in range(4):
+                for b in range(4):
+                    row = (kz[a] * n1 + ky[b]) * n2
+                    wab = wz[a] * wy[b]
+                    for c in range(4):
+                        o = np.uint64(row + kx[c])
+                        ax += wab * wx[c] * u0[o]
+                        ay += wab * wx[c] * u1[o]
+                        az += wab * wx[c] * u2[o]
+        z, g = exchange[i, 0], exchange[i, 1]
+        frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
+        fry = z * (ay - v[i, 1]) - g * force_vertex[i, 1]
+        frz = z * (az - v[i, 2]) - g * force_vertex[i, 2]
+        force_vertex[i, 0] += frx
+        force_vertex[i, 1] += fry
+        force_vertex[i, 2] += frz
+        for a in range(4):
+            for b in range(4):
+                row = (kz[a] * n1 + ky[b]) * n2
+                c = -scale * wz[a] * wy[b]
+                sx, sy, sz = c * frx, c * fry, c * frz
+                if straight:
+                    o = np.uint64(row + x0)
+                    _row_spread(f0, o, w0, w1, w2, w3, sx)
+                    _row_spread(f1, o, w0, w1, w2, w3, sy)
+                    _row_spread(f2, o, w0, w1, w2, w3, sz)
+                else:
+                    for q in range(4):
+                        o = np.uint64(row + kx[q])
+                        f0[o] += wx[q] * sx
+                        f1[o] += wx[q] * sy
+                        f2[o] += wx[q] * sz
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")
+def _row_spread(f, o, w0, w1, w2, w3, s):
+    """f[o + c] += w_c s for the four contiguous nodes of one stencil row (``_delta4_rows``); all four read
+    before any is written."""
+    a0 = f[o] + w0 * s
+    a1 = f[o + ONE] + w1 * s
+    a2 = f[o + TWO] + w2 * s
+    a3 = f[o + THREE] + w3 * s
+    f[o] = a0
+    f[o + ONE] = a1
+    f[o + TWO] = a2
+    f[o + THREE] = a3
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
 def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi, delta4, fluid=None):
     """Eq. 18 for vertices lo..hi-1 with the exchange's coefficients (module docstring): interpolate u, the
@@ -180,6 +278,9 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
     kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
     w, off = np.empty(64), np.empty(64, np.int64)
+    if delta4 and fluid is None:
+        _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi)
+        return
     for i in range(lo, hi):
         if delta4:
             _delta4_stencil(pos[i, 0], n2, wx, kx)
