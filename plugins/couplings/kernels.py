@@ -278,9 +278,6 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
     kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
     axis_w, axis_k = np.empty((3, 4)), np.empty((3, 4), np.int64)
     w, off = np.empty(64), np.empty(64, np.int64)
-    if delta4 and fluid is None:
-        _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, hi)
-        return
     for i in range(lo, hi):
         if delta4:
             _delta4_stencil(pos[i, 0], n2, wx, kx)
@@ -333,8 +330,12 @@ def friction_delta4(u, pos, v, exchange, force_vertex, field, scale, fluid=None)
     2 x 64 evaluations of phi4), the 64 weights and flat node offsets computed once for both passes, and
     no intermediate arrays."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
-    _friction_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
-                    field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True, fluid)
+    if fluid is None:                   # decided when compiled (fluid's type): one of the two is compiled
+        _delta4_rows(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
+                     field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0])
+    else:
+        _friction_range(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
+                        field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0], True, fluid)
 
 
 @numba.njit(cache=True, error_model="numpy", boundscheck=False, fastmath=False)
@@ -404,8 +405,12 @@ def friction_delta4_parallel(u, pos, v, exchange, force_vertex, field, scale, bu
     _stencil_box(pos, n0, n1, n2, box)
     for t in numba.prange(nt):
         _clear_box(buffers[t], box, n1, n2)
-        _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buffers[t], scale, t * n // nt,
-                        (t + 1) * n // nt, True, fluid)
+        if fluid is None:
+            _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, buffers[t], scale, t * n // nt,
+                         (t + 1) * n // nt)
+        else:
+            _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, buffers[t], scale, t * n // nt,
+                            (t + 1) * n // nt, True, fluid)
     _add_buffers(field.reshape(3, nodes), buffers, box, n1, n2)
 
 
@@ -427,10 +432,14 @@ def friction_delta4_parallel_pair(u, pos_a, v_a, f_a, exchange_a, pos_b, v_b, f_
     for t in numba.prange(nt):
         buf = buffers[t]
         _clear_box(buf, box, n1, n2)
-        _friction_range(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt, (t + 1) * na // nt,
-                        True, fluid)
-        _friction_range(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt,
-                        True, fluid)
+        if fluid is None:
+            _delta4_rows(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt, (t + 1) * na // nt)
+            _delta4_rows(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt, (t + 1) * nb // nt)
+        else:
+            _friction_range(uf, n0, n1, n2, pos_a, v_a, exchange_a, f_a, buf, scale, t * na // nt,
+                            (t + 1) * na // nt, True, fluid)
+            _friction_range(uf, n0, n1, n2, pos_b, v_b, exchange_b, f_b, buf, scale, t * nb // nt,
+                            (t + 1) * nb // nt, True, fluid)
     _add_buffers(field.reshape(3, nodes), buffers, box, n1, n2)
 
 
