@@ -238,6 +238,60 @@ def _bending(x, wings, theta0, turn0, kb, force, lo, hi):
         force[b, 2] -= fac * (gaz + gcz + gdz)
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force, lo, hi):
+    """Stretching (Eq. 7) and bending (Eq. 10) of the edges lo..hi-1 in one pass: wing w is edge w of the mesh
+    (``wings[:, :2]`` are the edges, membranes.mesh._topology), so both terms share the edge vector, its length
+    and the loads and stores of a and b. The same forces as ``_stretching`` + ``_bending`` to rounding. The
+    indices are unsigned: numba's select for a negative index is skipped (the study's cell, one thread, the
+    two passes 310 -> 297 us)."""
+    for w in range(lo, hi):
+        a, b = np.uint64(wings[w, 0]), np.uint64(wings[w, 1])
+        ex, ey, ez = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
+        el = math.sqrt(ex * ex + ey * ey + ez * ez)
+        fsx, fsy, fsz = 0.0, 0.0, 0.0
+        if ks != 0.0:
+            fs = ks * stretching_factor(el, l0[w], neo_hookean)
+            fsx, fsy, fsz = fs * ex, fs * ey, fs * ez
+        if kb == 0.0:
+            force[a, 0] += fsx
+            force[a, 1] += fsy
+            force[a, 2] += fsz
+            force[b, 0] -= fsx
+            force[b, 1] -= fsy
+            force[b, 2] -= fsz
+            continue
+        c, d = np.uint64(wings[w, 2]), np.uint64(wings[w, 3])
+        n1x, n1y, n1z = _cross(ex, ey, ez, x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2])
+        n2x, n2y, n2z = _cross(-ex, -ey, -ez, x[d, 0] - x[b, 0], x[d, 1] - x[b, 1], x[d, 2] - x[b, 2])
+        crx, cry, crz = _cross(n1x, n1y, n1z, n2x, n2y, n2z)
+        change = dihedral_change((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z,
+                                 theta0[w], turn0[w, 0], turn0[w, 1])
+        hmin = SLIVER * el * el                           # the sliver floor of _bending
+        n1sq = max(n1x * n1x + n1y * n1y + n1z * n1z, hmin * hmin)
+        n2sq = max(n2x * n2x + n2y * n2y + n2z * n2z, hmin * hmin)
+        gcx, gcy, gcz = -el * n1x / n1sq, -el * n1y / n1sq, -el * n1z / n1sq
+        gdx, gdy, gdz = -el * n2x / n2sq, -el * n2y / n2sq, -el * n2z / n2sq
+        t1 = ((x[c, 0] - x[b, 0]) * ex + (x[c, 1] - x[b, 1]) * ey + (x[c, 2] - x[b, 2]) * ez) / el
+        t2 = ((x[d, 0] - x[b, 0]) * ex + (x[d, 1] - x[b, 1]) * ey + (x[d, 2] - x[b, 2]) * ez) / el
+        gax = -(t1 * n1x / n1sq + t2 * n2x / n2sq)
+        gay = -(t1 * n1y / n1sq + t2 * n2y / n2sq)
+        gaz = -(t1 * n1z / n1sq + t2 * n2z / n2sq)
+        fac = -kb * change
+        force[a, 0] += fac * gax + fsx
+        force[a, 1] += fac * gay + fsy
+        force[a, 2] += fac * gaz + fsz
+        force[c, 0] += fac * gcx
+        force[c, 1] += fac * gcy
+        force[c, 2] += fac * gcz
+        force[d, 0] += fac * gdx
+        force[d, 1] += fac * gdy
+        force[d, 2] += fac * gdz
+        force[b, 0] -= fac * (gax + gcx + gdx) + fsx
+        force[b, 1] -= fac * (gay + gcy + gdy) + fsy
+        force[b, 2] -= fac * (gaz + gcz + gdz) + fsz
+
+
 @numba.njit(cache=True, error_model="numpy")        # no fastmath: it would assume the NaNs this looks for away
 def integrity(x, v, edges, l0, max_stretch):
     """One pass for the membrane checks (MembraneModel.violations): (every position finite, the largest vertex
@@ -436,20 +490,18 @@ def add_internal_forces(x, edges, l0, ks, neo_hookean, tri, area0, kal, s0, kag,
     and wings into its own buffer [N, 3]; the buffers are then summed into ``force``. Same forces as
     add_stretching + add_area_and_volume + add_bending (up to rounding).
 
-    The threads first add the stretching and bending and sum their share of the area and volume; the area and
-    volume terms, which need the totals, follow. The totals' serial pass took 54 of the 400 us of the study's
-    cell and nucleus on two threads."""
+    The threads first add the stretching and bending (``_edges_and_wings``: wing w is edge w, so ``edges`` is
+    not read) and sum their share of the area and volume; the area and volume terms, which need the totals,
+    follow. The totals' serial pass took 54 of the 400 us of the study's cell and nucleus on two threads."""
     nt = buffers.shape[0]
-    ne, ntri, nw = edges.shape[0], tri.shape[0], wings.shape[0]
+    ntri, nw = tri.shape[0], wings.shape[0]
     partial = np.empty((nt, 2))
     for t in numba.prange(nt):
         buf = buffers[t]
         buf[:, :] = 0.0
         partial[t, 0], partial[t, 1] = _area_and_six_volumes(x, tri, t * ntri // nt, (t + 1) * ntri // nt)
-        if ks != 0.0:
-            _stretching(x, edges, l0, ks, neo_hookean, buf, t * ne // nt, (t + 1) * ne // nt)
-        if kb != 0.0:
-            _bending(x, wings, theta0, turn0, kb, buf, t * nw // nt, (t + 1) * nw // nt)
+        if ks != 0.0 or kb != 0.0:
+            _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, buf, t * nw // nt, (t + 1) * nw // nt)
     s, v = 0.0, 0.0
     for t in range(nt):                 # in order: the totals never depend on which thread ran which share
         s += partial[t, 0]

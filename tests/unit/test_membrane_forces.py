@@ -129,13 +129,16 @@ def test_fused_area_and_volume_pass_equals_the_separate_terms():
 
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
-def test_threaded_internal_forces_equal_the_separate_terms(threads):
+@pytest.mark.parametrize("ks, kb", [(0.7, 0.05), (0.0, 0.05), (0.7, 0.0)])
+def test_threaded_internal_forces_equal_the_separate_terms(threads, ks, kb):
+    """The threaded pass (stretching and bending fused per edge) against the terms one at a time, also with
+    either term off (ks = 0: a continuum in-plane law replaces the springs; kb = 0: no bending)."""
     x = deformed()
     f = np.zeros_like(x)
-    F.add_internal_forces(x, MESH.edges, REF.edge_length, 0.7, True, MESH.triangles, REF.triangle_area, 0.5,
-                          REF.area, 0.3, REF.volume, 0.9, MESH.wings, REF.dihedral_angle, REF.dihedral_turn, 0.05, f,
+    F.add_internal_forces(x, MESH.edges, REF.edge_length, ks, True, MESH.triangles, REF.triangle_area, 0.5,
+                          REF.area, 0.3, REF.volume, 0.9, MESH.wings, REF.dihedral_angle, REF.dihedral_turn, kb, f,
                           np.zeros((threads,) + x.shape))
-    np.testing.assert_allclose(f, all_forces(x), atol=1e-12 * np.abs(f).max())
+    np.testing.assert_allclose(f, all_forces(x, ks=ks, kb=kb), atol=1e-12 * np.abs(f).max())
 
 
 def test_local_area_pushes_a_stretched_triangle_back():
