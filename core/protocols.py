@@ -68,7 +68,9 @@ class Collision(Protocol):
 
 
 class FlowSolver(Protocol):
-    """kind ``flow_solver``: the fluid, its forcing fields and its velocity."""
+    """kind ``flow_solver``: the fluid, its forcing fields and its velocity. Optional: ``revision``, an integer
+    that changes whenever the flow does and is never restored (the LB solver's), under which others may cache
+    what they read from the flow (the friction coupling's membrane flux)."""
 
     units: Any
     """core.units.UnitSystem of the scene."""

@@ -134,6 +134,10 @@ class LatticeBoltzmannSolver:
         self.velocity_field = None
         self.density_field = None
         self.steps = 0
+        self.revision = 0
+        """Changes whenever the flow does (every step, initialize, scale_flow, restore) and is never restored:
+        a value cached under it belongs to this flow (``steps`` repeats after a rewind, and stays still while
+        scale_flow changes the flow)."""
         self._fields_step = -1
         """The step whose moments the kernel wrote into velocity_field and density_field (-1: none, or
         the fields were set from the populations by initialize or scale_flow)."""
@@ -199,6 +203,7 @@ class LatticeBoltzmannSolver:
         next step's kernel), so nothing reads the flow from before the change."""
         self._moments_step = -1
         self._fields_step = -1
+        self.revision += 1
         if self.velocity_field is not None:
             rho, u = self.moments()
             self.velocity_field[...] = u
@@ -248,6 +253,7 @@ class LatticeBoltzmannSolver:
         current = int(snap.get("fields_current", 1)) and "velocity_field" in snap and self.velocity_field is not None
         self._fields_step = self.steps if current else -1
         self._moments_step = -1
+        self.revision += 1
 
     @property
     def density(self) -> float:
@@ -359,6 +365,7 @@ class LatticeBoltzmannSolver:
                 self.force_applied = None         # not this step's: the moments use the kernel's
             self.force_field[...] = 0.0
         self.steps += 1
+        self.revision += 1
         if self.velocity_field is not None:
             self._fields_step = self.steps
 

@@ -186,10 +186,17 @@ class FrictionIBM:
         return K.membrane_flux(uv, membrane.v, membrane.x, membrane.triangles)
 
     def _cell_flux(self) -> tuple[float, float]:
-        """membrane_flux of the cell, computed once per step for the two observables that read it."""
-        key = (self._exchanges, self.model.membranes[0].x[0, 0])
+        """membrane_flux of the cell, computed once per state for the two observables that read it: the state is
+        the flow solver's ``revision`` (every fluid step, rewind or rescaled flow), the exchanges and the cell's
+        first vertex. Before, the key had no fluid in it, so through a warm-up (fluid steps, no exchange, the
+        cell still) both read the first sample's flux; a solver without ``revision`` is read every time."""
+        cell = self.model.membranes[0]
+        revision = getattr(self.solver, "revision", None)
+        if revision is None:
+            return self.membrane_flux(cell)
+        key = (revision, self._exchanges, cell.x[0, 0], cell.v[0, 0])
         if self._flux_cache is None or self._flux_cache[0] != key:
-            self._flux_cache = (key, self.membrane_flux(self.model.membranes[0]))
+            self._flux_cache = (key, self.membrane_flux(cell))
         return self._flux_cache[1]
 
     def observables(self):

@@ -242,3 +242,35 @@ def test_the_moments_the_kernel_wrote_are_those_of_the_stored_populations(make_s
     for d in range(3):
         np.testing.assert_allclose(solver.velocity_field[d][fluid], U_lat[d], rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(solver.moments()[1][d][fluid], U_lat[d], rtol=1e-12, atol=1e-15)
+
+
+def test_the_leak_observables_follow_the_fluid_through_a_warm_up():
+    """During a warm-up the fluid steps while the coupling does not exchange and the cell stands still: the
+    leak and through-flow observables must still be those of the flow now (a fresh membrane_flux), not the
+    first sample's (the cache was keyed on the exchanges and the cell's position alone); after a rescaled flow
+    (velocity targeting) and a rewind too."""
+    from core.registry import default_registry
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    from plugins import SCENE_DIR
+    reg = default_registry()
+    scene = load_scene(str(SCENE_DIR / "study_squeeze.toml"), reg,
+                       ["membrane_model.cell.vertices=300", "membrane_model.nucleus.vertices=150"])
+    sim = Simulation(scene, reg)
+    obs = sim.observables()
+    coupling = sim.components["fluid_coupling"]
+    cell = sim.components["membrane_model"].membranes[0]
+    solver = sim.components["flow_solver"]
+    seen = []
+    for _ in range(3):
+        sim.run(steps=30, roles=("fluid", "reporter"))
+        net, through = coupling.membrane_flux(cell)
+        assert obs["membrane_leak_rate"].value() == net
+        assert obs["membrane_through_flow"].value() == through
+        seen.append(net)
+    assert len(set(seen)) == 3                              # the flow develops: three different readings
+    snap = sim.snapshot()
+    solver.scale_flow(1.5)
+    assert obs["membrane_leak_rate"].value() == coupling.membrane_flux(cell)[0]
+    sim.restore(snap)
+    assert obs["membrane_leak_rate"].value() == coupling.membrane_flux(cell)[0] == seen[-1]
