@@ -183,7 +183,7 @@ def _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, 
     sum_c wx_c sum_ab wz_a wy_b u(row ab, node c); the spread adds wz_a wy_b wx_c times the opposite force.
     Where the stencil does not wrap in x a row's nodes are contiguous and addressed by one unsigned offset
     (ONE, TWO, THREE). The same numbers as ``_friction_range``'s general path to rounding; the study case's
-    friction pass 15 % faster (README, Performance, "The friction's rows")."""
+    friction pass 13-15 % faster (README, Performance, "The friction's rows and one pass per edge")."""
     wx, wy, wz = np.empty(4), np.empty(4), np.empty(4)
     kx, ky, kz = np.empty(4, np.int64), np.empty(4, np.int64), np.empty(4, np.int64)
     u0, u1, u2 = uf[0], uf[1], uf[2]
