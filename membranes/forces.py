@@ -244,7 +244,7 @@ def _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force, lo
     (``wings[:, :2]`` are the edges, membranes.mesh._topology), so both terms share the edge vector, its length
     and the loads and stores of a and b. The same forces as ``_stretching`` + ``_bending`` to rounding. The
     indices are unsigned: numba's select for a negative index is skipped (the study's cell, one thread, the
-    two passes 310 -> 297 us)."""
+    two passes 310 -> 297 us). Both the threaded kernel and the one-thread path (``add_edges_and_wings``) call it."""
     for w in range(lo, hi):
         a, b = np.uint64(wings[w, 0]), np.uint64(wings[w, 1])
         ex, ey, ez = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
@@ -290,6 +290,13 @@ def _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force, lo
         force[b, 0] -= fac * (gax + gcx + gdx) + fsx
         force[b, 1] -= fac * (gay + gcy + gdy) + fsy
         force[b, 2] -= fac * (gaz + gcz + gdz) + fsz
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def add_edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force):
+    """Eq. 7 and Eq. 10 on every edge in one pass (``_edges_and_wings``; the one-thread path of the membrane
+    model). ``wings[:, :2]`` must be the edges ``l0`` belongs to, as every ``Mesh`` has them."""
+    _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force, 0, wings.shape[0])
 
 
 @numba.njit(cache=True, error_model="numpy")        # no fastmath: it would assume the NaNs this looks for away

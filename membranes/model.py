@@ -213,13 +213,12 @@ class Membrane:
                                   ref.triangle_area, self.k_al, ref.area, self.k_ag, ref.volume, self.k_v,
                                   self.wings, ref.dihedral_angle, ref.dihedral_turn, self.k_b, f, self._buffers)
             return
-        if k_s:
-            F.add_stretching(x, self.edges, ref.edge_length, k_s, neo_hookean, f)
+        if k_s or self.k_b:              # one pass per edge: wing w is edge w (membranes.mesh._topology)
+            F.add_edges_and_wings(x, self.wings, ref.edge_length, k_s, neo_hookean, ref.dihedral_angle,
+                                  ref.dihedral_turn, self.k_b, f)
         if self.k_al or self.k_ag or self.k_v:
             F.add_area_and_volume(x, self.triangles, ref.triangle_area, self.k_al, ref.area, self.k_ag,
                                   ref.volume, self.k_v, f)
-        if self.k_b:
-            F.add_bending(x, self.wings, ref.dihedral_angle, ref.dihedral_turn, self.k_b, f)
 
     def volume(self) -> float:
         return F.volume(self.x, self.triangles)

@@ -95,7 +95,12 @@ def two_step_mean(u, previous, out):
         pf[i] = a
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
+FINITE_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+"""fastmath without 'nnan' and 'ninf': LLVM keeps the comparisons that send a NaN or Inf position to the wrapped
+indices (``_delta4_stencil``), which full fastmath lets it assume never see one."""
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=FINITE_FASTMATH)
 def _delta4_stencil(p, n, w, k):
     """The 4 weights (Peskin's phi4) and wrapped node indices of one axis for position p.
 
@@ -113,7 +118,9 @@ def _delta4_stencil(p, n, w, k):
     w[2] = 0.125 * (1.0 + 2.0 * f + s)
     w[3] = 0.125 * (1.0 + 2.0 * f - s)
     b = int(fl) - 1
-    if fl >= 1.0 and fl + 2.0 < n:                      # b >= 0 and b + 3 < n, decided before int(): not NaN
+    # b >= 0 and b + 3 < n, decided before int(): false for NaN and Inf, whose garbage int() _wrap brings into
+    # [0, n), so every index is on the lattice (the callers' offsets are unsigned); fastmath without 'nnan' keeps it
+    if fl >= 1.0 and fl + 2.0 < n:
         for a in range(4):
             k[a] = b + a
     else:
@@ -330,7 +337,7 @@ def friction_delta4(u, pos, v, exchange, force_vertex, field, scale, fluid=None)
     2 x 64 evaluations of phi4), the 64 weights and flat node offsets computed once for both passes, and
     no intermediate arrays."""
     n0, n1, n2 = u.shape[1], u.shape[2], u.shape[3]
-    if fluid is None:                   # decided when compiled (fluid's type): one of the two is compiled
+    if fluid is None:                   # pruned when compiled: with fluid None only _delta4_rows is compiled
         _delta4_rows(u.reshape(3, n0 * n1 * n2), n0, n1, n2, pos, v, exchange, force_vertex,
                      field.reshape(3, n0 * n1 * n2), scale, 0, pos.shape[0])
     else:

@@ -44,7 +44,7 @@ def test_the_helper_fills_an_empty_cache_with_the_flow_solvers_and_the_main_stag
     cached = {p.name.split("-")[0] for p in cache.rglob("*.nbi")}
     # what the cell's release calls first (one thread: the serial membrane forces), the friction exchange, the
     # contacts, the step
-    for kernel in ("forces.add_stretching", "kernels.friction_delta4", "wall.add_wall_repulsion",
+    for kernel in ("forces.add_edges_and_wings", "kernels.friction_delta4", "wall.add_wall_repulsion",
                    "pair.add_pair_repulsion", "integrator.leapfrog"):
         assert any(name.startswith(kernel) for name in cached), (kernel, sorted(cached))
     # the flow solver's generated kernel, compiled before the scene was built

@@ -5,7 +5,7 @@ import sys
 import numpy as np
 import pytest
 
-from membranes.mesh import enclosed_volume, read_mesh, sphere, triangle_areas, write_off
+from membranes.mesh import Mesh, enclosed_volume, read_mesh, sphere, triangle_areas, write_off
 
 meshio = pytest.importorskip("meshio")      # in the `test` extra, so CI runs these
 
@@ -106,3 +106,19 @@ def test_two_surfaces_or_a_torus_are_refused(tmp_path):
     meshio.write_points_cells(tmp_path / "torus.ply", pts, [("triangle", np.array(tri))])
     with pytest.raises(ValueError, match="1 hole"):
         read_mesh(tmp_path / "torus.ply")
+
+
+def test_each_wing_is_the_edge_of_the_same_index(tmp_path):
+    """The membrane forces take stretching and bending in one pass per edge (forces._edges_and_wings), reading
+    edge w's rest length with wing w: every mesh, generated or read from a file (here with its vertices
+    renumbered), has wings[:, :2] == edges, each edge once with a < b."""
+    rng = np.random.default_rng(7)
+    perm = rng.permutation(MESH.n_vertices)
+    inverse = np.argsort(perm)
+    triangles = inverse[MESH.triangles][rng.permutation(len(MESH.triangles))]
+    shuffled = Mesh(vertices=MESH.vertices[perm], triangles=triangles)
+    write_off(shuffled, tmp_path / "cell.off")
+    for mesh in (MESH, sphere(500, 3.0), shuffled, read_mesh(tmp_path / "cell.off")):
+        assert np.array_equal(mesh.wings[:, :2], mesh.edges)
+        assert np.all(mesh.edges[:, 0] < mesh.edges[:, 1])
+        assert len({tuple(e) for e in mesh.edges}) == len(mesh.edges) == 3 * len(mesh.triangles) // 2
