@@ -205,8 +205,13 @@ class Runner(Resumable):
         return n
 
     def rewind(self, snap: dict):
-        """Go back to a snapshot of the state and forget what was recorded after it."""
+        """Go back to a snapshot of the state and forget what was recorded after it. The state rewound to is the
+        good state a failure falls back to until the next one is kept: before, a failure in a re-warm-up (which
+        keeps none) or early in the next passage wrote the end of the passage the rewind had thrown away, beside
+        recorders truncated to the rewind's time. (``good_checkpoint`` stays None until a good state is kept
+        again, as before.)"""
         self.sim.restore(snap)
+        self.sim.last_good = snap
         self.series.truncate(self.sim.time)
         self.meshes.truncate(self.sim.time)
         self.rewinds += 1

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from core import hookimpl
-from core.errors import SceneError
+from core.errors import BLEW_UP, SceneError, SimulationError
 from core.protocols import PROTOCOLS, PoreModel, check_component, required_members
 from core.registry import KINDS, ComponentSpec, Registry, plugin_manager
 from core.scene import load_scene
@@ -175,3 +175,44 @@ def test_the_squeeze_passage_needs_a_passage_reporter():
     scene["components"].update(protocol="squeeze-passage", reporter="watcher")
     with pytest.raises(SceneError, match="PassageReporter"):
         Simulation(load_scene(scene, reg), reg)
+
+
+class RewindThenFail(TwoStages):
+    """A protocol that runs 12 steps (the good state kept at 10 with output.good_state_interval), rewinds to
+    the snapshot it took at step 4, and fails 3 steps later, before any good state is kept again."""
+
+    def run(self, runner):
+        sim = runner.sim
+        runner.stage("first", steps=4)
+        self.start = sim.snapshot()
+        runner.stage("second", steps=8)
+        assert sim.last_good["step"] == 10
+        runner.rewind(self.start)
+        runner.stage("again", steps=3, roles=("fluid",))   # a re-warm-up: no reporter keeps a good state
+        raise SimulationError("fails after the rewind", BLEW_UP)
+
+
+def test_a_failure_after_a_rewind_falls_back_to_the_state_rewound_to(tmp_path):
+    """The file of a run that fails after a rewind holds the state the run was rewound to (step 4), the one its
+    truncated series end at, not the end of the passage the rewind discarded (step 10, the last good state kept
+    before it)."""
+    import h5py
+
+    from core.runner import Runner
+
+    class Plugin:
+        @hookimpl
+        def squeezelab_components(self):
+            return [ComponentSpec(kind="protocol", name="rewind-then-fail", factory=RewindThenFail)]
+
+    reg = Registry(plugin_manager(extra_plugins=[Plugin()]))
+    scene = _scene("md-cgmd")
+    scene["components"]["protocol"] = "rewind-then-fail"
+    scene["output"] = {"series_interval": 1e-8, "good_state_interval": 1e-7}
+    runner = Runner(load_scene(scene, reg), reg, tmp_path / "o.h5", quiet=True)
+    assert runner.execute() == 3
+    assert runner.sim.step == 4
+    with h5py.File(tmp_path / "o.h5") as f:
+        assert f.attrs["status"] == "failed" and f.attrs["failed_at_step"] == 7
+        assert f["series/time"][-1] == pytest.approx(4e-8)
+        assert int(f.attrs["steps"]) == 4
