@@ -149,6 +149,9 @@ class Simulation:
         self._listeners: dict[str, list[Callable]] = {}
         self.profile = False
         """When true, ``operation_time`` accumulates the wall time of each operation (``bench``)."""
+        self.roles: tuple[str, ...] = ROLES
+        """The roles of the run under way (``run``'s ``roles``; a warm-up runs the flow and the reporters only), for
+        a reporter whose record means something only when the membranes move (the shear reporter's)."""
         self.operation_time: dict[str, float] = {}
         from core.threads import governor
         self.threads = governor()
@@ -277,6 +280,7 @@ class Simulation:
             target = max_steps if target is None else min(target, max_steps)
         if target is None and until is None:
             raise SceneError("run", None, "no stop condition: give steps, duration or a steadiness criterion")
+        self.roles = tuple(roles)
         ops = [op for op in self.operations if op.role in roles and op.role != "reporter"]
         writers = [op for op in self.operations if op.role in roles and op.role == "reporter"]
         taken = 0

@@ -79,6 +79,10 @@ class ShearDeformation:
         return (L - B) / (L + B), ang
 
     def sample(self, sim):
+        """Record D and the inclination, only in a run that moves the membranes: a warm-up (the flow alone) holds
+        the capsule in its reference shape, and its samples, near 0, went into the steady average before."""
+        if "integration" not in sim.roles:
+            return
         D, ang = self.current()
         self.history.append((sim.time, D, ang))
 

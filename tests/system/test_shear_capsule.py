@@ -93,3 +93,15 @@ def test_continuum_neo_hookean_capsule_at_small_deformation(registry):
     assert rho * d["shear_rate"] * 4e-6 ** 2 / 1e-3 == pytest.approx(0.091, rel=1e-3)        # Re
     assert 0.083 - 0.02 < d["taylor_deformation"] < 0.083 + 0.02
     assert abs(d["cell_volume_drift"]) < 0.01
+
+
+def test_a_warm_up_adds_nothing_to_the_steady_deformation(registry):
+    """A warm-up runs the flow and the reporters with the capsule held in its reference shape: its samples (D
+    about 0) must not enter the steady average (they did, and a long warm-up pulled the reported D to 0)."""
+    scene = load_scene(SCENE, registry, ["membrane_model.cell.vertices=300"])
+    sim = Simulation(scene, registry)
+    rep = sim.components["reporter"]
+    sim.run(steps=20 * rep.interval, roles=("fluid", "reporter"))
+    assert rep.history == []
+    sim.run(steps=3 * rep.interval)
+    assert len(rep.history) == 3 and all(t > 20 * rep.interval * scene.units.time_step for t, _, _ in rep.history)
