@@ -142,7 +142,13 @@ class SqueezeObservables:
         }
 
     def summary(self) -> list[str]:
-        return [f"average cell velocity {self.average_velocity():.4g} m/s"]
+        """Both readings, each named: with ``protocol.velocity_reading = "passage"`` the target is for the second,
+        and the transit reading alone, as this line gave before, read like a missed target."""
+        line = f"average cell velocity {self.average_velocity():.4g} m/s over the constriction (transit)"
+        passage = self.average_velocity("passage")
+        if passage > 0.0:
+            line += f", {passage:.4g} m/s over the passage"
+        return [line]
 
     def derived(self):
         dx = self.units.grid_spacing

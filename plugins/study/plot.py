@@ -187,6 +187,30 @@ def released(run: dict) -> dict:
     return {k: v[keep] for k, v in s.items()}
 
 
+def velocity_title(attrs: dict) -> str:
+    """The profiles' title: the average cell velocity in the reading the target was for
+    (``velocity_reading``, protocol.velocity_reading: 'transit' over the constriction, or 'passage'), the target
+    and a run that did not finish."""
+    v, target = attrs.get("average_cell_velocity"), attrs.get("target_velocity") or 0.0
+    t_e = attrs.get("time_at_x_e")                   # -1: the centroid never reached x_e
+    reached = v is not None and v > 0 and (t_e is None or t_e >= 0.0)
+    reading = str(attrs.get("velocity_reading", "transit"))
+    if reading == "passage":                         # the reading the target was for (protocol.velocity_reading)
+        v = attrs.get("passage_average_cell_velocity")
+        reached = v is not None and v > 0
+    if not reached:
+        title = ("average cell velocity: not measured (no passage recorded)" if reading == "passage"
+                 else "average cell velocity: not reached (the centroid did not pass x_s to x_e)")
+    else:
+        title = f"average cell velocity {v * MM_S:.0f} mm/s" + (" (passage reading)" if reading == "passage" else "")
+    if target > 0:
+        title += f" (target {target * MM_S:.0f} mm/s)"
+    status = attrs.get("status")
+    if status and status != "finished":
+        title += f" [run {status}]"
+    return title
+
+
 def plot_profiles(run: dict, out: Path) -> Path:
     """Fig. 6(a)-(c): centre velocity, D and H against the cell centroid x, after the release at x_0."""
     s, attrs = released(run), run["attrs"]
@@ -203,16 +227,7 @@ def plot_profiles(run: dict, out: Path) -> Path:
         ax.text(0.01, 0.95, f"({'abc'[i]})", transform=ax.transAxes, ha="left", va="top")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("cell centroid x (µm)")
-    v, target = attrs.get("average_cell_velocity"), attrs.get("target_velocity") or 0.0
-    t_e = attrs.get("time_at_x_e")                   # -1: the centroid never reached x_e
-    reached = v is not None and v > 0 and (t_e is None or t_e >= 0.0)
-    title = (f"average cell velocity {v * MM_S:.0f} mm/s" if reached
-             else "average cell velocity: not reached (the centroid did not pass x_s to x_e)")
-    if target > 0:
-        title += f" (target {target * MM_S:.0f} mm/s)"
-    status = attrs.get("status")
-    if status and status != "finished":
-        title += f" [run {status}]"
+    title = velocity_title(attrs)
     fig.suptitle(f"{run['path'].name}: {title}")
     return _save(fig, out)
 

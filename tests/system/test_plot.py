@@ -175,3 +175,29 @@ def test_plot_of_a_failed_run_says_what_the_file_holds(tmp_path, capsys, monkeyp
     err = capsys.readouterr().err
     assert "failed" in err and "1234" in err and "blew up" in err
     assert "velocity: not reached" in titles[0] and "velocity 0 mm/s" not in titles[0]
+
+
+def test_the_title_gives_the_velocity_the_target_was_for():
+    """With protocol.velocity_reading = "passage" the target is met in the passage reading: the title gives that
+    one (it gave the transit reading, 457 mm/s against a target of 400, which read like a 14 % miss)."""
+    from plugins.study.plot import velocity_title
+    a = {"average_cell_velocity": 0.457, "passage_average_cell_velocity": 0.4003, "target_velocity": 0.4,
+         "time_at_x_e": 1e-4, "status": "finished"}
+    assert velocity_title(a) == "average cell velocity 457 mm/s (target 400 mm/s)"
+    assert velocity_title(a | {"velocity_reading": "passage"}) == \
+        "average cell velocity 400 mm/s (passage reading) (target 400 mm/s)"
+    assert "not reached" in velocity_title(a | {"time_at_x_e": -1.0})
+
+
+def test_the_summary_line_names_both_velocity_readings(registry):
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    from plugins import SCENE_DIR
+    scene = load_scene(str(SCENE_DIR / "study_squeeze.toml"), registry,
+                       ["membrane_model.cell.vertices=300", "membrane_model.nucleus.vertices=150"])
+    rep = Simulation(scene, registry).components["reporter"]
+    dx = scene.units.grid_spacing
+    rep.crossing = {"x_s": 1e-5, "x_m": 3e-5, "x_e": 1e-5 + (rep.x_e - rep.x_s) * dx / 0.457}
+    rep.release, rep.latest = (0.0, 10.0), (1e-4, 10.0 + 0.4003 * 1e-4 / dx)
+    (line,) = rep.summary()
+    assert line == "average cell velocity 0.457 m/s over the constriction (transit), 0.4003 m/s over the passage"
