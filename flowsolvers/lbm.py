@@ -420,17 +420,19 @@ class LatticeBoltzmannSolver:
 
     def check_stability(self, sim=None):
         """Stop with a clear message on NaN/Inf, a lattice Mach number above ``max_mach``, or a node-to-node
-        velocity mode above ``max_odd_even`` times the rms speed (``odd_even``)."""
+        velocity mode above ``max_odd_even`` times the rms speed (``odd_even``). The step named is the run's
+        (``sim.step``, the failed_at_step of the output), not the solver's count, which re-warm-ups add to."""
+        step = sim.step if sim is not None else self.steps
         speed = self.max_speed_lattice()
         mach = speed / math.sqrt(CS2)
         if not math.isfinite(mach):
-            raise SimulationError(f"the flow blew up (NaN/Inf in the velocity) by step {self.steps}: "
+            raise SimulationError(f"the flow blew up (NaN/Inf in the velocity) by step {step}: "
                                   f"tau = {self.tau:.4f}; lower the driving or raise the viscosity", BLEW_UP)
         self.max_mach_seen = max(self.max_mach_seen, mach)
         if mach > self.config.max_mach:
             raise SimulationError(
                 f"lattice Mach number {mach:.3f} > fluid.max_mach = {self.config.max_mach} at step "
-                f"{self.steps} (|u| = {self.units.from_lattice(speed, 'velocity'):.4g} m/s): the flow is "
+                f"{step} (|u| = {self.units.from_lattice(speed, 'velocity'):.4g} m/s): the flow is "
                 "too fast for the lattice; lower the driving or units.time_step", BLEW_UP)
         oe = self.odd_even()
         self.max_odd_even_seen = max(self.max_odd_even_seen, oe["ratio"])
@@ -442,7 +444,7 @@ class LatticeBoltzmannSolver:
             v = self.units.from_lattice
             x, y, z = (1e6 * w for w in oe["where"])
             raise SimulationError(
-                f"a node-to-node (period-2) velocity mode at step {self.steps}: u_{oe['component']} zig-zags by "
+                f"a node-to-node (period-2) velocity mode at step {step}: u_{oe['component']} zig-zags by "
                 f"{v(oe['zigzag'], 'velocity'):.3g} m/s from node to node along {oe['axis']} at ({x:.1f}, {y:.1f}, "
                 f"{z:.1f}) um, {oe['ratio']:.3g} x the fluid's rms speed {v(oe['rms'], 'velocity'):.3g} m/s "
                 f"({self._toml_path('max_odd_even')} = {self.config.max_odd_even:g}), growing over the last {n} "

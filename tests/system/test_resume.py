@@ -311,3 +311,20 @@ def test_a_failed_run_resumes_with_a_changed_threshold(registry, tmp_path, capsy
         changes = h5.attrs["resume_changes"]
         assert "fluid.max_mach 0.002 -> 0.3" in changes and "run.steps 400 -> 450" in changes
         assert tomllib.loads(h5["scene"][()].decode())["fluid"]["max_mach"] == 0.3
+
+
+def test_the_flow_checks_name_the_runs_step_after_a_re_warm_up(registry, make_sim):
+    """The solver counts every fluid step, the re-warm-ups' too, which the run's clock does not (a re-warm-up
+    stands in for the warm-up): a flow check's message names the run's step, the output's failed_at_step."""
+    from core.errors import SimulationError
+    scene = dict(CHANNEL, fluid={"driving": {"mode": "body_force", "body_force": [3e9, 0.0, 0.0]},
+                                 "stability_check_interval": 10, "max_mach": 0.002},
+                 run={"steps": 400, "warmup": {"enabled": False}})
+    sim = make_sim(scene)
+    solver = sim.components["flow_solver"]
+    sim.run(steps=5, roles=("fluid",))                 # a re-warm-up's steps, then the clock set back
+    sim.step = 0
+    with pytest.raises(SimulationError) as err:
+        sim.run(steps=400)
+    assert solver.steps == sim.step + 1 + 5
+    assert f"at step {sim.step} " in str(err.value) and f"step {solver.steps}" not in str(err.value)
