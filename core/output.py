@@ -61,10 +61,18 @@ class SeriesRecorder:
             del v[keep:]
 
     def sample(self, sim=None):
+        """Append the observables now; a second sample at the time of the last one replaces it (a rewound run whose
+        flow was changed and warmed up again records the state it goes on from, not the one it left)."""
         units = self.sim.units
-        self.time.append(self.sim.time)
+        again = bool(self.time) and self.time[-1] == self.sim.time
+        if not again:
+            self.time.append(self.sim.time)
         for name, obs in self.observables.items():
-            self.values[name].append(float(units.from_lattice(obs.value(), obs.quantity)))
+            value = float(units.from_lattice(obs.value(), obs.quantity))
+            if again:
+                self.values[name][-1] = value
+            else:
+                self.values[name].append(value)
 
     def units_of(self, name: str) -> str:
         return SI_UNIT[self.observables[name].quantity]
@@ -115,15 +123,24 @@ class MeshRecorder:
                 for key, (values, unit) in data.items():
                     frame.setdefault(name, {})[key] = np.array(values, dtype=np.float64)
                     self.units[key] = unit
-        if self.time and self.time[-1] == self.sim.time:   # a mark on a regular sample: keep one, labelled
+        fluid = {}
+        if self.fluid:
+            fields = self.sim.fields()
+            fluid = {f: np.asarray(fields[f].value(), dtype=np.float32) for f in self.fluid}
+        if self.time and self.time[-1] == self.sim.time:
+            # a mark on a regular sample: one snapshot, labelled. It holds the state now: the same within one
+            # step's reporters, and after a rewind the state the run goes on from (the x_0 of a passage run again
+            # at a rescaled force), not the one it left
             self.label[-1] = self.label[-1] or label
+            self.frames[-1] = frame
+            if self.fluid:
+                self.fluid_frames[-1] = fluid
             return
         self.time.append(self.sim.time)
         self.label.append(label)
         self.frames.append(frame)
         if self.fluid:
-            fields = self.sim.fields()
-            self.fluid_frames.append({f: np.asarray(fields[f].value(), dtype=np.float32) for f in self.fluid})
+            self.fluid_frames.append(fluid)
 
     def truncate(self, time: float):
         """Forget the snapshots after ``time`` (a run rewound to an earlier state)."""

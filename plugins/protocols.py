@@ -173,6 +173,7 @@ class SqueezePassage(WarmUpThen):
                 self.iteration, self.stage_phase = it, "re-warm-up"
                 runner.warm_up(self.steady(), roles=("fluid",), label=f"re-warm-up {it}")
                 sim.step = self.start["step"]                 # the re-warm-up stands in for the warm-up: same clock
+                runner.series.sample()                        # x_0 again: its sample now holds the rescaled flow
             self.iteration, self.stage_phase = it, "passage"
             v = self.passage(runner, f"passage {it + 1}", resume=here and phase0 == "passage")
             force = self.solver.body_force

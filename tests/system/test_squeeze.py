@@ -56,6 +56,10 @@ def test_the_body_force_is_iterated_to_the_target_velocity(squeeze_run):
     whole = (x[-1] - x[i0]) / (t[-1] - t[i0])
     assert h5.attrs["passage_average_cell_velocity"] == pytest.approx(whole, rel=0.03)
     assert h5.attrs["velocity_reading"] == "transit"
+    # the sample at the release (x_0) is the last passage's, the rescaled flow (it was the first force's)
+    assert t[i0] == pytest.approx(h5.attrs["warmup_time"])
+    assert h5["series/body_force"][i0] == pytest.approx(f[-1], rel=1e-12)
+    assert h5["series/body_force"][i0 - 1] == pytest.approx(f[0], rel=1e-12)    # the warm-up's, the first force
 
 
 def test_passage_follows_the_study_fig6(squeeze_run):

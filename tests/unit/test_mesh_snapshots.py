@@ -65,3 +65,31 @@ def test_a_resumed_file_without_the_density_keeps_its_fields(tmp_path, capsys):
     with h5py.File(tmp_path / "new.h5") as h5:
         g = h5["meshes"]
         assert len(g["time"]) == 3 and g["fluid_velocity"].shape[0] == 3 and "fluid_density" not in g
+
+
+def test_a_second_snapshot_at_the_same_time_holds_the_state_now():
+    """A mark at the time of the last snapshot (a regular sample, or a passage's x_0 again after a rewind, a
+    rescaled flow and a re-warm-up) keeps one snapshot, labelled, holding the state now: before, the first
+    one's positions and fluid were kept, so x_0 of a rerun passage showed the flow of the force it left."""
+    from core.output import SeriesRecorder
+    from core.simulation import Observable
+    now = {"x": np.zeros((3, 3)), "u": np.zeros((2, 3, 4, 3))}
+    sim = types.SimpleNamespace(time=0.0)
+    mesh = types.SimpleNamespace(meshes=lambda: {"cell": {"triangles": np.array([[0, 1, 2]]), "positions": now["x"]}})
+    sim.all_components = lambda: [mesh]
+    sim.fields = lambda: {"velocity": _Field(now["u"])}
+    rec = MeshRecorder(sim, 1, fluid=True)
+    _record(rec, sim, (1.0, 2.0))
+    now["x"], now["u"] = now["x"] + 1.0, now["u"] + 3.0     # the state changes, the time does not
+    rec.sample(label="x_0")
+    assert rec.time == [1.0, 2.0] and rec.label == ["", "x_0"]
+    assert np.all(rec.frames[-1]["cell"]["positions"] == 1.0) and np.all(rec.frames[0]["cell"]["positions"] == 0.0)
+    assert np.all(rec.fluid_frames[-1]["velocity"] == 3.0)
+    state = {"v": 1.0}
+    sim.units = types.SimpleNamespace(from_lattice=lambda v, q: v)
+    sim.observables = lambda: {"v": Observable(lambda: state["v"], "dimensionless", "")}
+    series = SeriesRecorder(sim, 1)
+    series.sample()
+    state["v"] = 2.0                                 # the flow rescaled at the same time
+    series.sample()
+    assert series.time == [2.0] and series.values["v"] == [2.0]
