@@ -439,7 +439,8 @@ class PairRepulsion:
 
     def observables(self):
         return {f"{self.name}_pairs": Observable(lambda: float(self.pairs), "dimensionless",
-                                                 "vertex pairs within the cut-off")}
+                                                 "vertex pairs within the cut-off in the last force pass (0 before the "
+                                                 "first coupled step: a warm-up computes no contact forces)")}
 
     def stability_limits(self) -> list[Limit]:
         """omega dt of the pair contact at the closest expected distance (a warning).

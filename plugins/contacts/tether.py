@@ -82,7 +82,8 @@ class NucleusTether:
 
     def observables(self):
         return {"tether_force": Observable(lambda: float(np.sqrt(self.force @ self.force)), "force",
-                                           "the tether's force on the nucleus (magnitude)")}
+                                           "the tether's force on the nucleus (magnitude) in the last force pass "
+                                           "(0 before the first coupled step: a warm-up computes none)")}
 
     def snapshot(self) -> dict:
         return {"force": self.force.copy()}
