@@ -107,7 +107,9 @@ def choose(rows: list[dict], tolerance: float, observables=()) -> dict:
         e = [r["errors"][o] for o in wanted]
         return max(e) if all(math.isfinite(x) for x in e) else math.inf
 
-    ok = [r for r in rows if worst(r) <= tolerance]
+    # a row without a finite wall time (a case killed before its time was recorded) is no candidate: min() with
+    # a NaN key would pick by the rows' order
+    ok = [r for r in rows if worst(r) <= tolerance and math.isfinite(r["wall_time_s"])]
     if not ok:
         raise SceneError("fidelity.tolerance", tolerance, "no setting of the chart meets it (and no reference row)")
     best = min(ok, key=lambda r: r["wall_time_s"])

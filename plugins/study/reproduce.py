@@ -258,9 +258,12 @@ def _run_case(name: str, scene: dict, out: str, overrides=()) -> dict:
     t0 = time.perf_counter()
     if _resumable(out):     # an interrupted (or killed) case goes on from its checkpoint
         runner = _with_progress(Runner.resume(out, reg, quiet=True), name)
+        earlier = runner.sim.wall_time                # the stepping time up to the checkpoint, restored from it
         t0 = time.perf_counter()
         code = runner.execute()
-        wall = time.perf_counter() - t0               # the resumed part's wall time
+        # the whole case's: the resumed part and the earlier one up to its checkpoint (only the resumed part
+        # before, which made an interrupted chart setting look cheap; the earlier part's set-up is not known)
+        wall = earlier + time.perf_counter() - t0
         if code == 0:
             _set_attr(out, "run_wall_time", wall)
         return summarize(name, out) | {"wall_time_s": wall, "exit_code": code, "resumed": True}
@@ -309,6 +312,13 @@ def _case_task(args):
     return run_case(name, scene, out, overrides)
 
 
+def _text(value) -> str:
+    """An HDF5 string attribute as str (h5py gives bytes or str); '' for None."""
+    if value is None:
+        return ""
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
 def summarize(name: str, path) -> dict:
     """The summary row of one finished (or failed) case, read from its output."""
     import h5py
@@ -327,7 +337,9 @@ def summarize(name: str, path) -> dict:
         status = a["status"].decode() if isinstance(a.get("status"), bytes) else str(a.get("status", "?"))
         return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": status,
                 "target_velocity_m_s": val("target_velocity"),
-                "average_velocity_m_s": val("average_cell_velocity"),
+                # in the reading the target was for (protocol.velocity_reading): 'transit' or 'passage'
+                "average_velocity_m_s": val("passage_average_cell_velocity" if _text(a.get("velocity_reading"))
+                                            == "passage" else "average_cell_velocity"),
                 "body_force_N_m3": val("body_force"),
                 "max_porosity": val("max_porosity"), "max_porosity_x_m": val("max_porosity_centroid_x"),
                 "concentration_ratio_30s": val("concentration_ratio_final"),
@@ -473,7 +485,7 @@ def _row_line(r: dict) -> str:
 
 
 # -------------------------------------------------------------------------------------------- reporting
-COLUMNS = (("case", "case"), ("status", "status"), ("average_velocity_m_s", "V avg (m/s)"),
+COLUMNS = (("case", "case"), ("status", "status"), ("average_velocity_m_s", "V avg (m/s; the target's reading)"),
            ("target_velocity_m_s", "target (m/s)"), ("body_force_N_m3", "body force (N/m^3)"),
            ("max_porosity", "max porosity"), ("max_porosity_x_m", "at x (m)"),
            ("concentration_ratio_30s", "C/Cb (30 s)"), ("max_volume_drift", "max volume drift"),

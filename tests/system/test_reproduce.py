@@ -334,3 +334,31 @@ def test_a_setting_beyond_the_grid_and_mesh_is_referred_to_its_chart_row():
     text = R.case_fidelity(scene, setting="peskin")
     assert "'peskin'" in text and "components.fluid_coupling" in text
     assert "reference" in R.case_fidelity(R.case_scene("V3", setting="v3000-dx0.5"), setting="v3000-dx0.5")
+
+
+def test_a_summary_row_gives_the_velocity_the_target_was_for_and_a_resumed_case_its_whole_time(tmp_path,
+                                                                                               monkeypatch):
+    """The summary's V avg is in the reading the target was for (protocol.velocity_reading: with 'passage' it
+    gave the transit reading, 0.457 against a target of 0.4 met at 0.401); a resumed case's wall time adds the
+    stepping time up to its checkpoint (it was the resumed part's alone, which made an interrupted chart setting
+    look cheap)."""
+    import types
+
+    import h5py
+    from core.runner import Runner
+    out = tmp_path / "case.h5"
+    with h5py.File(out, "w") as h5:
+        h5.attrs.update({"status": "finished", "target_velocity": 0.4, "average_cell_velocity": 0.457,
+                         "passage_average_cell_velocity": 0.401, "velocity_reading": "passage"})
+    assert R.summarize("V2", out)["average_velocity_m_s"] == pytest.approx(0.401)
+    with h5py.File(out, "r+") as h5:
+        h5.attrs["velocity_reading"] = "transit"
+    assert R.summarize("V2", out)["average_velocity_m_s"] == pytest.approx(0.457)
+    resumed = types.SimpleNamespace(sim=types.SimpleNamespace(wall_time=100.0), execute=lambda: 0,
+                                    quiet=True, case="", progress_interval=0.0)
+    monkeypatch.setattr(Runner, "resume", staticmethod(lambda *a, **k: resumed))
+    monkeypatch.setattr(R, "_resumable", lambda path: True)
+    row = R._run_case("V2", {}, str(out))
+    assert row["resumed"] and row["wall_time_s"] >= 100.0
+    with h5py.File(out) as h5:
+        assert h5.attrs["run_wall_time"] >= 100.0

@@ -48,6 +48,19 @@ def test_choose_takes_the_cheapest_setting_within_the_tolerance(chart):
         choose(rows, 0.05, ["c"])
 
 
+def test_a_setting_without_a_wall_time_is_never_the_cheapest(tmp_path):
+    """A row whose wall time is not a number (a case killed before it was recorded) is no candidate: with it
+    first, min() picked it whatever the others cost."""
+    rows = read_chart(write_chart(tmp_path / "c.csv", [
+        {"setting": "unknown", "label": "?", "wall_time_s": "nan", "reference": False, "error_a": 0.01,
+         "error_b": 0.01, "changes": {}},
+        {"setting": "cheap", "label": "cheap", "wall_time_s": 40, "reference": False, "error_a": 0.01,
+         "error_b": 0.01, "changes": {}},
+        {"setting": "fine", "label": "fine", "wall_time_s": 100, "reference": True, "error_a": 0, "error_b": 0,
+         "changes": {}}]))
+    assert choose(rows, 0.05)["setting"] == "cheap"
+
+
 def scene_with(fidelity: dict) -> dict:
     raw = tomllib.loads(STUDY.read_text())
     raw["fidelity"] = fidelity
