@@ -5,8 +5,10 @@ delta4 friction coupling, TRT): the cell mesh (500-3000 vertices), the grid spac
 with the time step scaled by dx^2 so the lattice relaxation time, and so the flow physics, stays the
 same; one setting at 3 x that time step), the precision, the coupling (linear-stencil friction, Peskin
 IBM) and the collision (BGK). The error of each observable the study reports (maximum porosity, D and H
-at x_m, centre velocity at x_m, C/C_b at 30 s) is taken against the finest setting run (``reference``),
-and plotted against the wall time of the whole case. Runs are cached like the reproduction's (``DIR/cases``).
+at x_m, centre velocity at x_m, C/C_b at 30 s) is taken against the reference setting (``--reference``;
+default v3000-dx0.5, the finest of the one-knob settings), and plotted against the wall time of the whole
+case. A setting on a finer grid than the reference (the grid ladder's 0.4 and 0.3 um points) is measured
+against a coarser answer: its "error" is its distance from the reference, and the run says so. Runs are cached like the reproduction's (``DIR/cases``).
 """
 from __future__ import annotations
 
@@ -68,6 +70,11 @@ SETTINGS = {  # name -> (label, scene changes on the V2/L2/W2 case)
 FULL_REFERENCE = "v3000-dx0.5"
 QUICK_SETTINGS = (STUDY, "v500", "v1000", "f32", "v3000")
 QUICK_REFERENCE = "v3000"
+
+
+def _spacing(name: str) -> float:
+    """The grid spacing (m) of a chart setting: its change, or the study's 1 um."""
+    return float(SETTINGS[name][1].get("units.grid_spacing", 1e-6))
 
 
 def setting_scene(name: str) -> dict:
@@ -210,6 +217,12 @@ def run(args) -> int:
     names_option("--reference", reference, (), SETTINGS)
     if reference not in names:
         names = names + (reference,)
+    ref_dx = _spacing(reference)
+    finer = [n for n in names if _spacing(n) < ref_dx]
+    if finer:
+        console.warn(f"{', '.join(finer)} run on a finer grid than the reference {reference} "
+                     f"({ref_dx * 1e6:g} um): their errors are their distance from a coarser answer, not their "
+                     f"error; give the finest as --reference for that")
     out_dir = Path(args.output)
     t0 = time.perf_counter()
     log = console.info

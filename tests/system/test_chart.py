@@ -59,3 +59,21 @@ def test_chart_files_from_synthetic_rows(tmp_path):
     import csv
     study = next(csv.DictReader(csv_path.open()))
     assert study["setting"] == "study" and study["pareto_max_porosity"] == "True"
+
+
+def test_settings_finer_than_the_reference_are_named(tmp_path, monkeypatch, capsys):
+    """The default reference (v3000-dx0.5) is coarser than the grid ladder's 0.4 and 0.3 um settings: a chart that
+    includes them says that their errors are distances from a coarser answer (the docstring said the reference
+    was the finest setting run)."""
+    import argparse
+
+    from plugins.study import reproduce as R
+    monkeypatch.setattr(R, "run_cases", lambda *a, **k: [])          # nothing runs: the chart then stops, exit 3
+    p = argparse.ArgumentParser()
+    C.add_arguments(p)
+    assert C.run(p.parse_args(["--settings", "v6000-dx0.3-dt2.7ns,v1000", "-o", str(tmp_path)])) == 3
+    err = capsys.readouterr().err
+    assert "v6000-dx0.3-dt2.7ns run on a finer grid than the reference v3000-dx0.5 (0.5 um)" in err
+    assert "v1000" not in err.split("run on a finer grid")[0]
+    assert C.run(p.parse_args(["--settings", "v1000", "-o", str(tmp_path)])) == 3
+    assert "finer grid" not in capsys.readouterr().err
