@@ -308,7 +308,8 @@ class LoadingModel:
         if self.ratio is None:
             return {}
         return {"loading/time": (self.time, "s", "time since the start of the loading (the maximum porosity for "
-                                               "max-porosity, the first open pore for pore-history)"),
+                                               "max-porosity, the first open pore for pore-history and "
+                                               "mean-porosity: loading_start_time)"),
                 "loading/concentration_ratio": (self.ratio, "1", f"C/C_b in the cytoplasm ({self.name})")}
 
 

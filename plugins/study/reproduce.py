@@ -698,7 +698,7 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
             ax.grid(alpha=0.3)
         for ax in axes[:4]:
             ax.set_xlabel("cell centroid x (µm)")
-        axes[4].set_xlabel("time after the passage (s)")
+        axes[4].set_xlabel("time since the loading's start (s; the maximum porosity or the first open pore)")
         axes[0].legend(fontsize=8)
         fig.suptitle(title)
         written.append(_save(fig, Path(out_dir) / f"{stem}.png"))
