@@ -34,7 +34,7 @@ import numpy as np
 
 
 SLIVER = 0.1
-"""Bending: tip heights below SLIVER x the hinge length count as that height (see _bending)."""
+"""Bending: tip heights below SLIVER x the hinge length count as that height (see _edges_and_wings)."""
 
 AREA_CONVENTION = 0.5
 """The area forces (Eq. 8-9) are this times the gradient of E = k (S - S0)^2 / (2 S0): OIF's convention in
@@ -195,54 +195,16 @@ def add_bending(x, wings, theta0, turn0, kb, force):
     dtheta/da = -((c - b).e/|e|) n1/|n1|^2 - ((d - b).e/|e|) n2/|n2|^2, and dtheta/db = -(sum of the others).
     ``turn0`` [E, 2]: cos and sin of ``theta0`` (ReferenceGeometry.dihedral_turn; ``dihedral_change``).
     """
-    _bending(x, wings, theta0, turn0, kb, force, 0, wings.shape[0])
-
-
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
-def _bending(x, wings, theta0, turn0, kb, force, lo, hi):
-    for w in range(lo, hi):
-        a, b, c, d = wings[w, 0], wings[w, 1], wings[w, 2], wings[w, 3]
-        ex, ey, ez = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1], x[b, 2] - x[a, 2]
-        el = math.sqrt(ex * ex + ey * ey + ez * ez)
-        n1x, n1y, n1z = _cross(ex, ey, ez, x[c, 0] - x[a, 0], x[c, 1] - x[a, 1], x[c, 2] - x[a, 2])
-        n2x, n2y, n2z = _cross(-ex, -ey, -ez, x[d, 0] - x[b, 0], x[d, 1] - x[b, 1], x[d, 2] - x[b, 2])
-        crx, cry, crz = _cross(n1x, n1y, n1z, n2x, n2y, n2z)
-        change = dihedral_change((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z,
-                                 theta0[w], turn0[w, 0], turn0[w, 1])
-        # |n|/|e| is the height of a tip above the edge: the gradient grows as 1/height. A sliver triangle
-        # (height below SLIVER x |e|) would get an unbounded kick, so its height is floored there; the
-        # forces of the wing still sum to zero.
-        hmin = SLIVER * el * el
-        n1sq = max(n1x * n1x + n1y * n1y + n1z * n1z, hmin * hmin)
-        n2sq = max(n2x * n2x + n2y * n2y + n2z * n2z, hmin * hmin)
-        # gradients of theta
-        gcx, gcy, gcz = -el * n1x / n1sq, -el * n1y / n1sq, -el * n1z / n1sq
-        gdx, gdy, gdz = -el * n2x / n2sq, -el * n2y / n2sq, -el * n2z / n2sq
-        t1 = ((x[c, 0] - x[b, 0]) * ex + (x[c, 1] - x[b, 1]) * ey + (x[c, 2] - x[b, 2]) * ez) / el
-        t2 = ((x[d, 0] - x[b, 0]) * ex + (x[d, 1] - x[b, 1]) * ey + (x[d, 2] - x[b, 2]) * ez) / el
-        gax = -(t1 * n1x / n1sq + t2 * n2x / n2sq)
-        gay = -(t1 * n1y / n1sq + t2 * n2y / n2sq)
-        gaz = -(t1 * n1z / n1sq + t2 * n2z / n2sq)
-        fac = -kb * change
-        force[a, 0] += fac * gax
-        force[a, 1] += fac * gay
-        force[a, 2] += fac * gaz
-        force[c, 0] += fac * gcx
-        force[c, 1] += fac * gcy
-        force[c, 2] += fac * gcz
-        force[d, 0] += fac * gdx
-        force[d, 1] += fac * gdy
-        force[d, 2] += fac * gdz
-        force[b, 0] -= fac * (gax + gcx + gdx)
-        force[b, 1] -= fac * (gay + gcy + gdy)
-        force[b, 2] -= fac * (gaz + gcz + gdz)
+    _edges_and_wings(x, wings, theta0, 0.0, False, theta0, turn0, kb, force, 0, wings.shape[0])  # no springs:
+    # l0 is not read (theta0 stands in for its type)
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force, lo, hi):
     """Stretching (Eq. 7) and bending (Eq. 10) of the edges lo..hi-1 in one pass: wing w is edge w of the mesh
     (``wings[:, :2]`` are the edges, membranes.mesh._topology), so both terms share the edge vector, its length
-    and the loads and stores of a and b. The same forces as ``_stretching`` + ``_bending`` to rounding. The
+    and the loads and stores of a and b. The same forces as ``_stretching`` + the bending alone (``add_bending``,
+    this pass with ks = 0) to rounding. The
     indices are unsigned: numba's select for a negative index is skipped (the study's cell, one thread, the
     two passes 310 -> 297 us). Both the threaded kernel and the one-thread path (``add_edges_and_wings``) call it."""
     for w in range(lo, hi):
@@ -267,7 +229,10 @@ def _edges_and_wings(x, wings, l0, ks, neo_hookean, theta0, turn0, kb, force, lo
         crx, cry, crz = _cross(n1x, n1y, n1z, n2x, n2y, n2z)
         change = dihedral_change((crx * ex + cry * ey + crz * ez) / el, n1x * n2x + n1y * n2y + n1z * n2z,
                                  theta0[w], turn0[w, 0], turn0[w, 1])
-        hmin = SLIVER * el * el                           # the sliver floor of _bending
+        # |n|/|e| is the height of a tip above the edge: the gradient grows as 1/height. A sliver triangle
+        # (height below SLIVER x |e|) would get an unbounded kick, so its height is floored there; the
+        # forces of the wing still sum to zero.
+        hmin = SLIVER * el * el
         n1sq = max(n1x * n1x + n1y * n1y + n1z * n1z, hmin * hmin)
         n2sq = max(n2x * n2x + n2y * n2y + n2z * n2z, hmin * hmin)
         gcx, gcy, gcz = -el * n1x / n1sq, -el * n1y / n1sq, -el * n1z / n1sq

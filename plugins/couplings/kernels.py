@@ -177,6 +177,20 @@ def _fluid_only(w, off, m, fluid):
         w[q] = w[q] * inv if fluid[off[q]] != 0 else 0.0
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")
+def _exchange(exchange, v, force_vertex, i, ax, ay, az):
+    """Eq. 18's impulse on vertex i from the fluid velocity (ax, ay, az) read at it, with the exchange's
+    coefficients (module docstring): added to the vertex's forces, and returned for the spread (its opposite)."""
+    z, g = exchange[i, 0], exchange[i, 1]
+    frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
+    fry = z * (ay - v[i, 1]) - g * force_vertex[i, 1]
+    frz = z * (az - v[i, 2]) - g * force_vertex[i, 2]
+    force_vertex[i, 0] += frx
+    force_vertex[i, 1] += fry
+    force_vertex[i, 2] += frz
+    return frx, fry, frz
+
+
 ONE, TWO, THREE = np.uint64(1), np.uint64(2), np.uint64(3)
 """Unsigned offsets for ``_delta4_rows``: numba turns a negative signed index into one from the end (a compare
 and a select per index), which an unsigned index skips, and which kept LLVM from seeing a row's four nodes as
@@ -236,13 +250,7 @@ def _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, 
                         ax += wab * wx[c] * u0[o]
                         ay += wab * wx[c] * u1[o]
                         az += wab * wx[c] * u2[o]
-        z, g = exchange[i, 0], exchange[i, 1]
-        frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
-        fry = z * (ay - v[i, 1]) - g * force_vertex[i, 1]
-        frz = z * (az - v[i, 2]) - g * force_vertex[i, 2]
-        force_vertex[i, 0] += frx
-        force_vertex[i, 1] += fry
-        force_vertex[i, 2] += frz
+        frx, fry, frz = _exchange(exchange, v, force_vertex, i, ax, ay, az)
         for a in range(4):
             for b in range(4):
                 row = (kz[a] * n1 + ky[b]) * n2
@@ -306,13 +314,7 @@ def _friction_range(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, l
         if fluid is not None:
             _fluid_only(w, off, m, fluid)
         ax, ay, az = _gather(uf, w, off, m)
-        z, g = exchange[i, 0], exchange[i, 1]
-        frx = z * (ax - v[i, 0]) - g * force_vertex[i, 0]
-        fry = z * (ay - v[i, 1]) - g * force_vertex[i, 1]
-        frz = z * (az - v[i, 2]) - g * force_vertex[i, 2]
-        force_vertex[i, 0] += frx
-        force_vertex[i, 1] += fry
-        force_vertex[i, 2] += frz
+        frx, fry, frz = _exchange(exchange, v, force_vertex, i, ax, ay, az)
         for q in range(m):
             o = off[q]
             c = -scale * w[q]
