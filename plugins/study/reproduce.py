@@ -210,9 +210,10 @@ def scene_hash(scene: dict, overrides=()) -> str:
 
 def case_files(out_dir) -> dict:
     """case name -> its file in ``out_dir/cases``; where the folder holds several versions of a case (other
-    scenes or code), the newest. For the scripts that read a finished sweep."""
+    scenes or code), the newest finished one, or the newest of any status where none finished (a newer failed
+    or running file no longer hides a finished result). For the scripts that read a finished sweep."""
     import re
-    files = sorted((Path(out_dir) / "cases").glob("*.h5"), key=lambda f: f.stat().st_mtime)
+    files = sorted((Path(out_dir) / "cases").glob("*.h5"), key=lambda f: (_finished(f), f.stat().st_mtime))
     return {re.sub(r"-[0-9a-f]{12,}$", "", f.stem): f for f in files}
 
 

@@ -362,3 +362,21 @@ def test_a_summary_row_gives_the_velocity_the_target_was_for_and_a_resumed_case_
     assert row["resumed"] and row["wall_time_s"] >= 100.0
     with h5py.File(out) as h5:
         assert h5.attrs["run_wall_time"] >= 100.0
+
+
+def test_case_files_prefer_a_finished_file_to_a_newer_failed_one(tmp_path):
+    """The scripts that read a finished sweep (docs/plot_trend_mechanism.py) take case_files' file: a newer
+    failed or running version of a case must not hide its finished one (it did: the newest of any status)."""
+    import time
+
+    import h5py
+    cases = tmp_path / "cases"
+    cases.mkdir()
+    for stem, status in (("V2-aaaaaaaaaaaa", "finished"), ("V2-bbbbbbbbbbbb", "failed"),
+                         ("V1-cccccccccccc", "failed")):
+        with h5py.File(cases / f"{stem}.h5", "w") as h5:
+            h5.attrs["status"] = status
+        time.sleep(0.02)                                    # distinct modification times, in this order
+    files = R.case_files(tmp_path)
+    assert files["V2"].name == "V2-aaaaaaaaaaaa.h5"
+    assert files["V1"].name == "V1-cccccccccccc.h5"          # no finished one: the newest, whatever its status
