@@ -343,7 +343,8 @@ def summarize(name: str, path) -> dict:
                                             == "passage" else "average_cell_velocity"),
                 "body_force_N_m3": val("body_force"),
                 "max_porosity": val("max_porosity"), "max_porosity_x_m": val("max_porosity_centroid_x"),
-                "concentration_ratio_30s": val("concentration_ratio_final"),
+                "concentration_ratio_30s": val("concentration_ratio_final"),     # at loading_duration_s (30 s)
+                "loading_duration_s": val("loading_duration", None),
                 "max_volume_drift": drift, "simulated_wall_time_s": val("wall_time"),
                 "max_odd_even_ratio": val("max_odd_even_ratio"),
                 "pore_area_beyond_data": val("pore_area_beyond_data"),
@@ -506,13 +507,18 @@ def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     tmp = csv_path.with_name(csv_path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        extra = ("passage_velocity_m_s", "lost_physics", "guard", "fidelity")
+        extra = ("passage_velocity_m_s", "lost_physics", "guard", "fidelity", "loading_duration_s")
         w.writerow([k for k, _ in COLUMNS] + ["cached", "failure", *extra])
         for r in rows:
             w.writerow([r.get(k, "") for k, _ in COLUMNS] + [r.get("cached", False), r.get("failure", "")]
                        + [r.get(k, "") for k in extra])
     os.replace(tmp, csv_path)
-    lines = ["| " + " | ".join(h for _, h in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    # the loading's duration is 30 s unless loading_model.duration says otherwise: the header says which
+    durations = {r.get("loading_duration_s") for r in rows if r.get("status") == "finished"} - {None}
+    duration = (f"{durations.pop():g} s" if len(durations) == 1 else "end of loading; see loading_duration_s"
+                if durations else "30 s")
+    headers = [f"C/Cb ({duration})" if k == "concentration_ratio_30s" else h for k, h in COLUMNS]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(COLUMNS)]
     for r in rows:
         cells = [_fmt(r.get(k, "")) for k, _ in COLUMNS]
         if r.get("cached"):

@@ -380,3 +380,15 @@ def test_case_files_prefer_a_finished_file_to_a_newer_failed_one(tmp_path):
     files = R.case_files(tmp_path)
     assert files["V2"].name == "V2-aaaaaaaaaaaa.h5"
     assert files["V1"].name == "V1-cccccccccccc.h5"          # no finished one: the newest, whatever its status
+
+
+def test_the_loading_columns_header_gives_the_loadings_duration(tmp_path):
+    """summary.md's C/Cb column is at the loading's end: 30 s by default, else loading_model.duration (the header
+    said 30 s whatever the duration)."""
+    def header(*durations):
+        rows = [{"case": f"c{i}", "status": "finished", "loading_duration_s": d} for i, d in enumerate(durations)]
+        _, md = R.write_tables(rows, tmp_path)
+        return md.read_text().splitlines()[0]
+    assert "C/Cb (30 s)" in header(30.0, 30.0)
+    assert "C/Cb (10 s)" in header(10.0) and "30 s" not in header(10.0)
+    assert "C/Cb (end of loading; see loading_duration_s)" in header(10.0, 30.0)
