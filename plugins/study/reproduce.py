@@ -483,7 +483,8 @@ def _row_line(r: dict) -> str:
     if r["status"] != "finished":
         return f"[{r['case']}] {r['status']}: {r['failure']}"
     return (f"[{r['case']}] {r['average_velocity_m_s'] * 1e3:.0f} mm/s, max porosity {r['max_porosity']:.3g}, "
-            f"C/Cb(30 s) {r['concentration_ratio_30s']:.3g}, {r['wall_time_s']:.0f} s")
+            f"C/Cb({r.get('loading_duration_s') or 30.0:g} s) {r['concentration_ratio_30s']:.3g}, "
+            f"{r['wall_time_s']:.0f} s")
 
 
 # -------------------------------------------------------------------------------------------- reporting
