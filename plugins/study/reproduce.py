@@ -546,17 +546,24 @@ def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     return csv_path, md_path
 
 
-def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = None) -> str:
+def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = None, quick: bool = False,
+                  overrides=()) -> str:
     """The fidelity of a case's numbers from the shipped charts (V2/L2/W2): the speed-accuracy chart
     (plugins/data/study_chart.csv, errors against dx 0.5 um with 3000 vertices) and the grid-refinement chart
     (plugins/data/grid_chart.csv, errors against dx 0.3 um with 6000 vertices, the finest point run), each
     matched on the case's grid spacing, time step and vertex count; 'not charted' where neither has the row.
-    A ``setting`` (reproduce --setting) that changes more than those is referred to its own chart row."""
+    A ``setting`` (reproduce --setting) that changes more than those is referred to its own chart row; a
+    ``quick`` sweep (a looser warm-up and velocity tolerance than any chart row) is not charted, and ``--set``
+    changes beyond those paths and the precision are named beside the chart's figures, which do not have them."""
     from core.fidelity import read_chart
     from plugins.plugin import squeezelab_fidelity_charts
     if bundle != "validated":
         return f"not charted (the charts are the validated bundle's, not {bundle!r}'s)"
     keys = ("units.grid_spacing", "units.time_step", "membrane_model.cell.vertices")
+    if quick:
+        loose = ", ".join(f"{k} = {v:g}" for k, v in QUICK.items() if k not in keys)
+        return f"not charted (--quick: {loose}, which no chart row has)"
+    unmatched = sorted({str(o).split("=", 1)[0].strip() for o in overrides} - set(keys) - {"fluid.precision"})
     if setting:
         from plugins.study.chart import SETTINGS
         other = sorted(set(SETTINGS[setting][1]) - set(keys))
@@ -607,7 +614,8 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
     if not parts:
         dx, dt, nv = want
         return f"dx {dx * 1e6:g} um, dt {dt:g} s, {nv} vertices: not charted"
-    return "; ".join(parts) + " (V2/L2/W2)"
+    also = f"; this run also sets {', '.join(unmatched)}, which the charts do not" if unmatched else ""
+    return "; ".join(parts) + " (V2/L2/W2)" + also
 
 
 EXCESS_FACTOR = 1.5
@@ -766,7 +774,7 @@ def run(args) -> int:
     from core.scene import apply_overrides
     for r in rows:          # how far each number is from the chart's finest setting
         scene = apply_overrides(case_scene(r["case"], args.quick, args.bundle, args.setting), list(args.set))
-        r["fidelity"] = case_fidelity(scene, args.bundle, args.setting)
+        r["fidelity"] = case_fidelity(scene, args.bundle, args.setting, args.quick, args.set)
         r["label"] = case_label(r["case"], scene)
     csv_path, md_path = write_tables(rows, out_dir)
     trends = trend_report(rows)

@@ -54,6 +54,13 @@ def test_every_case_states_its_fidelity_from_the_chart():
     assert "reference" in R.case_fidelity(fine)
     assert "not charted" in R.case_fidelity(apply_overrides(fine, ["units.time_step=1e-8"]))    # another dt
     assert "not charted" in R.case_fidelity(R.case_scene("V3", base="study-literal"), "study-literal")
+    # a --quick sweep is coarser than any chart row in more than the mesh (it was given the 1000-vertex row's
+    # errors); --set changes beyond the charted paths are named beside the chart's figures
+    quick = R.case_fidelity(R.case_scene("V2-L2-W2", quick=True), quick=True)
+    assert quick.startswith("not charted (--quick:") and "protocol.velocity_tolerance = 0.06" in quick
+    sets = ["membrane_model.cell.stretching=1.4e-3", "fluid.precision=f32"]
+    told = R.case_fidelity(apply_overrides(R.case_scene("V2-L2-W2"), sets), overrides=sets)
+    assert "%" in told and told.endswith("this run also sets membrane_model.cell.stretching, which the charts do not")
 
 
 def test_a_case_on_the_grid_ladder_states_its_distance_from_the_finest_grid_run():
