@@ -331,8 +331,7 @@ def summarize(name: str, path) -> dict:
             key = f"{m}_volume"
             if key in s and len(s[key]):
                 v = np.asarray(s[key][()])
-                t = np.asarray(s["time"][()])
-                rel = v[t >= t[0]] / v[0] - 1.0
+                rel = v / v[0] - 1.0        # against the first sample: the warm-ups hold the membranes still
                 drift = max(drift, float(np.abs(rel).max()))
         val = lambda k, default=float("nan"): (float(a[k]) if k in a else default)  # noqa: E731
         status = a["status"].decode() if isinstance(a.get("status"), bytes) else str(a.get("status", "?"))
