@@ -19,11 +19,31 @@ from core.errors import SceneError, WorkerLostError
 def names_option(flag: str, text: str | None, default, known) -> tuple:
     """The comma-separated names of a command-line option (``default`` when not given), each checked
     against ``known``; an unknown one is a SceneError naming the option and the allowed names."""
+    if text is not None and not text.strip(", "):
+        raise SceneError(flag, text, "names nothing: give names among: " + ", ".join(known) + " (or leave the option "
+                                     "out for the default)")
     names = tuple(n.strip() for n in text.split(",") if n.strip()) if text else tuple(default)
     unknown = [n for n in names if n not in known]
     if unknown:
         raise SceneError(flag, ",".join(unknown), "must be among: " + ", ".join(known))
     return names
+
+
+def output_folder(flag: str, path) -> Path:
+    """The output folder of a sweep command (``-o``), created if need be; a SceneError naming it when it is a file,
+    lies under one, or cannot be created or written (before anything runs)."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise SceneError(flag, str(out), "is a file: give a folder for the results")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".squeezelab-probe"
+        with open(probe, "wb"):
+            pass
+        probe.unlink()
+    except OSError as e:
+        raise SceneError(flag, str(out), f"cannot be created or written: {e.strerror or e}") from None
+    return out
 
 
 def jobs_option(jobs: int) -> int:
@@ -39,9 +59,18 @@ def claim_output(out: Path, overwrite: bool, keep: tuple = ()) -> None:
         raise SceneError("-o", str(out), "is the scene file itself: give another output path")
     if out.is_dir():
         raise SceneError("-o", str(out), "is a folder: give a file path, e.g. OUT.h5")
+    from core.output import sidecars
+    sides = sidecars(out)
+    if any(out.resolve() == side.resolve() for side in sides):
+        raise SceneError("-o", str(out), "is a name the output's own XDMF sidecar takes (OUT.xmf, OUT.meshes.xmf): "
+                                         "give the HDF5 file a name such as OUT.h5")
     if out.exists() and not overwrite:
         raise SceneError("-o", str(out), "exists: give another output path, or --overwrite to replace it "
                                          "(and its .xmf sidecars)")
+    stale = [str(side) for side in sides if side.exists()]
+    if stale and not overwrite:
+        raise SceneError("-o", str(out), f"would replace {' and '.join(stale)}, written beside it before: give "
+                                         "another output path, or --overwrite to replace them")
     parent = out.parent if str(out.parent) else Path(".")
     if parent.exists() and not parent.is_dir():
         raise SceneError("-o", str(out), f"lies under {parent}, which is a file, not a folder")

@@ -223,7 +223,8 @@ def run(args) -> int:
         console.warn(f"{', '.join(finer)} run on a finer grid than the reference {reference} "
                      f"({ref_dx * 1e6:g} um): their errors are their distance from a coarser answer, not their "
                      f"error; give the finest as --reference for that")
-    out_dir = Path(args.output)
+    from core.cli import output_folder
+    out_dir = output_folder("-o", args.output)
     t0 = time.perf_counter()
     log = console.info
     scenes = {n: setting_scene(n) for n in names}

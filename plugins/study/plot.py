@@ -158,7 +158,10 @@ def _save(fig, path: Path) -> Path:
         fig.savefig(tmp, format="png", dpi=150)
         os.replace(tmp, path)
     except OSError as e:
-        tmp.unlink(missing_ok=True)
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:                 # the folder is not one (a file in its place): nothing was written
+            pass
         raise PlotError(f"cannot write {path}: {e.strerror or e}") from None
     return path
 
@@ -303,12 +306,20 @@ def plot_outlines(run: dict, out: Path) -> Path:
     return _save(fig, out)
 
 
-def plot_run(path, prefix=None, notes=None) -> list[Path]:
-    """Both figures of a squeeze run; returns the PNGs written. ``notes`` collects what was skipped."""
+def plot_run(path, prefix=None, notes=None, overwrite: bool = True) -> list[Path]:
+    """Both figures of a squeeze run; returns the PNGs written. ``notes`` collects what was skipped. Without
+    ``overwrite`` (the CLI's default) an existing figure is not replaced: a PlotError names it."""
     run = read_run(path)
     _figure()                                    # fail early, and clearly, without matplotlib
     p = Path(path)
     prefix = str(prefix) if prefix is not None else str(p.with_suffix("") if p.suffix == ".h5" else p)
+    targets = [Path(prefix + "_profiles.png")] + ([Path(prefix + "_outlines.png")] if run["snapshots"] else [])
+    parent = targets[0].parent
+    if parent.exists() and not parent.is_dir():
+        raise PlotError(f"cannot write {targets[0]}: {parent} is a file, not a folder")
+    there = [str(t) for t in targets if t.exists()]
+    if there and not overwrite:
+        raise PlotError(f"{' and '.join(there)} exist: give another -o prefix, or --overwrite to replace them")
     status = run["attrs"].get("status")
     if notes is not None and status and status != "finished":
         why = run["attrs"].get("failure")
@@ -327,13 +338,15 @@ def add_arguments(p):
     p.add_argument("file", metavar="OUT.h5", help="HDF5 output of `squeezelab run`")
     p.add_argument("-o", "--prefix", help="figure path prefix: PREFIX_profiles.png, PREFIX_outlines.png "
                    "(default: OUT without .h5)")
+    p.add_argument("--overwrite", action="store_true", help="replace figures that exist (else refused, nothing "
+                                                            "written)")
 
 
 def run(args) -> int:
     """``squeezelab plot OUT.h5``: print the PNGs written; notes (a failed run, no snapshots) on stderr."""
     import sys
     notes = []
-    for path in plot_run(args.file, args.prefix, notes):
+    for path in plot_run(args.file, args.prefix, notes, overwrite=args.overwrite):
         print(path)
     for note in notes:
         print(f"note: {note}", file=sys.stderr)

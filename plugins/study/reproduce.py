@@ -736,7 +736,7 @@ def add_arguments(p):
     p.add_argument("--setting", default=None, metavar="NAME",
                    help="a setting of the speed-accuracy chart applied to every case (squeezelab chart's names, e.g. "
                         "'v3000-dx0.5-dt7.5ns': the 0.5 um grid and a 3000-vertex cell at a 7.5 ns time step, the "
-                        "porosity's recommended fidelity: within 0.06 % of 'v3000-dx0.5' on V2/L2/W2 and 0.2 % "
+                        "porosity's recommended fidelity: within 0.06 %% of 'v3000-dx0.5' on V2/L2/W2 and 0.2 %% "
                         "across the sweep, at a third of its steps); "
                         "W1 and W2-fine then run on its grid too, and velocity targeting starts from the forces "
                         "measured at that setting where they are known")
@@ -754,7 +754,8 @@ def run(args) -> int:
         if args.setting not in SETTINGS:
             from core.errors import SceneError
             raise SceneError("--setting", args.setting, "must be one of: " + ", ".join(SETTINGS))
-    out_dir = Path(args.output)
+    from core.cli import output_folder
+    out_dir = output_folder("-o", args.output)
     log = console.info
     t0 = time.perf_counter()
     from core.registry import default_registry

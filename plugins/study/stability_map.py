@@ -510,7 +510,8 @@ def run(args) -> int:
     from core.cli import jobs_option, names_option
     jobs_option(args.jobs)
     names = names_option("--families", args.families, QUICK_FAMILIES if args.quick else FAMILIES, FAMILIES)
-    out_dir = Path(args.output)
+    from core.cli import output_folder
+    out_dir = output_folder("-o", args.output)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     log = console.info

@@ -103,3 +103,41 @@ def test_a_second_run_on_the_same_output_is_refused_while_the_first_writes(tmp_p
     with h5py.File(out) as h5:
         assert h5.attrs["status"] == "interrupted" and 0 < int(h5.attrs["steps"]) < 1000000
     assert not (tmp_path / "out.h5.lock").exists() and not (tmp_path / "out.h5.tmp").exists()
+
+
+def test_an_output_named_as_a_sidecar_or_beside_an_earlier_sidecar_is_refused(tmp_path):
+    """`-o r.xmf` wrote the run and then its own sidecar over it (the file ended as XDMF text, exit 0); an OUT.xmf
+    left beside a new OUT.h5 (notes, or an earlier run's) was replaced without being asked."""
+    scene = str(ROOT / "scenes" / "channel.toml")
+    r = squeezelab("run", scene, "-o", str(tmp_path / "r.xmf"), *SHORT, cwd=tmp_path)
+    assert r.returncode == 2 and "sidecar" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "r.xmf").exists()
+    notes = tmp_path / "side.xmf"
+    notes.write_text("my notes")
+    r = squeezelab("run", scene, "-o", str(tmp_path / "side.h5"), *SHORT, cwd=tmp_path)
+    assert r.returncode == 2 and "side.xmf" in r.stderr and "--overwrite" in r.stderr, r.stderr
+    assert notes.read_text() == "my notes" and not (tmp_path / "side.h5").exists()
+
+
+def test_figures_and_sweep_folders_are_not_replaced_or_misread(tmp_path):
+    """`plot` refuses to replace figures that exist (without --overwrite) and names a folder that is a file;
+    the sweep commands name an -o that is a file and an empty name list, before anything runs; every help
+    text prints."""
+    from tests.system.test_plot import write_run
+    h5 = write_run(tmp_path / "run.h5")
+    png = tmp_path / "run_profiles.png"
+    png.write_bytes(b"precious")
+    r = squeezelab("plot", str(h5), cwd=tmp_path)
+    assert r.returncode == 2 and "--overwrite" in r.stderr and png.read_bytes() == b"precious", r.stderr
+    assert squeezelab("plot", str(h5), "--overwrite", cwd=tmp_path).returncode == 0
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    (tmp_path / "f").write_text("a file")
+    for args in (["plot", str(h5), "-o", str(tmp_path / "f" / "x")], ["reproduce", "--cases", "V1", "-o", "f"],
+                 ["chart", "--settings", "study", "-o", "f"], ["stability-map", "--families", "lb", "-o", "f"],
+                 ["reproduce", "--cases", "", "-o", "d"], ["chart", "--settings", ",", "-o", "d"]):
+        r = squeezelab(*args, cwd=tmp_path)
+        assert r.returncode == 2 and "Traceback" not in r.stderr and r.stderr.startswith("error:"), (args, r.stderr)
+    assert not (tmp_path / "d").exists()
+    for command in ("reproduce", "chart", "stability-map", "run", "plot", "check"):
+        r = squeezelab(command, "--help", cwd=tmp_path)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, (command, r.stderr)
