@@ -179,8 +179,8 @@ def _convert(tp, value, path):
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
+            if isinstance(value, float) and value.is_integer() and abs(value) < 2.0**53:
+                return int(value)     # 1e4 is 10000; beyond 2^53 a float is no exact integer anyone typed
             raise SceneError(path, value, f"must be {_type_name(tp)}")
         return value
     if tp is bool:

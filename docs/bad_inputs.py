@@ -52,6 +52,18 @@ def rows(scenes: Path) -> list[tuple[str, str, str]]:
         ("reproduce --jobs 0", "", "reproduce --jobs 0 -o rep"),
         ("reproduce --cases X", "", "reproduce --cases X -o rep"),
         ("plot a text file", "echo x > t.h5", "plot t.h5"),
+        # 24 December 2026, the audit of what reaches the user
+        ("-o named as the sidecar (r.xmf)", "", f"run {ch} -o r.xmf {SHORT}"),
+        ("-o beside an earlier OUT.xmf", "echo notes > side.xmf", f"run {ch} -o side.h5 {SHORT}"),
+        ("plot over existing figures", f"{sys.executable} -m core.cli run {ch} -o r.h5 {SHORT} >/dev/null 2>&1; "
+                                       "echo precious > r_profiles.png", "plot r.h5"),
+        ("plot a folder", "mkdir d", "plot d"),
+        ("reproduce -o a file", "echo x > f", "reproduce --cases V1 -o f"),
+        ("reproduce --cases ''", "", "reproduce --cases '' -o rep"),
+        ("reproduce --help", "", "reproduce --help"),
+        ("nucleus larger than its cell", "", f"check {st} --set membrane_model.nucleus.radius=7e-6"),
+        ("run.steps = 1e30", "", f"check {ch} --set run.steps=1e30"),
+        ("bench lbm beyond the memory", "", "bench lbm --shape 100000,100000,100000"),
     ]
 
 

@@ -78,6 +78,14 @@ def run(args) -> int:
             raise ValueError
     except ValueError:
         raise SceneError("--shape", args.shape, "must be three positive integers NX,NY,NZ") from None
+    import math
+
+    from flowsolvers.geometry import BYTES_PER_NODE, available_memory
+    need, limit = math.prod(shape) * BYTES_PER_NODE, available_memory()
+    if need > limit:                    # refused before anything is allocated, as `run` refuses such a lattice
+        raise SceneError("--shape", args.shape, f"makes {math.prod(shape):.4g} nodes, about {need / 2 ** 30:.3g} GiB, "
+                                                f"more than the {limit / 2 ** 30:.3g} GiB available "
+                                                "(SQUEEZELAB_MEMORY_LIMIT overrides)")
     res = measure(shape, args.collision, args.precision, args.steps, args.repeats, args.streaming)
     if args.json:
         print(json.dumps(res))

@@ -297,9 +297,14 @@ class SpringNetworkMembranes:
             self.membranes.append(Membrane(mname, mesh, cfg, self.units, to_lat, law=law))
         outside = self.nucleus_vertices_outside()
         if outside:
-            raise SceneError(context.path("membrane_model", "nucleus"), None,
-                             f"puts {outside} nucleus vertices outside the cell: make it smaller "
-                             "or move its center inside the cell")
+            cell_cfg, nucleus_cfg = config.cell, config.nucleus
+            what = f"puts {outside} nucleus vertices outside the cell"
+            if not nucleus_cfg.mesh_file and not cell_cfg.mesh_file and nucleus_cfg.radius >= cell_cfg.radius:
+                raise SceneError(context.path("membrane_model", "nucleus") + ".radius", nucleus_cfg.radius,
+                                 f"{what}: it must be smaller than the cell's radius, {cell_cfg.radius:g} m")
+            raise SceneError(context.path("membrane_model", "nucleus") + ".center", nucleus_cfg.center,
+                             f"{what} (radius {nucleus_cfg.radius:g} m in a cell of {cell_cfg.radius:g} m centred at "
+                             f"{tuple(cell_cfg.center)}): make the nucleus smaller or move it inside the cell")
 
     # scheduler ---------------------------------------------------------------------------------
     def zero_forces(self, sim=None):

@@ -100,6 +100,8 @@ def read_run(path) -> dict:
     """Everything the figures need from a squeeze run's HDF5 file (SI units)."""
     import h5py
     path = Path(path)
+    if path.is_dir():
+        raise PlotError(f"{path}: is a folder; give the HDF5 output of `squeezelab run` (OUT.h5)")
     if not path.is_file():
         raise PlotError(f"{path}: no such file")
     try:

@@ -141,3 +141,17 @@ def test_figures_and_sweep_folders_are_not_replaced_or_misread(tmp_path):
     for command in ("reproduce", "chart", "stability-map", "run", "plot", "check"):
         r = squeezelab(command, "--help", cwd=tmp_path)
         assert r.returncode == 0 and "Traceback" not in r.stderr, (command, r.stderr)
+
+
+def test_more_bad_inputs_name_their_field(tmp_path):
+    """A nucleus larger than its cell names the nucleus radius (it said `membrane_model.nucleus = None`); a float
+    beyond 2^53 is no integer step count; `bench lbm` refuses a lattice beyond the memory; `plot` names a folder."""
+    study = str(ROOT / "scenes" / "study_squeeze.toml")
+    r = squeezelab("check", study, "--set", "membrane_model.nucleus.radius=7e-6", cwd=tmp_path)
+    assert r.returncode == 2 and "membrane_model.nucleus.radius = 7e-06" in r.stderr and "6e-06 m" in r.stderr, r.stderr
+    r = squeezelab("check", str(ROOT / "scenes" / "channel.toml"), "--set", "run.steps=1e30", cwd=tmp_path)
+    assert r.returncode == 2 and "run.steps" in r.stderr and "integer" in r.stderr, r.stderr
+    r = squeezelab("bench", "lbm", "--shape", "100000,100000,100000", cwd=tmp_path)
+    assert r.returncode == 2 and "--shape" in r.stderr and "GiB" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    r = squeezelab("plot", str(tmp_path), cwd=tmp_path)
+    assert r.returncode == 2 and "is a folder" in r.stderr, r.stderr
