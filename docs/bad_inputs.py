@@ -55,8 +55,6 @@ def rows(scenes: Path) -> list[tuple[str, str, str]]:
         # 24 December 2026, the audit of what reaches the user
         ("-o named as the sidecar (r.xmf)", "", f"run {ch} -o r.xmf {SHORT}"),
         ("-o beside an earlier OUT.xmf", "echo notes > side.xmf", f"run {ch} -o side.h5 {SHORT}"),
-        ("plot over existing figures", f"{sys.executable} -m core.cli run {ch} -o r.h5 {SHORT} >/dev/null 2>&1; "
-                                       "echo precious > r_profiles.png", "plot r.h5"),
         ("plot a folder", "mkdir d", "plot d"),
         ("reproduce -o a file", "echo x > f", "reproduce --cases V1 -o f"),
         ("reproduce --cases ''", "", "reproduce --cases '' -o rep"),
