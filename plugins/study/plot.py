@@ -109,13 +109,17 @@ def read_run(path) -> dict:
     except OSError as e:
         raise PlotError(f"{path}: not a readable HDF5 file ({e})") from None
     with h5:
-        if "series" not in h5:
+        if "series" not in h5 or not isinstance(h5["series"], h5py.Group):
             raise PlotError(f"{path}: has no /series group (is it the output of `squeezelab run`?)")
         missing = [k for k in PROFILE_SERIES if k not in h5["series"]]
         if missing:
             raise PlotError(f"{path}: /series lacks {', '.join(missing)} (the squeeze reporter's series; "
                             "was the run a squeeze scene with a cell?)")
-        series = {k: np.asarray(h5["series"][k][()], dtype=np.float64) for k in PROFILE_SERIES}
+        series = {k: np.asarray(h5["series"][k][()], dtype=np.float64).reshape(-1) for k in PROFILE_SERIES}
+        empty = [k for k in PROFILE_SERIES if not np.isfinite(series[k]).any()]
+        if empty:            # a figure of nothing (exit 0) said less than this
+            raise PlotError(f"{path}: /series/{empty[0]} holds no finite sample"
+                            f"{' (and ' + ', '.join(empty[1:]) + ')' if len(empty) > 1 else ''}: nothing to plot")
         attrs = {k: _attr(h5, k) for k in h5.attrs}
         run = {"path": path, "series": series, "attrs": attrs, "walls": _walls(h5, attrs),
                "snapshots": [], "release_time": None}

@@ -201,3 +201,19 @@ def test_the_summary_line_names_both_velocity_readings(registry):
     rep.release, rep.latest = (0.0, 10.0), (1e-4, 10.0 + 0.4003 * 1e-4 / dx)
     (line,) = rep.summary()
     assert line == "average cell velocity 0.457 m/s over the constriction (transit), 0.4003 m/s over the passage"
+
+
+def test_series_with_nothing_to_plot_are_an_error(tmp_path, capsys):
+    """Series that are empty or all NaN gave a blank figure and exit 0; a scalar /series raised a TypeError."""
+    import h5py
+    h5 = write_run(tmp_path / "nan.h5")
+    with h5py.File(h5, "r+") as f:
+        f["series/cell_height"][...] = np.nan
+    assert main(["plot", str(h5)]) == 2
+    assert "cell_height holds no finite sample" in capsys.readouterr().err
+    assert not (tmp_path / "nan_profiles.png").exists()
+    h5 = write_run(tmp_path / "scalar.h5", series=False)
+    with h5py.File(h5, "r+") as f:
+        f["series"] = 1.0
+    assert main(["plot", str(h5)]) == 2
+    assert "no /series group" in capsys.readouterr().err
