@@ -86,8 +86,10 @@ class LatticeBoltzmannSolver:
         self.tau = relaxation_time(units, nu)
         if self.tau <= 0.5 + 1e-4:
             raise SceneError(path("viscosity"), config.viscosity,
-                             f"gives the lattice relaxation time tau = {self.tau:.6f}, which must exceed 1/2: "
-                             "raise units.time_step or lower units.grid_spacing")
+                             f"with {path('density')} = {config.density:g} kg/m^3 (kinematic viscosity {nu:.3g} "
+                             f"m^2/s) gives the lattice relaxation time tau = {self.tau:.6f}, which must exceed 1/2: "
+                             "raise units.time_step or lower units.grid_spacing (or check the viscosity and density, "
+                             "SI: Pa s and kg/m^3)")
         self.omega_plus, self.omega_minus = collision.relaxation_rates(self.tau)
         if not (0.0 < self.omega_plus < 2.0):
             raise SceneError(path("viscosity"), config.viscosity,

@@ -155,3 +155,5 @@ def test_more_bad_inputs_name_their_field(tmp_path):
     assert r.returncode == 2 and "--shape" in r.stderr and "GiB" in r.stderr and "Traceback" not in r.stderr, r.stderr
     r = squeezelab("plot", str(tmp_path), cwd=tmp_path)
     assert r.returncode == 2 and "is a folder" in r.stderr, r.stderr
+    r = squeezelab("check", str(ROOT / "scenes" / "channel.toml"), "--set", "fluid.density=1e308", cwd=tmp_path)
+    assert r.returncode == 2 and "fluid.density = 1e+308" in r.stderr, r.stderr      # it named the viscosity alone
