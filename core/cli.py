@@ -29,6 +29,16 @@ def names_option(flag: str, text: str | None, default, known) -> tuple:
     return names
 
 
+def _probe_writable(folder: Path, name: str) -> None:
+    """Create ``folder`` if need be and write and remove the file ``name`` in it (OSError where it cannot): an
+    output is refused before the run, not found unwritable at its end. Leaves nothing behind."""
+    folder.mkdir(parents=True, exist_ok=True)
+    probe = folder / name
+    with open(probe, "wb"):
+        pass
+    probe.unlink()
+
+
 def output_folder(flag: str, path) -> Path:
     """The output folder of a sweep command (``-o``), created if need be; a SceneError naming it when it is a file,
     lies under one, or cannot be created or written (before anything runs)."""
@@ -36,11 +46,7 @@ def output_folder(flag: str, path) -> Path:
     if out.exists() and not out.is_dir():
         raise SceneError(flag, str(out), "is a file: give a folder for the results")
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".squeezelab-probe"
-        with open(probe, "wb"):
-            pass
-        probe.unlink()
+        _probe_writable(out, ".squeezelab-probe")
     except OSError as e:
         raise SceneError(flag, str(out), f"cannot be created or written: {e.strerror or e}") from None
     return out
@@ -74,12 +80,8 @@ def claim_output(out: Path, overwrite: bool, keep: tuple = ()) -> None:
     parent = out.parent if str(out.parent) else Path(".")
     if parent.exists() and not parent.is_dir():
         raise SceneError("-o", str(out), f"lies under {parent}, which is a file, not a folder")
-    probe = out.with_name(out.name + ".probe")
-    try:                                   # can the run write there? (leaves nothing behind)
-        parent.mkdir(parents=True, exist_ok=True)
-        with open(probe, "wb"):
-            pass
-        probe.unlink()
+    try:                                   # can the run write there?
+        _probe_writable(parent, out.name + ".probe")
     except OSError as e:
         raise SceneError("-o", str(out), f"cannot be written: {e.strerror or e}") from None
 

@@ -80,12 +80,9 @@ def run(args) -> int:
         raise SceneError("--shape", args.shape, "must be three positive integers NX,NY,NZ") from None
     import math
 
-    from flowsolvers.geometry import BYTES_PER_NODE, available_memory
-    need, limit = math.prod(shape) * BYTES_PER_NODE, available_memory()
-    if need > limit:                    # refused before anything is allocated, as `run` refuses such a lattice
-        raise SceneError("--shape", args.shape, f"makes {math.prod(shape):.4g} nodes, about {need / 2 ** 30:.3g} GiB, "
-                                                f"more than the {limit / 2 ** 30:.3g} GiB available "
-                                                "(SQUEEZELAB_MEMORY_LIMIT overrides)")
+    from flowsolvers.geometry import BYTES_PER_NODE, refuse_beyond_memory
+    refuse_beyond_memory("--shape", args.shape, math.prod(shape) * BYTES_PER_NODE,    # as `run` refuses a lattice
+                         f"makes {math.prod(shape):.4g} nodes")
     res = measure(shape, args.collision, args.precision, args.steps, args.repeats, args.streaming)
     if args.json:
         print(json.dumps(res))

@@ -96,6 +96,17 @@ def available_memory() -> float:
     return math.inf
 
 
+def refuse_beyond_memory(path: str, value, need: float, what: str, hint: str = "") -> None:
+    """A SceneError naming ``path`` = ``value`` when ``need`` bytes exceed ``available_memory()``: '``what``, about
+    N GiB, more than the M GiB available', then ``hint`` (what a lattice, or a benchmark's shape, is refused by
+    before anything is allocated)."""
+    limit = available_memory()
+    if need > limit:
+        raise SceneError(path, value, f"{what}, about {need / 2 ** 30:.3g} GiB, more than the "
+                                      f"{limit / 2 ** 30:.3g} GiB available (SQUEEZELAB_MEMORY_LIMIT overrides)"
+                                      + (f": {hint}" if hint else ""))
+
+
 def lattice_nodes(dx: float, *axes, per_node: int = BYTES_PER_NODE) -> tuple[int, ...]:
     """Node counts of the axes (length, TOML path, minimum) at grid spacing dx, refused (SceneError naming
     the axis with the most nodes) when the lattice's estimated memory (``per_node`` bytes a node, see
@@ -106,16 +117,11 @@ def lattice_nodes(dx: float, *axes, per_node: int = BYTES_PER_NODE) -> tuple[int
         if not math.isfinite(n) or n > 1e12:
             raise SceneError(path, length, f"is {n:.3g} grid spacings of {dx:g} m: check the units (SI, metres)")
         counts.append(n)
-    need = math.prod(max(n, 1.0) for n in counts) * per_node
-    limit = available_memory()
-    if need > limit:
-        i = max(range(len(axes)), key=lambda k: counts[k])
-        dims = " x ".join(f"{n:.4g}" for n in counts)
-        raise SceneError(axes[i][1], axes[i][0],
-                         f"with units.grid_spacing = {dx:g} m makes a lattice of {dims} nodes, about "
-                         f"{need / 2 ** 30:.3g} GiB, more than the {limit / 2 ** 30:.3g} GiB available "
-                         f"(SQUEEZELAB_MEMORY_LIMIT overrides): check the units (SI, metres) or raise "
-                         f"units.grid_spacing")
+    i = max(range(len(axes)), key=lambda k: counts[k])
+    dims = " x ".join(f"{n:.4g}" for n in counts)
+    refuse_beyond_memory(axes[i][1], axes[i][0], math.prod(max(n, 1.0) for n in counts) * per_node,
+                         f"with units.grid_spacing = {dx:g} m makes a lattice of {dims} nodes",
+                         "check the units (SI, metres) or raise units.grid_spacing")
     return tuple(_nodes(length, dx, path, minimum) for length, path, minimum in axes)
 
 

@@ -116,7 +116,6 @@ class FrictionIBM:
         exchange; the exponential exchange's, refreshed every step (kernels.exponential_friction)."""
         self._weight_sum = (np.zeros(self.field.shape[1:], dtype=np.float64) if self.exponential else None)
         self._buffers = None
-        self._exchanges = 0
         self._flux_cache = None
         self.cfg = cfg
         self.path = context.path("fluid_coupling")
@@ -136,7 +135,6 @@ class FrictionIBM:
                                    self.fluid)
 
     def exchange(self, sim=None):
-        self._exchanges += 1
         if self.two_step:
             if self._u_previous is None:
                 self._u_previous = self.u_field.copy()
@@ -187,14 +185,15 @@ class FrictionIBM:
 
     def _cell_flux(self) -> tuple[float, float]:
         """membrane_flux of the cell, computed once per state for the two observables that read it: the state is
-        the flow solver's ``revision`` (every fluid step, rewind or rescaled flow), the exchanges and the cell's
-        first vertex. Before, the key had no fluid in it, so through a warm-up (fluid steps, no exchange, the
-        cell still) both read the first sample's flux; a solver without ``revision`` is read every time."""
+        the flow solver's ``revision`` (every fluid step, rewind or rescaled flow) and the cell's first vertex (its
+        position and velocity), what the flux reads. Before, the key had no fluid in it (the exchange count
+        stood for it), so through a warm-up (fluid steps, no exchange, the cell still) both read the first sample's
+        flux; a solver without ``revision`` is read every time."""
         cell = self.model.membranes[0]
         revision = getattr(self.solver, "revision", None)
         if revision is None:
             return self.membrane_flux(cell)
-        key = (revision, self._exchanges, cell.x[0, 0], cell.v[0, 0])
+        key = (revision, cell.x[0, 0], cell.v[0, 0])
         if self._flux_cache is None or self._flux_cache[0] != key:
             self._flux_cache = (key, self.membrane_flux(cell))
         return self._flux_cache[1]

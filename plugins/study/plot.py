@@ -332,9 +332,9 @@ def plot_run(path, prefix=None, notes=None, overwrite: bool = True) -> list[Path
         at = run["attrs"].get("failed_at_step")
         notes.append(f"{p} holds a run that is {status}" + (f" (at step {at}: {why})" if why else "")
                      + "; the figures show what it recorded up to the state it holds")
-    written = [plot_profiles(run, Path(prefix + "_profiles.png"))]
+    written = [plot_profiles(run, targets[0])]
     if run["snapshots"]:
-        written.append(plot_outlines(run, Path(prefix + "_outlines.png")))
+        written.append(plot_outlines(run, targets[1]))
     elif notes is not None:
         notes.append(f"{p}: no outlines, /meshes has no snapshots labelled {', '.join(POSITIONS)}")
     return written

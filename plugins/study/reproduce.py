@@ -313,16 +313,11 @@ def _case_task(args):
     return run_case(name, scene, out, overrides)
 
 
-def _text(value) -> str:
-    """An HDF5 string attribute as str (h5py gives bytes or str); '' for None."""
-    if value is None:
-        return ""
-    return value.decode() if isinstance(value, bytes) else str(value)
-
-
 def summarize(name: str, path) -> dict:
     """The summary row of one finished (or failed) case, read from its output."""
     import h5py
+
+    from plugins.study.plot import _text          # an HDF5 string attribute as str (bytes or str)
     with h5py.File(path, "r") as h5:
         a = h5.attrs
         s = h5["series"] if "series" in h5 else {}
@@ -334,7 +329,7 @@ def summarize(name: str, path) -> dict:
                 rel = v / v[0] - 1.0        # against the first sample: the warm-ups hold the membranes still
                 drift = max(drift, float(np.abs(rel).max()))
         val = lambda k, default=float("nan"): (float(a[k]) if k in a else default)  # noqa: E731
-        status = a["status"].decode() if isinstance(a.get("status"), bytes) else str(a.get("status", "?"))
+        status = _text(a.get("status", "?"))
         return {"case": name, "label": CASES[name]["label"] if name in CASES else name, "status": status,
                 "target_velocity_m_s": val("target_velocity"),
                 # in the reading the target was for (protocol.velocity_reading): 'transit' or 'passage'
