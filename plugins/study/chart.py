@@ -8,7 +8,8 @@ IBM) and the collision (BGK). The error of each observable the study reports (ma
 at x_m, centre velocity at x_m, C/C_b at 30 s) is taken against the reference setting (``--reference``;
 default v3000-dx0.5, the finest of the one-knob settings), and plotted against the wall time of the whole
 case. A setting on a finer grid than the reference (the grid ladder's 0.4 and 0.3 um points) is measured
-against a coarser answer: its "error" is its distance from the reference, and the run says so. Runs are cached like the reproduction's (``DIR/cases``).
+against a coarser answer: its "error" is its distance from the reference, and the run says so. Runs are
+cached like the reproduction's (``DIR/cases``).
 """
 from __future__ import annotations
 
