@@ -299,14 +299,35 @@ def mid_run_settings(scene: Scene) -> list[str]:
     return [p for p, f, _ in _settings(scene) if f is not None and f.metadata.get("mid_run")]
 
 
+def _override_keys(path: str, value) -> list[str]:
+    """The keys of an override's dotted TOML path, read as TOML reads them (``"fluid".density`` and
+    ``contact."soft-sphere-wall".cutoff`` name the same keys as without the quotes)."""
+    try:
+        node = tomllib.loads(f"{path} = 0")
+    except tomllib.TOMLDecodeError:
+        node = None
+    keys = []
+    while isinstance(node, dict) and len(node) == 1:
+        (key, node), = node.items()
+        keys.append(key)
+    if node != 0 or not keys:
+        raise SceneError(path, value, "the path must be dotted TOML keys, e.g. fluid.viscosity")
+    if any("." in k for k in keys):
+        raise SceneError(path, value, "no key of a scene holds a dot: write the path's keys without quotes "
+                                      "around the dots, e.g. fluid.viscosity")
+    return keys
+
+
 def parse_override(text: str) -> tuple[str, object]:
-    """``PATH=VALUE`` -> (path, value); VALUE is read as a TOML value, else taken as a string."""
+    """``PATH=VALUE`` -> (path, value); VALUE is read as a TOML value, else taken as a string. The path comes
+    back as its keys joined by dots (quotes around a key dropped, as TOML reads them)."""
     if "=" not in text:
         raise SceneError(text, text, "an override must read PATH=VALUE, e.g. geometry.constriction_width=4.8e-6")
     path, val = text.split("=", 1)
     path = path.strip()
-    if not path or any(not p for p in path.split(".")):
+    if not path:
         raise SceneError(path, val, "the path must be dotted TOML keys, e.g. fluid.viscosity")
+    path = ".".join(_override_keys(path, val.strip()))
     try:
         value = tomllib.loads(f"v = {val}")["v"]
     except tomllib.TOMLDecodeError:
@@ -327,7 +348,23 @@ def set_path(raw: dict, path: str, value):
         node[last] = value
 
 
+def _merge_table(node: dict, key: str, value, path: str) -> None:
+    """``node[key] = value``, where an inline table given for an existing table sets its keys one by one
+    (``--set 'fluid={density=1}'`` changes the density and keeps the viscosity) instead of replacing it."""
+    old = node.get(key)
+    if isinstance(value, dict) and isinstance(old, dict):
+        for k, v in value.items():
+            _merge_table(old, k, v, f"{path}.{k}")
+        return
+    if isinstance(old, dict) and not isinstance(value, dict):
+        raise SceneError(path, value, "is a table in the scene: give its keys (e.g. "
+                                      f"--set {path}.{next(iter(old), 'KEY')}=...) or an inline table {{...}}")
+    node[key] = copy.deepcopy(value)
+
+
 def apply_overrides(raw: dict, overrides: list[str]) -> dict:
+    """The scene dict with ``PATH=VALUE`` overrides applied in order (``parse_override``); an inline table
+    merges into the table it names (``_merge_table``)."""
     raw = copy.deepcopy(raw)
     for text in overrides:
         path, value = parse_override(text)
@@ -338,7 +375,7 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
             if not isinstance(nxt, dict):
                 raise SceneError(path, value, f"{k} is not a table")
             node = nxt
-        node[keys[-1]] = value
+        _merge_table(node, keys[-1], value, path)
     return raw
 
 

@@ -62,6 +62,11 @@ def rows(scenes: Path) -> list[tuple[str, str, str]]:
         ("nucleus larger than its cell", "", f"check {st} --set membrane_model.nucleus.radius=7e-6"),
         ("run.steps = 1e30", "", f"check {ch} --set run.steps=1e30"),
         ("bench lbm beyond the memory", "", "bench lbm --shape 100000,100000,100000"),
+        ("--set 'fluid={density=2000}'", "", f"check {st} --set 'fluid={{density=2000}}'"),
+        ("--set with a quoted key", "", f"check {st} --set '\"fluid\".density=2000'"),
+        ("cell radius 7.6 um in the 15 um channel", "", f"check {st} --set membrane_model.cell.radius=7.6e-6"),
+        ("cell centre beyond the periodic length", "",
+         f"check {st} --set 'membrane_model.cell.center=[80e-6,7.5e-6,7.5e-6]'"),
     ]
 
 

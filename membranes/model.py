@@ -35,13 +35,67 @@ def _vertex_count(instance, attribute, value):
                                                 "a mesh of your own in mesh_file for more")
 
 
-def _largest_wall_distance(geometry) -> float:
-    """The largest distance from a wall of any fluid node (m): the radius of the largest sphere that fits."""
+def deepest_point(geometry, near=None) -> tuple[np.ndarray, float]:
+    """The point of the fluid farthest from any wall and that distance (m): the centre and radius of the
+    largest sphere that fits. The fluid node farthest from a wall (of those as far, the one nearest to
+    ``near``), then refined on the exact shape (``signed_distance``; Nelder-Mead), so that the radius is
+    not off by up to half a spacing."""
+    from scipy.optimize import minimize
     grids = np.meshgrid(*(geometry.node_positions(a) for a in range(3)), indexing="ij")
     pts = np.stack([g[~geometry.solid] for g in grids], axis=1)
     d = geometry.signed_distance(pts)
-    d = d[np.isfinite(d)]
-    return float(d.max()) + 0.5 * geometry.spacing if d.size else np.inf
+    finite_d = np.isfinite(d)
+    if not finite_d.any():
+        return (pts[0] if len(pts) else np.zeros(3)), np.inf
+    dx = geometry.spacing
+    pts, d = pts[finite_d], d[finite_d]
+    ties = pts[d >= d.max() - 1e-9 * dx]
+    start = ties[np.argmin(np.sum((ties - np.asarray(near if near is not None else ties[0])) ** 2, axis=1))]
+    best = minimize(lambda p: -float(geometry.signed_distance(p[None, :])[0]), start, method="Nelder-Mead",
+                    options={"xatol": 1e-4 * dx, "fatol": 1e-6 * dx, "initial_simplex":
+                             start + 0.5 * dx * np.vstack([np.zeros(3), np.eye(3)])})
+    point = best.x if -best.fun >= d.max() else start
+    return point, float(geometry.signed_distance(point[None, :])[0])
+
+
+def _periodic_axes(geometry) -> list[int]:
+    """The axes along which the lattice is periodic: those whose two end layers are not all solid (a wall
+    is a layer of solid nodes outside the fluid; x, the flow direction, is periodic in every geometry)."""
+    solid = geometry.solid
+    return [a for a in range(3) if not (np.take(solid, 0, axis=a).all() and np.take(solid, -1, axis=a).all())]
+
+
+def _refuse_outside_periodic_range(geometry, center, path: str) -> None:
+    """A centre beyond the periodic length along a periodic axis: the kernels would wrap the membrane onto
+    the lattice, while its positions (the passage's position, the outputs) would lie outside the channel."""
+    for a in _periodic_axes(geometry):
+        lo = geometry.origin[a] - 0.5 * geometry.spacing
+        hi = lo + geometry.shape[a] * geometry.spacing
+        if not lo <= center[a] < hi:
+            axis = "xyz"[a]
+            wrapped = lo + (center[a] - lo) % (hi - lo)
+            raise SceneError(f"{path}.center", tuple(center),
+                             f"lies at {axis} = {center[a]:.4g} m, outside the periodic length along {axis}, "
+                             f"{lo:.4g} to {hi:.4g} m; give its place within it (the same place is {axis} = "
+                             f"{wrapped:.4g} m)")
+
+
+def _refuse_placement(geometry, mesh, cfg, mname: str, path: str) -> None:
+    """A membrane with vertices in a wall: its size is at fault where it fits nowhere (moved to the point
+    of the fluid farthest from the walls, a vertex still lies in a wall), else its place."""
+    d = geometry.signed_distance(mesh.vertices)
+    mid = 0.5 * (mesh.vertices.min(axis=0) + mesh.vertices.max(axis=0))
+    point, room = deepest_point(geometry, near=mid)
+    moved = mesh.vertices - mid + point
+    extent = float(np.ptp(mesh.vertices, axis=0).max())
+    if smallest_wall_distance(geometry, moved) <= 0:
+        raise SceneError(f"{path}.mesh_file" if cfg.mesh_file else f"{path}.radius", cfg.mesh_file or cfg.radius,
+                         f"makes the {mname} {extent:.3g} m across, but no point of the fluid is farther than "
+                         f"{room:.3g} m from a wall: it fits nowhere; make it smaller or the channel larger")
+    where = ", ".join(f"{c:.3g}" for c in cfg.center + (point - mid))
+    raise SceneError(f"{path}.center", cfg.center,
+                     f"puts {int(np.sum(d <= 0))} vertices of the {mname} inside a wall (closest {d.min():.3g} m); "
+                     f"move it into the fluid (it fits at [{where}] m, the place farthest from the walls)")
 
 
 @attrs.frozen(kw_only=True)
@@ -281,19 +335,9 @@ class SpringNetworkMembranes:
                 cfg = attrs.evolve(cfg, vertices=n)
             mesh = build_mesh(cfg, cfg.center, path)
             if geometry is not None:
+                _refuse_outside_periodic_range(geometry, cfg.center, path)
                 if smallest_wall_distance(geometry, mesh.vertices) <= 0:
-                    d = geometry.signed_distance(mesh.vertices)
-                    room = _largest_wall_distance(geometry)
-                    extent = float(np.ptp(mesh.vertices, axis=0).max()) / 2.0
-                    if extent >= room:       # it fits nowhere: the size is at fault, not the place
-                        raise SceneError(f"{path}.mesh_file" if cfg.mesh_file else f"{path}.radius",
-                                         cfg.mesh_file or cfg.radius,
-                                         f"makes the {mname} {2 * extent:.3g} m across, but no point of the fluid is "
-                                         f"farther than {room:.3g} m from a wall: it fits nowhere; make it smaller "
-                                         "or the channel larger")
-                    raise SceneError(f"{path}.center", cfg.center,
-                                     f"puts {int(np.sum(d <= 0))} vertices of the {mname} inside a wall "
-                                     f"(closest {d.min():.3g} m); move it into the fluid")
+                    _refuse_placement(geometry, mesh, cfg, mname, path)
             self.membranes.append(Membrane(mname, mesh, cfg, self.units, to_lat, law=law))
         outside = self.nucleus_vertices_outside()
         if outside:

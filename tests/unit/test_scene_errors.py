@@ -170,8 +170,48 @@ def test_an_oversized_membrane_is_blamed_on_its_radius_not_its_center(registry):
     study = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
     with pytest.raises(SceneError, match=r"membrane_model.cell.radius.*fits nowhere"):
         Simulation(load_scene(study, registry, ["membrane_model.cell.radius=2e-5"]), registry)
-    with pytest.raises(SceneError, match=r"membrane_model.cell.center.*inside a wall"):
+    with pytest.raises(SceneError, match=r"membrane_model.cell.center.*inside a wall.*it fits at"):
         Simulation(load_scene(study, registry, ["membrane_model.cell.center=[15e-6,3e-6,7.5e-6]"]), registry)
+    # the 15 um x 15 um channel holds a sphere of radius 7.5 um at most: 7.6 um fits nowhere (before, the room
+    # was the farthest node's distance + dx/2 = 8 um, and the center was blamed); 7.4 um fits at the centre
+    with pytest.raises(SceneError, match=r"membrane_model.cell.radius.*farther than 7.5e-06 m.*fits nowhere"):
+        Simulation(load_scene(study, registry, ["membrane_model.cell.radius=7.6e-6"]), registry)
+    from membranes.model import deepest_point
+    sim = Simulation(load_scene(study, registry, ["membrane_model.cell.radius=7.4e-6", "run.steps=1"]), registry)
+    point, room = deepest_point(sim.context.component("flow_solver").geometry)
+    assert room == pytest.approx(7.5e-6, rel=1e-6)           # half the channel's 15 um width and depth
+    assert point[1:] == pytest.approx([7.5e-6, 7.5e-6], rel=1e-6)
+
+
+def test_a_center_beyond_the_periodic_length_is_refused(registry):
+    """The study channel is 65 um long (periodic in x): a cell centred at x = 80 um would be wrapped onto the
+    lattice by the kernels while its positions (the passage's, the outputs') lie outside the channel."""
+    from core.simulation import Simulation
+    study = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+    for name in ("cell", "nucleus"):
+        with pytest.raises(SceneError, match=rf"membrane_model.{name}.center.*x = 8e-05 m, outside the periodic "
+                                             r"length along x, 0 to 6.5e-05 m.*x = 1.5e-05 m"):
+            Simulation(load_scene(study, registry, [f"membrane_model.{name}.center=[80e-6,7.5e-6,7.5e-6]"]),
+                       registry)
+
+
+def test_an_inline_table_override_merges_and_quoted_keys_are_read_as_toml(registry):
+    """--set 'fluid={density=2000}' changes the density and keeps the scene's other fluid keys (it replaced
+    the whole table, dropping the driving force); a quoted key names the same key as a bare one (the quotes
+    were kept, so '"fluid".density' was an unknown table); a table given a plain value is an error."""
+    study = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+    base = load_scene(study, registry)
+    merged = load_scene(study, registry, ["fluid={density=2000.0}"])
+    assert merged.raw["fluid"]["density"] == 2000.0
+    assert merged.raw["fluid"]["driving"] == base.raw["fluid"]["driving"]
+    assert merged.raw["fluid"]["viscosity"] == base.raw["fluid"]["viscosity"]
+    quoted = load_scene(study, registry, ['"fluid".density=2000.0', 'contact."soft-sphere-wall".cutoff=2e-7'])
+    assert quoted.raw["fluid"] == merged.raw["fluid"]
+    assert quoted.raw["contact"]["soft-sphere-wall"]["cutoff"] == 2e-7
+    with pytest.raises(SceneError, match=r"^fluid = 3: is a table in the scene"):
+        load_scene(study, registry, ["fluid=3"])
+    with pytest.raises(SceneError, match=r"no key of a scene holds a dot"):
+        load_scene(study, registry, ['"fluid.density"=2000.0'])
 
 
 def test_the_stored_scene_reads_back_the_same(registry):
