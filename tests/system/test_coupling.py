@@ -58,7 +58,10 @@ def test_capsule_in_uniform_flow_moves_with_the_fluid(make_sim, coupling):
 
 
 def test_friction_coupling_conserves_total_momentum(make_sim):
-    """Fluid + vertex momentum is constant: the friction force on the vertices is spread back exactly."""
+    """Fluid + vertex momentum is constant: the friction force on the vertices is spread back exactly. The
+    fluid's velocity carries half the last step's force on it (Guo), the opposite of the friction on the
+    vertices, so the total less half the vertices' force is conserved to rounding (it drifted 7e-4 of the
+    total before that term was counted, and the test allowed 1e-3)."""
     scene, U = capsule_scene("friction-ibm", velocity=(0.0, 0.0, 0.0))
     sim = make_sim(scene)
     solver = sim.components["flow_solver"]
@@ -70,14 +73,13 @@ def test_friction_coupling_conserves_total_momentum(make_sim):
     def momentum():
         rho, u = solver.moments()
         fluid = (rho * u).reshape(3, -1).sum(axis=1)
-        return fluid + m.mass * m.v.sum(axis=0)
+        return fluid + m.mass * m.v.sum(axis=0) - 0.5 * m.f.sum(axis=0)
 
     p0 = momentum()
-    sim.run(steps=300)
-    p1 = momentum()
+    for _ in range(3):
+        sim.run(steps=100)
+        np.testing.assert_allclose(momentum(), p0, rtol=0, atol=1e-12 * np.abs(p0).max())
     assert np.abs(solver.moments()[1]).max() > 1e-4            # the fluid has been set moving
-    # exact but for the half-step staggering of the vertex velocity and the Guo half force (both O(F))
-    np.testing.assert_allclose(p1, p0, atol=1e-3 * np.abs(p0).max())
 
 
 def test_soft_sphere_wall_pushes_vertices_off_the_wall(make_sim):

@@ -212,7 +212,9 @@ def test_morse_contact_force_in_si_is_minus_dU_dr_of_eq17(make_sim):
     alpha = 2e6 1/m, r_min = r_cut = 1 um, on a 0.5 um grid: one cell vertex and one nucleus vertex r < r_min
     apart (all others far away) feel |F| = -dU/dr = 2 eps alpha (exp(-2 alpha (r - r_min)) - exp(-alpha (r - r_min)))
     in SI, repulsive along the line between them, equal and opposite (Newton's third law)."""
-    eps, alpha, r_min = 1e-14, 2e6, 1e-6                     # J, 1/m, m (Table II)
+    # J, 1/m, m (Table II; its alpha is printed "2 x 10^-6 m^-1" beside the LB value 2.000, which in 1/[L] is
+    # 2e6 1/m: the printed exponent's sign is read as a slip)
+    eps, alpha, r_min = 1e-14, 2e6, 1e-6
     dx = 5e-7
     scene = {"units": {"grid_spacing": dx, "time_step": 1e-8},
              "components": {"membrane_model": "oif-neohookean", "contact": "morse"},

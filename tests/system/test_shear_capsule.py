@@ -17,8 +17,11 @@ def test_shear_capsule_matches_the_reference(registry):
     sim.run(duration=scene.run.duration)
     d = sim.derived()
     assert d["capillary_number"] == pytest.approx(0.15, rel=1e-3)        # mu gamma_dot a / G_s
+    # mu gamma_dot a / E_s = 0.05: D = 0.26-0.28 (Ramanujan & Pozrikidis 1998, JFM 361, 117; Doddi & Bagchi 2008)
     assert d["taylor_deformation"] == pytest.approx(0.27, rel=0.10)
-    assert 15 < d["inclination_angle"] * 180 / 3.141592653589793 < 40
+    # the inclination starts at 45 deg as Ca -> 0 (Barthes-Biesel & Rallison 1981) and falls with Ca; no
+    # published value at this Ca is at hand for a tighter lower bound (docs/validation.md measures 29.2 deg)
+    assert 20 < d["inclination_angle"] * 180 / 3.141592653589793 < 45
     assert abs(d["cell_volume_drift"]) < 0.02
     assert len(rep.history) > 10
 

@@ -63,6 +63,11 @@ def test_the_body_force_is_iterated_to_the_target_velocity(squeeze_run):
 
 
 def test_passage_follows_the_study_fig6(squeeze_run):
+    """A qualitative check of the passage's shape, in the sense of the study's Fig. 6(a)-(c): the cell slows at
+    the entrance and speeds up inside, lengthens and flattens. The factors (0.99, 1.3, 1.8 D0, 0.75 H0) are
+    thresholds chosen for this check, not values read from Fig. 6; the independent bounds are the slit's
+    width (H cannot fall below the 5 um gap less the wall cut-offs), the 1 % volumes the study relies on,
+    and the nucleus inside the cell. The quantitative comparison with Table III is docs/validation.md's."""
     runner, h5 = squeeze_run
     s = h5["series"]
     x, v = s["cell_centroid_x"][:], s["cell_velocity"][:]

@@ -157,9 +157,10 @@ def test_a_viscous_capsule_in_uniform_flow_moves_with_the_fluid_and_carries_its_
     solver.initialize(velocity=np.broadcast_to(U, solver.geometry.shape + (3,)))
     m = sim.components["membrane_model"].membranes[0]
 
-    def momentum():
+    def momentum():             # less half the vertices' last force: the Guo half force in u (test_coupling.py)
         rho, u = solver.moments()
-        return (rho * u).reshape(3, -1).sum(axis=1) + (m.mass * m.v.sum(axis=0) if coupling == "friction-ibm" else 0)
+        return (rho * u).reshape(3, -1).sum(axis=1) + (m.mass * m.v.sum(axis=0) - 0.5 * m.f.sum(axis=0)
+                                                       if coupling == "friction-ibm" else 0)
 
     sim.run(steps=1000)
     p0 = momentum()
@@ -168,7 +169,7 @@ def test_a_viscous_capsule_in_uniform_flow_moves_with_the_fluid_and_carries_its_
     drift = (m.centroid() - x0) / 500
     fluid = solver.moments()[1].reshape(3, -1).mean(axis=1)
     np.testing.assert_allclose(drift, fluid, atol=0.01 * 0.01)
-    np.testing.assert_allclose(momentum(), p0, atol=1e-3 * np.abs(p0).max())
+    np.testing.assert_allclose(momentum(), p0, rtol=0, atol=1e-12 * np.abs(p0).max())
     x_painted = m.x.copy()
     sim.run(steps=1)                          # the rates are set before each fluid step, from these positions
     mu = np.transpose(solver.fields()["viscosity"].value(), (2, 1, 0))      # [z, y, x]

@@ -26,7 +26,8 @@ def test_decay_rate():
     b = loading.decay_rate(30.0, 1e-6)
     assert b == pytest.approx(BETA, rel=1e-14)
     assert math.exp(-b * 30.0) == pytest.approx(1e-6, rel=1e-12)
-    assert loading.BETA == pytest.approx(0.46051701859880917, rel=1e-14)
+    # the study, Sec. III D: A_pore / A_0 = 1e-6 after 30 s, so beta = ln(1e6) / 30 s
+    assert loading.BETA == pytest.approx(math.log(1e6) / 30.0, rel=1e-14)
 
 
 @pytest.mark.parametrize("pore_area", [1e-14, 3e-11, 3.5e-10, 3e-9])
@@ -59,6 +60,9 @@ def test_small_pore_limit():
 
 
 def test_thickness_conserves_bilayer_volume():
+    """L = L0 / (1 + eps): the project's thickness rule (a bilayer of constant volume; literature-notes.md marks it
+    derived, not a published law), with L0 = 4 nm. This checks that the rule is implemented as stated, not that
+    it is physics."""
     eps = np.array([0.0, 0.5, 1.0, 3.0])
     h = loading.membrane_thickness(eps, 4e-9)
     np.testing.assert_allclose(h * (1 + eps), 4e-9, rtol=1e-15)

@@ -121,14 +121,14 @@ def test_exponential_exchange_runs_where_the_explicit_one_is_refused_and_keeps_m
     m = sim.components["membrane_model"].membranes[0]
     m.v[:, 0] = 0.02
 
-    def momentum():
+    def momentum():             # less half the vertices' last force: the Guo half force in u (test_coupling.py)
         rho, u = solver.moments()
-        return (rho * u).reshape(3, -1).sum(axis=1) + m.mass * m.v.sum(axis=0)
+        return (rho * u).reshape(3, -1).sum(axis=1) + m.mass * m.v.sum(axis=0) - 0.5 * m.f.sum(axis=0)
 
     p0 = momentum()
     sim.run(steps=200)
     assert np.isfinite(m.x).all()
-    np.testing.assert_allclose(momentum(), p0, atol=1e-3 * np.abs(p0).max())
+    np.testing.assert_allclose(momentum(), p0, rtol=0, atol=1e-12 * np.abs(p0).max())
     uv = np.empty_like(m.x)
     K.interpolate_delta4(solver.moments()[1], m.x, uv)
     slip = np.abs(uv - m.v).max()
@@ -165,9 +165,15 @@ def test_the_guard_reads_the_exponential_exchange_within_its_measured_range(make
     from core.stability import check_scene, failed
     scene = tomllib.loads((Path(__file__).parents[2] / "scenes" / "study_squeeze.toml").read_text())
     scene["fluid_coupling"].update(scale=1e4, exchange="exponential")
-    limits = check_scene(make_sim(scene))
+    sim = make_sim(scene)
+    limits = check_scene(sim)
     beta = next(lim for lim in limits if lim.quantity.startswith("effective zeta dt N_w"))
-    assert beta.status == "OK" and 0.8 < beta.value < 0.8161
+    # saturated (zeta / mu = lambda >> 1): beta = m / (m + M) of the heavier-per-vertex membrane, M = rho / N_w
+    coupling = sim.components["fluid_coupling"]
+    nw, rho = coupling.vertices_per_node(), coupling.solver.density_lattice
+    expected = max(m.mass / (m.mass + rho / nw) for m in sim.components["membrane_model"].membranes)
+    assert beta.value == pytest.approx(expected, rel=1e-9)
+    assert beta.status == "OK"                  # below EXPONENTIAL_BETA_MEASURED (0.816 at tau 0.53)
     assert not failed(limits)
     scene["fluid_coupling"]["stencil"] = "trilinear"
     beta = next(lim for lim in check_scene(make_sim(scene)) if lim.quantity.startswith("effective zeta dt N_w"))

@@ -217,10 +217,15 @@ def test_moduli_conversions_eq12_16():
     c = MembraneConfig(shear_modulus=3.0310889132455354e-4, bending_modulus=5e-18 / np.sqrt(3))
     assert c.k_s == pytest.approx(7e-4)
     assert c.k_b == pytest.approx(5e-18)
+    # Table II's cell (k_s = 7e-4, k_al = 2e-5, k_ag = 3e-4 N/m) by hand, Eq. 12-15:
+    # G = 7e-4 sqrt(3)/4 = 3.0311e-4; K = 7e-4 sqrt(3)/2 + 2e-5/2 + 3e-4/2 = 6.0622e-4 + 1.6e-4 = 7.6622e-4 N/m;
+    # Y = 4 K G / (K + G) = 8.6876e-4 N/m (Eq. 14 is printed 4K/G / (K + G), not a modulus: read as 4KG / (K + G),
+    # the 2D Young's modulus of a network with these K and G); nu = (K - G) / (K + G) = 0.43308
     m = macroscopic_moduli(7e-4, 2e-5, 3e-4)
-    assert m["shear_modulus"] == pytest.approx(7e-4 * np.sqrt(3) / 4)
-    assert m["poisson_ratio"] == pytest.approx((m["compression_modulus"] - m["shear_modulus"])
-                                               / (m["compression_modulus"] + m["shear_modulus"]))
+    assert m["shear_modulus"] == pytest.approx(3.0311e-4, rel=1e-4)
+    assert m["compression_modulus"] == pytest.approx(7.6622e-4, rel=1e-4)
+    assert m["young_modulus"] == pytest.approx(8.6876e-4, rel=1e-4)
+    assert m["poisson_ratio"] == pytest.approx(0.43308, rel=1e-4)
 
 
 def test_nucleus_vertex_count_follows_the_equal_friction_rule(make_sim):

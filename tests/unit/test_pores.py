@@ -9,13 +9,16 @@ from scipy.stats import norm
 from damage_models import pores
 from membranes.mesh import sphere, triangle_areas
 
-K_A = 0.25          # N/m
-GAMMA = 3.5e-11     # J/m
+K_A = 0.25          # N/m: K_A = 250 mJ/m^2, the study below Eq. 21
+GAMMA = 3.5e-11     # J/m: the line tension k_c = 3.5e-11 J/m, the study below Eq. 21
 MEAN, STD = 1.04, 0.07
 
 
 def free_energy(r, area, area0):
-    """Tolpekina et al. 2004: line energy of the pore rim plus the elastic energy of the stretched rest."""
+    """Line energy of the pore rim plus the elastic energy of the stretched rest (the form recalled from Tolpekina
+    et al. 2004, not checked against that paper): its stationary points solve the cubic below, whose largest
+    root in trigonometric form is the study's printed Eq. 21 (R = 2 sqrt(dA / 3 pi) cos(alpha / 3), cos alpha =
+    -(k_c / 2 K_A)(A0 / pi)(dA / 3 pi)^-3/2): the check is against Eq. 21."""
     return 2 * math.pi * GAMMA * r + K_A / (2 * area0) * (area - area0 - math.pi * r * r) ** 2
 
 
@@ -90,8 +93,9 @@ def test_no_root_threshold(area0):
 
 
 def test_threshold_strain_of_a_study_triangle():
-    """A 2000-vertex cell of radius 6 um has triangles of ~1.13e-13 m^2: pores open past ~1.5 % strain."""
-    assert 0.01 < pores.threshold_strain(1.13e-13) < 0.02
+    """A 2000-vertex cell of radius 6 um has triangles of ~1.13e-13 m^2: pores open where Eq. 21's cos(alpha)
+    reaches -1, the cubic's double root, dA^3 = 27 pi (k_c A0 / K_A)^2 / 4: dA / A0 = 0.015436 by hand."""
+    assert pores.threshold_strain(1.13e-13) == pytest.approx(0.015436, rel=1e-4)
 
 
 @pytest.mark.parametrize("factor", [1e2, 1e4, 1e6])

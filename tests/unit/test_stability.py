@@ -223,7 +223,9 @@ def test_the_example_scenes_pass(registry, name):
 
 
 def test_friction_guard_on_the_study(registry):
-    """10 x Eq. 19 runs the study's passage; 50 x and 100 x blow up within 600 and 90 steps."""
+    """The guard's verdict on the study scene's friction: 10 x Eq. 19 passes, 50 x and 100 x are refused, naming
+    the field and zeta in kg/s. (That 50 x and 100 x blow up, within 600 and 90 steps, was measured by runs the
+    README records; no run here. tests/system/test_stability_guard.py runs a friction blow-up.)"""
     def fluid_side(scale):
         sim = build(registry, SCENES / "study_squeeze.toml", [f"fluid_coupling.scale={scale}"])
         return [lim for lim in sim.components["fluid_coupling"].stability_limits()
@@ -235,7 +237,9 @@ def test_friction_guard_on_the_study(registry):
 
 
 # thresholds measured with capsules in a periodic box (springs off, uniform flow), as beta = zeta N_w:
-# (stencil, tau, lower end of the unstable bracket)
+# (stencil, tau, lower end of the unstable bracket). Values recorded from this project's runs (README, the
+# stability map), not an independent source: the test checks that the guard's limit stays below what was
+# measured; a change to the coupling that moves the thresholds needs these measured again.
 MEASURED_BETA = [("delta4", 0.51, 0.216), ("delta4", 0.53, 0.41), ("delta4", 0.56, 0.79), ("delta4", 0.65, 2.25),
                  ("delta4", 0.8, 3.05), ("delta4", 1.1, 3.16), ("trilinear", 0.51, 0.036),
                  ("trilinear", 0.53, 0.050), ("trilinear", 0.56, 0.072), ("trilinear", 0.8, 0.177),
