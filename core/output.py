@@ -377,6 +377,21 @@ def write_xdmf(h5_path: Path, shape, spacing: float, origin, time_value: float):
     _write_sidecar(sidecars(h5_path)[0], text)
 
 
+def _unstorable_state(sim, text: str):
+    """The error for a component's snapshot() that a checkpoint cannot store (``text``: core.checkpoint's, with
+    the path ``.../components/#i/...``): a SceneError naming the component, else a TypeError saying so."""
+    import re
+
+    from core.errors import SceneError
+    found = re.search(r"/components/#(\d+)", text)
+    if found is None:
+        return TypeError(f"the run's checkpoint cannot be stored: {text}")
+    kind, name, comp = sim.component_at(int(found.group(1)))
+    return SceneError(f"components.{kind}", name,
+                      f"its state (a {type(comp).__qualname__}'s snapshot()) cannot go into a checkpoint: {text}; "
+                      "a snapshot holds dicts, lists and tuples of numbers, strings, None and numpy arrays")
+
+
 class OutputFile:
     """Everything a run writes, rewritten atomically at each flush."""
 
@@ -396,10 +411,29 @@ class OutputFile:
         """The run is over: let another process write this file."""
         release_output(self.path)
 
-    def flush(self, status: str, fields: bool = True, checkpoint: dict | None = None):
-        """Rewrite the whole file; with ``checkpoint`` (a tree, core.runner) also /checkpoint."""
+    def flush(self, status: str, fields: bool | None = None, checkpoint: dict | None = None):
+        """Rewrite the whole file; with ``checkpoint`` (a tree, core.runner) also /checkpoint. ``fields``: write
+        /fluid (None: the scene's ``output.fields``). A failure while writing removes the partial OUT.h5.tmp
+        and leaves the file as it was."""
         sim = self.sim
+        if fields is None:
+            fields = bool(getattr(getattr(sim.scene, "output", None), "fields", True))
         tmp = self.path.with_name(self.path.name + ".tmp")
+        try:
+            grid = self._write(tmp, status, fields, checkpoint)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        os.replace(tmp, self.path)
+        if self.meshes:
+            write_mesh_xdmf(self.path, self.meshes)
+        if grid is not None:
+            write_xdmf(self.path, *grid, sim.time)
+        self._last_flush = time.monotonic()
+
+    def _write(self, tmp: Path, status: str, fields: bool, checkpoint: dict | None):
+        """The file's whole content into ``tmp``; returns the fields' grid (shape, spacing, origin) or None."""
+        sim = self.sim
         derived = sim.derived()
         with h5py.File(tmp, "w") as h5:
             for k, v in derived.items():
@@ -445,10 +479,8 @@ class OutputFile:
                     d.attrs["doc"] = doc
             if checkpoint is not None:
                 from core.checkpoint import write_tree
-                write_tree(h5.create_group("checkpoint"), checkpoint)
-        os.replace(tmp, self.path)
-        if self.meshes:
-            write_mesh_xdmf(self.path, self.meshes)
-        if grid is not None:
-            write_xdmf(self.path, *grid, sim.time)
-        self._last_flush = time.monotonic()
+                try:
+                    write_tree(h5.create_group("checkpoint"), checkpoint)
+                except TypeError as e:
+                    raise _unstorable_state(sim, str(e)) from None
+        return grid

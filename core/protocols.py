@@ -282,6 +282,14 @@ def check_component(kind: str, component, name: str, provider: str = "") -> None
     """SceneError naming every member of ``kind``'s protocol that ``component`` (built for the scene's
     ``components.<kind> = name``) lacks; nested protocols (each membrane, the solver's geometry) too."""
     from core.errors import SceneError
+    by = f" (provided by {provider})" if provider else ""
+    state = [callable(getattr(component, m, None)) for m in ("snapshot", "restore")]
+    if state[0] != state[1]:
+        has, lacks = ("snapshot", "restore") if state[0] else ("restore", "snapshot")
+        raise SceneError(f"components.{kind}", name,
+                         f"the {kind} this builds{by}, a {type(component).__qualname__}, has {has}() but no "
+                         f"{lacks}(): a component with a state offers both (a checkpoint, a resume and the "
+                         "velocity targeting's rewind restore what snapshot() returned), or neither")
     protocol = PROTOCOLS.get(kind)
     if protocol is None:
         return
@@ -293,7 +301,6 @@ def check_component(kind: str, component, name: str, provider: str = "") -> None
         for i, item in enumerate(value if many else [value]):
             missing += [f"{attr}[{i}].{m}" if many else f"{attr}.{m}" for m in missing_members(item, inner)]
     if missing:
-        by = f" (provided by {provider})" if provider else ""
         raise SceneError(f"components.{kind}", name,
                          f"the {kind} this builds{by}, a {type(component).__qualname__}, lacks " + ", ".join(missing)
                          + f": a {kind} offers " + ", ".join(required_members(protocol))

@@ -224,6 +224,19 @@ class Simulation:
 
         self.add_operation(Operation("keep-good-state", "reporter", keep, interval=interval))
 
+    def component_at(self, index: int) -> tuple[str, str, object]:
+        """(kind, name, component) of ``all_components()[index]``, the numbering of ``snapshot``."""
+        i = 0
+        for kind, comp in self.components.items():
+            many = comp if isinstance(comp, list) else [comp]
+            names = self.scene.components.get(kind, ())
+            names = list(names) if isinstance(names, tuple) else [names] * len(many)
+            for j, c in enumerate(many):
+                if i == index:
+                    return kind, (names[j] if j < len(names) else type(c).__name__), c
+                i += 1
+        raise IndexError(index)
+
     def all_components(self) -> list:
         out = []
         for comp in self.components.values():

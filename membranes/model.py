@@ -362,15 +362,22 @@ class SpringNetworkMembranes:
             m.add_internal_forces(self.neo_hookean)
 
     def snapshot(self) -> dict:
-        """Copies of every membrane's positions, velocities and forces."""
-        return {m.name: (m.x.copy(), m.v.copy(), m.f.copy()) for m in self.membranes}
+        """Copies of every membrane's positions, velocities and forces, and what the checks reported so far
+        (``lost_physics``)."""
+        out = {m.name: (m.x.copy(), m.v.copy(), m.f.copy()) for m in self.membranes}
+        out["lost_physics"] = {kind: dict(r) for kind, r in self.lost_physics.items()}
+        return out
 
     def restore(self, snap: dict):
+        """Back to a snapshot's membranes. The reported findings are over the whole run: a rewind (in this
+        process) keeps the ones found since, a resumed run (a new process) gets the checkpoint's back."""
         for m in self.membranes:
             x, v, f = snap[m.name]
             m.x[...] = x
             m.v[...] = v
             m.f[...] = f
+        for kind, r in (snap.get("lost_physics") or {}).items():
+            self.lost_physics.setdefault(kind, dict(r))
 
     def nucleus_vertices_outside(self) -> int:
         """How many nucleus vertices lie outside the cell membrane (winding number below 1, counted along a ray:

@@ -157,3 +157,16 @@ def test_more_bad_inputs_name_their_field(tmp_path):
     assert r.returncode == 2 and "is a folder" in r.stderr, r.stderr
     r = squeezelab("check", str(ROOT / "scenes" / "channel.toml"), "--set", "fluid.density=1e308", cwd=tmp_path)
     assert r.returncode == 2 and "fluid.density = 1e+308" in r.stderr, r.stderr      # it named the viscosity alone
+
+
+def test_output_fields_false_writes_no_fluid(tmp_path):
+    """output.fields = false: no /fluid and no OUT.xmf (the setting was never read: every file had the fields)."""
+    scene = str(ROOT / "scenes" / "channel.toml")
+    base = ["--set", "run.warmup.enabled=false", "--set", "run.steps=5"]
+    for fields, expect in (("false", False), ("true", True)):
+        out = tmp_path / f"{fields}.h5"
+        r = squeezelab("run", scene, "-o", str(out), *base, "--set", f"output.fields={fields}", cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        with h5py.File(out) as h5:
+            assert ("fluid" in h5) is expect and "series" in h5
+        assert out.with_suffix(".xmf").exists() is expect

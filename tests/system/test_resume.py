@@ -328,3 +328,31 @@ def test_the_flow_checks_name_the_runs_step_after_a_re_warm_up(registry, make_si
         sim.run(steps=400)
     assert solver.steps == sim.step + 1 + 5
     assert f"at step {sim.step} " in str(err.value) and f"step {solver.steps}" not in str(err.value)
+
+
+# a small cell in the channel, every check reporting a volume drift (on_lost_physics = "report")
+CELL = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+        "components": {"flow_solver": "lbm-d3q19", "collision": "trt", "geometry": "channel",
+                       "membrane_model": "oif-neohookean", "fluid_coupling": "friction-ibm"},
+        "fluid": {"driving": {"mode": "body_force", "body_force": [2e9, 0.0, 0.0]}},
+        "geometry": {"length": 16e-6, "width": 8e-6, "depth": 8e-6, "constriction_length": 4e-6,
+                     "constriction_width": 4e-6},
+        "membrane_model": {"check_interval": 1e-8, "on_lost_physics": "report", "max_volume_drift": 1e-12,
+                           "cell": {"vertices": 100, "radius": 2.0e-6, "center": [4e-6, 4e-6, 4e-6]}},
+        "run": {"steps": 200, "warmup": {"enabled": False}},
+        "output": {"series_interval": 1e-8, "good_state_interval": 5e-8}}
+
+
+def test_what_the_checks_reported_survives_a_resume(registry, tmp_path):
+    """The lost-physics record (on_lost_physics = "report") is over the whole run: resumed at step 120, the file
+    says "from step 1 ... in 199 checks" as the straight run does. It was not in the membranes' snapshot, so
+    the resumed run said "from step 120 ... in 80 checks"."""
+    straight = tmp_path / "straight.h5"
+    assert Runner(load_scene(CELL, registry), registry, straight, quiet=True).execute() == 0
+    r = Interrupting(load_scene(CELL, registry), registry, tmp_path / "part.h5", quiet=True)
+    r.stop = ("run", 120)
+    assert r.execute() == 130
+    assert Runner.resume(tmp_path / "part.h5", registry, tmp_path / "resumed.h5", quiet=True).execute() == 0
+    with h5py.File(straight) as h5:
+        assert "from step 1 " in h5.attrs["lost_physics"]
+    assert differences(straight, tmp_path / "resumed.h5") == []

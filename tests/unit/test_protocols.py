@@ -216,3 +216,61 @@ def test_a_failure_after_a_rewind_falls_back_to_the_state_rewound_to(tmp_path):
         assert f.attrs["status"] == "failed" and f.attrs["failed_at_step"] == 7
         assert f["series/time"][-1] == pytest.approx(4e-8)
         assert int(f.attrs["steps"]) == 4
+
+
+class HalfStateReporter:
+    """A third party's reporter with a snapshot() and no restore()."""
+
+    def __init__(self, cfg, context):
+        pass
+
+    def snapshot(self):
+        return {}
+
+
+class SetStateReporter:
+    """A third party's reporter whose state is a set, which a checkpoint cannot store."""
+
+    def __init__(self, cfg, context):
+        self.seen = {1, 2}
+
+    def snapshot(self):
+        return {"seen": self.seen}
+
+    def restore(self, snap):
+        self.seen = set(snap["seen"])
+
+
+class StatePlugin:
+    @hookimpl
+    def squeezelab_components(self):
+        return [ComponentSpec(kind="reporter", name="half-state", factory=HalfStateReporter),
+                ComponentSpec(kind="reporter", name="set-state", factory=SetStateReporter)]
+
+
+def _channel(reporter: str) -> dict:
+    return {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+            "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box", "reporter": reporter},
+            "geometry": {"length": 6e-6, "width": 6e-6, "depth": 6e-6},
+            "run": {"steps": 5, "warmup": {"enabled": False}}}
+
+
+def test_a_component_with_a_state_offers_snapshot_and_restore(tmp_path):
+    """A snapshot() without restore() passed the build and raised an AttributeError at a resume or the first
+    rewind; it is refused when the scene is built, naming the component."""
+    reg = Registry(plugin_manager(extra_plugins=[StatePlugin()]))
+    with pytest.raises(SceneError, match=r"components.reporter = 'half-state'.*HalfStateReporter, has snapshot\(\) "
+                                         r"but no restore\(\)"):
+        Simulation(load_scene(_channel("half-state"), reg), reg)
+
+
+def test_a_state_a_checkpoint_cannot_store_names_its_component(tmp_path):
+    """A set in a snapshot stopped the run at its first checkpoint with a TypeError naming '#3' and left
+    OUT.h5.tmp behind; it is a SceneError naming the component, and no partial file is left."""
+    from core.runner import Runner
+    reg = Registry(plugin_manager(extra_plugins=[StatePlugin()]))
+    runner = Runner(load_scene(_channel("set-state"), reg), reg, tmp_path / "out.h5", quiet=True)
+    with pytest.raises(SceneError, match=r"components.reporter = 'set-state'.*SetStateReporter's snapshot\(\)\) "
+                                         r"cannot go into a checkpoint: cannot checkpoint a set"):
+        runner.run()
+    assert not (tmp_path / "out.h5.tmp").exists()
