@@ -300,6 +300,10 @@ def build_parser():
         spec.add_arguments(bp)
         bp.set_defaults(func=spec.run)
     for spec in reg.commands.values():
+        if spec.name in sub.choices:         # a plugin's command named like one of ours (run, check, bench, ...)
+            print(f"warning: the command {spec.name!r} of the plugin {spec.provider!r} is named like squeezelab's "
+                  "own and is left out (rename it)", file=sys.stderr)
+            continue
         cp = sub.add_parser(spec.name, parents=[common], help=spec.summary, conflict_handler="resolve")
         spec.add_arguments(cp)
         cp.set_defaults(func=spec.run)

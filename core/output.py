@@ -240,8 +240,8 @@ def lock_output(h5_path) -> None:
             if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
                 holder = os.pread(fd, 200, 0).decode(errors="replace").strip() or "a process"
                 os.close(fd)
-                raise SceneError("-o", str(h5_path), f"is being written by another squeezelab run ({holder}): "
-                                                     "let it finish (or stop it), or give another output path") from None
+                raise SceneError("output", str(h5_path), f"is being written by another squeezelab run ({holder}): "
+                                                         "let it finish (or stop it), or write elsewhere (-o)") from None
             os.close(fd)
             print(f"warning: {key}.lock cannot be locked ({e.strerror}): a second run writing {h5_path} would "
                   "not be refused", file=sys.stderr)

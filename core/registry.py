@@ -95,6 +95,14 @@ class Registry:
     def _collect(self):
         for provider, result in self._call_each("squeezelab_components"):
             for spec in result or ():
+                if not isinstance(spec, ComponentSpec):
+                    self._left_out(provider, "squeezelab_components", f"returned {spec!r}, not a ComponentSpec")
+                    continue
+                if spec.config_cls is not None and not attrs.has(spec.config_cls):
+                    self._left_out(provider, "squeezelab_components",
+                                   f"gives {spec.kind} {spec.name!r} the config class {spec.config_cls!r}, which is "
+                                   "not an attrs class (@attrs.frozen(kw_only=True), core.scene reads its fields)")
+                    continue
                 spec = attrs.evolve(spec, provider=provider)
                 key = (spec.kind, spec.name)
                 if key in self._components:
@@ -123,11 +131,31 @@ class Registry:
         trace = os.environ.get("SQUEEZELAB_TRACE_PLUGINS", "") not in ("", "0")
         for impl in getattr(self.pm.hook, hook_name).get_hookimpls():
             provider = self._provider_of(impl.plugin)
-            result = impl.function()
+            try:
+                result = impl.function()
+            except Exception as e:
+                said = e.args[0] if e.args and isinstance(e.args[0], str) else str(e)     # attrs: (text, ...)
+                self._left_out(provider, hook_name, f"raised {type(e).__name__}: {said}", impl.plugin)
+                continue
             if trace:
                 print(f"squeezelab hook {hook_name} of {provider} ({impl.plugin_name}) --> {result!r}",
                       file=sys.stderr)
+            expect = dict if hook_name in ("squeezelab_fidelity_charts", "squeezelab_scenes") else (list, tuple)
+            if result is not None and not isinstance(result, expect):
+                self._left_out(provider, hook_name, f"returned a {type(result).__name__}, not a "
+                                                    f"{'dict' if expect is dict else 'list'}", impl.plugin)
+                continue
             yield provider, result
+
+    def _left_out(self, provider: str, hook_name: str, what: str, plugin=None):
+        """A third-party plugin's hook that cannot be used: warn, naming the provider, and leave it out (one
+        broken plugin must not break every command). Squeezelab's own, or a plugin given in-process, raises."""
+        third_party = plugin is None or id(plugin) in getattr(self.pm, "third_party", ())
+        text = f"the squeezelab plugin {provider!r}: its hook {hook_name} {what}"
+        if not third_party or provider.lower() == DISTRIBUTION:
+            raise SceneError(f"plugin {provider}", hook_name, what)
+        print(f"warning: {text}; it is left out", file=sys.stderr)
+        self.pm.broken.append(f"{provider} ({hook_name})")
 
     def _add_named(self, table: dict, what: str, name: str, value, provider: str):
         """Enter a named benchmark, command, chart or scene. A name given twice keeps the first and warns,
@@ -170,7 +198,9 @@ class PluginManager(pluggy.PluginManager):
         self.providers: dict[int, str] = {}
         """id(plugin) -> the distribution that registered it."""
         self.broken: list[str] = []
-        """Third-party plugins that failed to import (left out, with a warning)."""
+        """Third-party plugins, or hooks of them, that failed (left out, with a warning)."""
+        self.third_party: set[int] = set()
+        """id(plugin) of the plugins loaded from another distribution's entry points."""
 
 
 def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginManager:
@@ -182,7 +212,10 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginMa
             dist = ep.dist.metadata["Name"] if ep.dist is not None else None
             if only_ours and (dist or "").lower() != DISTRIBUTION:
                 continue
-            if pm.get_plugin(ep.name) is not None or pm.is_blocked(ep.name):
+            # an entry point's name is unique within its distribution only: keyed by both (a third party's
+            # `plugins = ...` hid squeezelab's own `plugins` entry point, silently)
+            name = f"{dist or '?'}:{ep.name}"
+            if pm.get_plugin(name) is not None or pm.is_blocked(name):
                 continue
             try:
                 plugin = ep.load()
@@ -194,11 +227,32 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginMa
                       f"{type(e).__name__}: {e}", file=sys.stderr)
                 pm.broken.append(broken)
                 continue
-            pm.register(plugin, name=ep.name)
+            if pm.is_registered(plugin):       # the same module through a second copy of the metadata
+                continue
+            pm.register(plugin, name=name)
             providers[id(plugin)] = dist or ep.value
+            if (dist or "").lower() != DISTRIBUTION:
+                pm.third_party.add(id(plugin))
     for plugin in extra_plugins:
         pm.register(plugin)
+    _check_hook_names(pm)
     return pm
+
+
+def _check_hook_names(pm: PluginManager) -> None:
+    """A @hookimpl whose name is no squeezelab hook (a misspelling: ``squeezelab_component``) would never be
+    called: a warning naming the plugin and the hooks there are (an error for squeezelab's own)."""
+    from pluggy import PluginValidationError
+    try:
+        pm.check_pending()
+    except PluginValidationError as e:
+        provider = pm.providers.get(id(e.plugin)) or pm.get_name(e.plugin) or "?"
+        known = ", ".join(sorted(n for n in dir(hookspecs) if n.startswith("squeezelab_")))
+        if id(e.plugin) not in pm.third_party:
+            raise SceneError(f"plugin {provider}", "hooks", f"{e}; the hooks are {known}") from None
+        print(f"warning: the squeezelab plugin {provider!r} implements a hook squeezelab does not have ({e}); "
+              f"it is never called (the hooks are {known})", file=sys.stderr)
+        pm.broken.append(f"{provider} (an unknown hook)")
 
 
 _DEFAULT: Registry | None = None

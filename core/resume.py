@@ -53,8 +53,31 @@ class Resumable:
                 "series_samples": len(self.series.time), "mesh_snapshots": len(self.meshes.time),
                 "mesh_layout": self.meshes.layout(), "attrs": dict(self.out.attrs), "rewinds": self.rewinds}
 
-    def _keep_good_position(self, sim):
-        self.good_position = self.position(checked=False)
+    def _keep_good(self, sim):
+        """Keep the good state and where the run stands (its position, the recorders' lengths) together. They
+        were two operations: a second Ctrl-C between them left a checkpoint of one step's state with the
+        position of the good state before, which resumed to series shorter than the straight run's."""
+        self._holding_signals = True
+        try:
+            sim.last_good = sim.snapshot()
+            self.good_position = self.position(checked=False)
+        finally:
+            self._holding_signals = False
+        if self._interrupt_pending:
+            self._interrupt_pending = False
+            raise KeyboardInterrupt
+
+    def keep_good_between_stages(self):
+        """Keep the state now as the good state, with no stage under way: where a protocol has changed the state
+        outside any stage (the velocity targeting's rewind to the warm-up's end and its rescaled flow). A
+        failure or an interruption in the next stage, which keeps no good state of its own (a re-warm-up runs
+        the fluid alone), then falls back here with a checkpoint: before, such a file had none, and `run
+        --resume` refused it. Resumed from it, the protocol's position starts that stage afresh."""
+        stage, self._stage = self._stage, None
+        try:
+            self._keep_good(self.sim)
+        finally:
+            self._stage = stage
 
     def _checkpoint(self, state: dict, position: dict) -> dict:
         return {"format": CHECKPOINT_FORMAT, "numba_threads": partitions(),

@@ -67,10 +67,8 @@ class Runner(Resumable):
                 sim.add_operation(Operation("mesh-snapshots", "reporter", self.meshes.sample,
                                             interval=self.meshes.interval))
             sim.subscribe("mark", lambda s, label="": self.meshes.sample(s, label))
-        sim.keep_good_state(sim.steps_for(o.good_state_interval))
-        # where the run stood when the good state was kept (right after it, in the same reporter pass)
-        sim.add_operation(Operation("keep-good-position", "reporter", self._keep_good_position,
-                                    interval=sim.steps_for(o.good_state_interval)))
+        # the good state and where the run stood then, in one operation (``_keep_good``)
+        sim.keep_good_state(sim.steps_for(o.good_state_interval), keep=self._keep_good)
         self.out = OutputFile(self.out_path, sim, self.series, self.meshes if self.meshes else None)
         self.stages: list[tuple[str, int, float]] = []
         """(label, steps, wall seconds) of every stage run so far."""
@@ -91,6 +89,9 @@ class Runner(Resumable):
         self._resume: dict | None = None
         """The position of the checkpoint a resumed run goes on from (core.resume), until its stage is reached."""
         self._stop_requested = False
+        self._holding_signals = False
+        """True while the good state and its position are kept: a second Ctrl-C then waits until both are."""
+        self._interrupt_pending = False
         self._stopped_at: int | None = None
         self.good_position = self.position(checked=False)
         """The position that goes with ``sim.last_good``."""
@@ -263,6 +264,9 @@ class Runner(Resumable):
             def on_signal(signum, frame):
                 stopped_by["signal"] = signum
                 if self._stop_requested:
+                    if self._holding_signals:           # keeping the good state: stop right after it
+                        self._interrupt_pending = True
+                        return
                     raise KeyboardInterrupt
                 self._stop_requested = True
                 print(f"stopping at the end of this step ({signal.Signals(signum).name}; Ctrl-C again to stop at "

@@ -214,15 +214,17 @@ class Simulation:
             comps[i].restore(s)
         self.step = snap["step"]
 
-    def keep_good_state(self, interval: int):
+    def keep_good_state(self, interval: int, keep: Callable | None = None):
         """Snapshot the state every ``interval`` steps, after that step's checks have passed (a reporter-role
-        operation runs after every check). ``last_good`` is what a failed run falls back to."""
+        operation runs after every check). ``last_good`` is what a failed run falls back to. ``keep(sim)``, if
+        given, is the operation instead: it sets ``last_good`` and what goes with it (core.runner keeps the
+        run's position beside it, in one operation)."""
         self.last_good = self.snapshot()
 
-        def keep(sim):
+        def keep_state(sim):
             sim.last_good = sim.snapshot()
 
-        self.add_operation(Operation("keep-good-state", "reporter", keep, interval=interval))
+        self.add_operation(Operation("keep-good-state", "reporter", keep or keep_state, interval=interval))
 
     def component_at(self, index: int) -> tuple[str, str, object]:
         """(kind, name, component) of ``all_components()[index]``, the numbering of ``snapshot``."""

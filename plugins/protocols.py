@@ -170,6 +170,9 @@ class SqueezePassage(WarmUpThen):
                     f_next = self.next_force(cfg.target_velocity)
                     runner.rewind(self.start)
                     self.solver.scale_flow(f_next / self.passages[0][0])
+                    self.iteration, self.stage_phase = it, "re-warm-up"
+                    # the rescaled flow: what a failure or an interruption in the re-warm-up falls back to
+                    runner.keep_good_between_stages()
                 self.iteration, self.stage_phase = it, "re-warm-up"
                 runner.warm_up(self.steady(), roles=("fluid",), label=f"re-warm-up {it}")
                 sim.step = self.start["step"]                 # the re-warm-up stands in for the warm-up: same clock

@@ -356,3 +356,56 @@ def test_what_the_checks_reported_survives_a_resume(registry, tmp_path):
     with h5py.File(straight) as h5:
         assert "from step 1 " in h5.attrs["lost_physics"]
     assert differences(straight, tmp_path / "resumed.h5") == []
+
+
+class SecondCtrlCWhileKeeping(Runner):
+    """Two Ctrl-C land while the good state of step 100 is being kept (between the state and its position)."""
+
+    def position(self, checked=True):
+        if not checked and self.sim.step == 100 and not self._stop_requested:
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)
+        return super().position(checked)
+
+
+def test_a_second_ctrl_c_while_the_good_state_is_kept_resumes_bit_for_bit(registry, tmp_path):
+    """The good state and its position are kept in one operation, and a second Ctrl-C waits for both: before,
+    it could land between two operations, and the checkpoint paired step 100's state with step 95's position
+    (the resumed series were 5 samples short of the straight run's)."""
+    straight = tmp_path / "straight.h5"
+    assert Runner(load_scene(CELL, registry), registry, straight, quiet=True).execute() == 0
+    part = tmp_path / "part.h5"
+    assert SecondCtrlCWhileKeeping(load_scene(CELL, registry), registry, part, quiet=True).execute() == 130
+    assert checkpoint_at(part)[3] == 100
+    assert Runner.resume(part, registry, tmp_path / "resumed.h5", quiet=True).execute() == 0
+    assert differences(straight, tmp_path / "resumed.h5") == []
+
+
+def test_a_failure_in_a_re_warm_up_keeps_a_checkpoint_to_resume_from(registry, tmp_path):
+    """A run that fails in the re-warm-up after the velocity targeting's rewind (here fluid.max_mach set too
+    low for the rescaled flow) falls back to the rescaled flow at the re-warm-up's start, with a checkpoint of
+    it: before, the file said it held the last good state but had no checkpoint, and `run --resume --set
+    fluid.max_mach=...` was refused. Resumed with the threshold raised, the run is the one straight through."""
+    scene = tomllib.loads(STUDY.read_text())
+    scene["geometry"].update(length=32e-6, width=10e-6, depth=10e-6, constriction_length=8e-6,
+                             constriction_width=5e-6)
+    del scene["membrane_model"]["nucleus"], scene["contact"]["morse"]
+    scene["components"]["contact"] = ["soft-sphere-wall"]
+    scene["membrane_model"]["cell"].update(vertices=100, radius=3e-6, center=[8e-6, 5e-6, 5e-6])
+    scene["fluid"]["driving"]["body_force"] = [1e8, 0.0, 0.0]
+    scene["protocol"].update(target_velocity=0.6, velocity_tolerance=0.04, exit_margin=0.0, max_passage_time=2e-4)
+    scene["run"] = {"warmup": {"tolerance": 1e-4, "check_interval": 1e-6, "max_time": 2e-3}}
+    scene["output"].update(mesh_interval=0.0)
+    straight = tmp_path / "straight.h5"
+    assert Runner(load_scene(scene, registry, ["fluid.max_mach=0.3"]), registry, straight, quiet=True).execute() == 0
+    failing = tmp_path / "failed.h5"
+    assert Runner(load_scene(scene, registry, ["fluid.max_mach=0.0121"]), registry, failing,
+                  quiet=True).execute() == 3
+    with h5py.File(failing) as h5:
+        assert h5.attrs["status"] == "failed" and "checkpoint" in h5
+        assert h5["checkpoint"].attrs["step"] == h5.attrs["warmup_steps"] < h5.attrs["failed_at_step"]
+        assert h5["checkpoint"].attrs["stage"] == ""           # between stages: the re-warm-up starts afresh
+    assert main(["-q", "run", "--resume", str(failing), "--set", "fluid.max_mach=0.3"]) == 0
+    diff = differences(straight, failing)
+    assert [d for d in diff if not d.startswith(("attribute resume_changes", "attribute failed_at_step",
+                                                  "attribute failure", "attribute resumed_from"))] == []

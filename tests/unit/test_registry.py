@@ -176,3 +176,68 @@ def test_a_plugin_collision_with_a_bad_rate_is_blamed_on_the_collision(installed
     with pytest.raises(SceneError, match=r"collision.*omega- = 2\.5.*\[collision\]") as e:
         Simulation(load_scene(scene, reg), reg)
     assert "viscosity" not in str(e.value)
+
+
+def _fake_distribution(root: Path, dist: str, module: str, source: str, entry: str = "plugin") -> None:
+    """An installed-looking third-party distribution under ``root``: its metadata, one entry point ``entry``
+    of the squeezelab group pointing at ``module``, and the module's ``source``."""
+    info = root / f"{dist.replace('-', '_')}-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[squeezelab]\n{entry} = {module}\n")
+    (root / f"{module}.py").write_text(source)
+
+
+PLUGIN_HEAD = "import dataclasses\nfrom core import hookimpl\nfrom core.registry import ComponentSpec\n"
+
+
+def test_a_third_party_entry_point_named_like_ours_hides_nothing(tmp_path, monkeypatch):
+    """Entry point names are unique within a distribution only: a third party's `plugins = ...` was skipped
+    as if it were squeezelab's own `plugins` (and, listed first, hid ours: no reporter, no protocol)."""
+    _fake_distribution(tmp_path, "sq-foo", "sq_foo_plugin", PLUGIN_HEAD + (
+        "@hookimpl\ndef squeezelab_components():\n"
+        "    return [ComponentSpec(kind='collision', name='foo-trt', factory=lambda c, x: None)]\n"),
+        entry="plugins")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    reg = Registry(plugin_manager())
+    assert "foo-trt" in reg.names("collision")
+    assert "squeeze" in reg.names("reporter") and "squeeze-passage" in reg.names("protocol")
+
+
+@pytest.mark.parametrize("body, said", [
+    ("@hookimpl\ndef squeezelab_components():\n    return [ComponentSpec(kind='collisions', name='x', "
+     "factory=None)]\n", "its hook squeezelab_components raised ValueError: 'kind' must be in"),
+    ("@dataclasses.dataclass(frozen=True)\nclass Cfg:\n    a: float = 1.0\n"
+     "@hookimpl\ndef squeezelab_components():\n    return [ComponentSpec(kind='collision', name='dc-trt', "
+     "factory=lambda c, x: None, config_cls=Cfg)]\n", "which is not an attrs class"),
+    ("@hookimpl\ndef squeezelab_components():\n    return ComponentSpec(kind='collision', name='one', "
+     "factory=lambda c, x: None)\n", "returned a ComponentSpec, not a list"),
+    ("@hookimpl\ndef squeezelab_component():\n    return []\n", "implements a hook squeezelab does not have"),
+], ids=["raises", "not-attrs", "not-a-list", "misspelt-hook"])
+def test_a_broken_third_party_hook_is_named_and_left_out(tmp_path, body, said):
+    """A third party's hook that raises, a config class that is not an attrs class, a result that is not a
+    list, a misspelt hook: each broke every command with a traceback (or, the misspelling, was silent); now a
+    warning names the distribution, and squeezelab's own commands and components work."""
+    _fake_distribution(tmp_path, "sq-bad", "sq_bad_plugin", PLUGIN_HEAD + body)
+    import os
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(Path(__file__).resolve().parents[2])]))
+    r = subprocess.run([sys.executable, "-m", "core.cli", "plugins"], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "'sq-bad'" in r.stderr and said in r.stderr
+    assert "lbm-d3q19" in r.stdout and "squeeze-passage" in r.stdout
+
+
+def test_a_plugin_command_named_like_ours_is_left_out_with_a_warning(tmp_path):
+    """A plugin's `check` command raised argparse's conflict on every command; it is left out, and named."""
+    _fake_distribution(tmp_path, "sq-cmd", "sq_cmd_plugin", PLUGIN_HEAD + (
+        "from core.registry import CommandSpec\n"
+        "@hookimpl\ndef squeezelab_commands():\n"
+        "    return [CommandSpec(name='check', summary='mine', add_arguments=lambda p: None, run=lambda a: 0)]\n"))
+    import os
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(Path(__file__).resolve().parents[2])]))
+    r = subprocess.run([sys.executable, "-m", "core.cli", "check", "--help"], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+    assert "the command 'check' of the plugin 'sq-cmd' is named like squeezelab's own" in r.stderr
