@@ -180,7 +180,10 @@ class FrictionIBM:
         area vectors. A membrane the fluid cannot cross has both 0; with the volume term holding the volume,
         net stays near 0 while through measures the fluid that passes in at one side and out at the other."""
         uv = np.empty_like(membrane.x)
-        K.interpolate(self.u_field, membrane.x, self.delta4, uv, self.fluid)
+        if self.delta4 and self.fluid is None:       # the friction pass's read by rows (3 x faster, half the compile)
+            K.interpolate_delta4_rows(self.u_field, membrane.x, uv)
+        else:
+            K.interpolate(self.u_field, membrane.x, self.delta4, uv, self.fluid)
         return K.membrane_flux(uv, membrane.v, membrane.x, membrane.triangles)
 
     def _cell_flux(self) -> tuple[float, float]:

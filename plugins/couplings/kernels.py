@@ -250,23 +250,39 @@ def _delta4_rows(uf, n0, n1, n2, pos, v, exchange, force_vertex, ff, scale, lo, 
                         ax += wab * wx[c] * u0[o]
                         ay += wab * wx[c] * u1[o]
                         az += wab * wx[c] * u2[o]
-        frx, fry, frz = _exchange(exchange, v, force_vertex, i, ax, ay, az)
-        for a in range(4):
-            for b in range(4):
-                row = (kz[a] * n1 + ky[b]) * n2
-                c = -scale * wz[a] * wy[b]
-                sx, sy, sz = c * frx, c * fry, c * frz
-                if straight:
-                    o = np.uint64(row + x0)
-                    _row_spread(f0, o, w0, w1, w2, w3, sx)
-                    _row_spread(f1, o, w0, w1, w2, w3, sy)
-                    _row_spread(f2, o, w0, w1, w2, w3, sz)
-                else:
-                    for q in range(4):
-                        o = np.uint64(row + kx[q])
-                        f0[o] += wx[q] * sx
-                        f1[o] += wx[q] * sy
-                        f2[o] += wx[q] * sz
+        if exchange is None:          # interpolate_delta4_rows: the read alone (numba prunes this when compiling)
+            force_vertex[i, 0] = ax
+            force_vertex[i, 1] = ay
+            force_vertex[i, 2] = az
+        else:
+            frx, fry, frz = _exchange(exchange, v, force_vertex, i, ax, ay, az)
+            for a in range(4):
+                for b in range(4):
+                    row = (kz[a] * n1 + ky[b]) * n2
+                    c = -scale * wz[a] * wy[b]
+                    sx, sy, sz = c * frx, c * fry, c * frz
+                    if straight:
+                        o = np.uint64(row + x0)
+                        _row_spread(f0, o, w0, w1, w2, w3, sx)
+                        _row_spread(f1, o, w0, w1, w2, w3, sy)
+                        _row_spread(f2, o, w0, w1, w2, w3, sz)
+                    else:
+                        for q in range(4):
+                            o = np.uint64(row + kx[q])
+                            f0[o] += wx[q] * sx
+                            f1[o] += wx[q] * sy
+                            f2[o] += wx[q] * sz
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False)
+def interpolate_delta4_rows(field, pos, out):
+    """out[v, d] = field[d] interpolated at pos[v] with the whole 4-point delta (no fluid mask), row by row:
+    ``_delta4_rows`` without its exchange (``exchange`` None, a branch numba removes when it compiles), so the
+    read is the friction pass's. ``interpolate``'s numbers to rounding; the leak observables read the cell's
+    fluid velocity with it (README, Performance, "The leak's read by rows")."""
+    n0, n1, n2 = field.shape[1], field.shape[2], field.shape[3]
+    uf = field.reshape(3, n0 * n1 * n2)
+    _delta4_rows(uf, n0, n1, n2, pos, pos, None, out, uf, 0.0, 0, pos.shape[0])
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True, boundscheck=False, inline="always")

@@ -37,6 +37,14 @@ def test_the_flux_reading_interpolates_as_the_coupling_does(delta4):
     K.interpolate(u, pos, delta4, a)
     (K.interpolate_delta4 if delta4 else R.interpolate_trilinear)(u, pos, b)
     np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+    if delta4:      # the read by rows the study's flux takes (no fluid mask): stencils wrapping on every axis here
+        c = np.empty_like(pos)
+        K.interpolate_delta4_rows(u, pos, c)
+        np.testing.assert_allclose(c, b, rtol=1e-12, atol=1e-14)
+        inside = np.ascontiguousarray(rng.uniform(2.0, 4.0, (60, 3)))     # no wrap: the straight rows
+        K.interpolate_delta4_rows(u, inside, c)
+        K.interpolate_delta4(u, inside, b)
+        np.testing.assert_allclose(c, b, rtol=1e-12, atol=1e-14)
 
 
 @pytest.mark.parametrize("delta4", [False, True])
