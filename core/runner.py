@@ -89,6 +89,8 @@ class Runner(Resumable):
         self._resume: dict | None = None
         """The position of the checkpoint a resumed run goes on from (core.resume), until its stage is reached."""
         self._stop_requested = False
+        self._final_write = False
+        """True while an interrupted or failed run writes its file: further signals wait for it."""
         self._holding_signals = False
         """True while the good state and its position are kept: a second Ctrl-C then waits until both are."""
         self._interrupt_pending = False
@@ -262,6 +264,10 @@ class Runner(Resumable):
         stopped_by = {"signal": signal.SIGINT}
         if threading.current_thread() is threading.main_thread():
             def on_signal(signum, frame):
+                if self._final_write:                   # the file that says where the run stopped: finish it
+                    print(f"writing {self.out_path}; the run stops once it is complete", file=sys.stderr,
+                          flush=True)
+                    return
                 stopped_by["signal"] = signum
                 if self._stop_requested:
                     if self._holding_signals:           # keeping the good state: stop right after it
@@ -269,6 +275,10 @@ class Runner(Resumable):
                         return
                     raise KeyboardInterrupt
                 self._stop_requested = True
+                if self.finished:
+                    print(f"the steps are done; {signal.Signals(signum).name} again stops the post-processing "
+                          "at once (the file then holds the last good state)", file=sys.stderr, flush=True)
+                    return
                 print(f"stopping at the end of this step ({signal.Signals(signum).name}; Ctrl-C again to stop at "
                       "once)", file=sys.stderr, flush=True)
             # SIGTERM (schedulers, `timeout`) and SIGHUP (a closed terminal) stop the run as Ctrl-C does
@@ -277,6 +287,7 @@ class Runner(Resumable):
         try:
             self.run()
         except KeyboardInterrupt:
+            self._final_write = True
             consistent = self._stopped_at == sim.step      # stopped at a step boundary, not inside a step
             checkpoint = self.checkpoint() if consistent else self.good_checkpoint()
             self.out.flush("interrupted", checkpoint=checkpoint)
@@ -291,6 +302,7 @@ class Runner(Resumable):
                   file=sys.stderr)
             return 128 + int(stopped_by["signal"])
         except SimulationError as e:
+            self._final_write = True
             failed_at = sim.step
             checkpoint = self.good_checkpoint()
             sim.restore(sim.last_good)

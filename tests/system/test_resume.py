@@ -409,3 +409,22 @@ def test_a_failure_in_a_re_warm_up_keeps_a_checkpoint_to_resume_from(registry, t
     diff = differences(straight, failing)
     assert [d for d in diff if not d.startswith(("attribute resume_changes", "attribute failed_at_step",
                                                   "attribute failure", "attribute resumed_from"))] == []
+
+
+def test_a_ctrl_c_while_the_interrupted_file_is_written_waits_for_it(registry, tmp_path, capsys):
+    """Writing the interrupted run's file takes seconds for the study case; a further Ctrl-C then escaped
+    ``execute`` (a traceback, the file left as the last flush had it). It now waits for the file."""
+    r = Interrupting(load_scene(CELL, registry), registry, tmp_path / "i.h5", quiet=True)
+    r.stop = ("run", 50)
+    flush = r.out.flush
+
+    def flush_and_press_ctrl_c(status, *args, **kw):
+        if status == "interrupted":
+            r._stop_requested = True                   # as after a first Ctrl-C; this is the second
+            os.kill(os.getpid(), signal.SIGINT)
+        return flush(status, *args, **kw)
+
+    r.out.flush = flush_and_press_ctrl_c
+    assert r.execute() == 130
+    assert checkpoint_at(tmp_path / "i.h5") == ("interrupted", "main", "run", 50)
+    assert "the run stops once it is complete" in capsys.readouterr().err
