@@ -377,6 +377,18 @@ def write_xdmf(h5_path: Path, shape, spacing: float, origin, time_value: float):
     _write_sidecar(sidecars(h5_path)[0], text)
 
 
+def _drop_stale_sidecar(h5_path: Path) -> None:
+    """An OUT.xmf of this file's fields where the file now holds none (``output.fields = false``, a file
+    written before that setting was read and resumed in place): it would point ParaView at a /fluid that is
+    gone. Only a sidecar that names this file is removed."""
+    xmf = h5_path.with_suffix(".xmf")
+    try:
+        if xmf.is_file() and f"{h5_path.name}:/fluid" in xmf.read_text(errors="replace"):
+            xmf.unlink()
+    except OSError:
+        pass
+
+
 def _unstorable_state(sim, text: str):
     """The error for a component's snapshot() that a checkpoint cannot store (``text``: core.checkpoint's, with
     the path ``.../components/#i/...``): a SceneError naming the component, else a TypeError saying so."""
@@ -429,6 +441,10 @@ class OutputFile:
             write_mesh_xdmf(self.path, self.meshes)
         if grid is not None:
             write_xdmf(self.path, *grid, sim.time)
+        elif fields:
+            pass                                  # a scene without fluid fields: no sidecar was ever written
+        else:
+            _drop_stale_sidecar(self.path)
         self._last_flush = time.monotonic()
 
     def _write(self, tmp: Path, status: str, fields: bool, checkpoint: dict | None):

@@ -93,15 +93,17 @@ class Registry:
         return providers.get(id(plugin)) or self.pm.get_name(plugin) or "?"
 
     def _collect(self):
-        for provider, result in self._call_each("squeezelab_components"):
+        for provider, result, plugin in self._call_each("squeezelab_components", with_plugin=True):
             for spec in result or ():
                 if not isinstance(spec, ComponentSpec):
-                    self._left_out(provider, "squeezelab_components", f"returned {spec!r}, not a ComponentSpec")
+                    self._left_out(provider, "squeezelab_components", f"returned {spec!r}, not a ComponentSpec",
+                                   plugin)
                     continue
                 if spec.config_cls is not None and not attrs.has(spec.config_cls):
                     self._left_out(provider, "squeezelab_components",
                                    f"gives {spec.kind} {spec.name!r} the config class {spec.config_cls!r}, which is "
-                                   "not an attrs class (@attrs.frozen(kw_only=True), core.scene reads its fields)")
+                                   "not an attrs class (@attrs.frozen(kw_only=True), core.scene reads its fields)",
+                                   plugin)
                     continue
                 spec = attrs.evolve(spec, provider=provider)
                 key = (spec.kind, spec.name)
@@ -124,7 +126,7 @@ class Registry:
             for name, path in (result or {}).items():
                 self._add_named(self.scenes, "scene", name, str(path), provider)
 
-    def _call_each(self, hook_name: str):
+    def _call_each(self, hook_name: str, with_plugin: bool = False):
         """``(provider, result)`` of each implementation of a hook, in registration order, attributed to the
         distribution that registered it; with ``SQUEEZELAB_TRACE_PLUGINS`` each call and its result is printed.
         (Each implementation is called once, by itself: pluggy's combined call would lose who gave what.)"""
@@ -145,12 +147,12 @@ class Registry:
                 self._left_out(provider, hook_name, f"returned a {type(result).__name__}, not a "
                                                     f"{'dict' if expect is dict else 'list'}", impl.plugin)
                 continue
-            yield provider, result
+            yield (provider, result, impl.plugin) if with_plugin else (provider, result)
 
-    def _left_out(self, provider: str, hook_name: str, what: str, plugin=None):
+    def _left_out(self, provider: str, hook_name: str, what: str, plugin):
         """A third-party plugin's hook that cannot be used: warn, naming the provider, and leave it out (one
         broken plugin must not break every command). Squeezelab's own, or a plugin given in-process, raises."""
-        third_party = plugin is None or id(plugin) in getattr(self.pm, "third_party", ())
+        third_party = id(plugin) in getattr(self.pm, "third_party", ())
         text = f"the squeezelab plugin {provider!r}: its hook {hook_name} {what}"
         if not third_party or provider.lower() == DISTRIBUTION:
             raise SceneError(f"plugin {provider}", hook_name, what)
@@ -241,18 +243,22 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginMa
 
 def _check_hook_names(pm: PluginManager) -> None:
     """A @hookimpl whose name is no squeezelab hook (a misspelling: ``squeezelab_component``) would never be
-    called: a warning naming the plugin and the hooks there are (an error for squeezelab's own)."""
-    from pluggy import PluginValidationError
-    try:
-        pm.check_pending()
-    except PluginValidationError as e:
-        provider = pm.providers.get(id(e.plugin)) or pm.get_name(e.plugin) or "?"
-        known = ", ".join(sorted(n for n in dir(hookspecs) if n.startswith("squeezelab_")))
-        if id(e.plugin) not in pm.third_party:
-            raise SceneError(f"plugin {provider}", "hooks", f"{e}; the hooks are {known}") from None
-        print(f"warning: the squeezelab plugin {provider!r} implements a hook squeezelab does not have ({e}); "
-              f"it is never called (the hooks are {known})", file=sys.stderr)
-        pm.broken.append(f"{provider} (an unknown hook)")
+    called: a warning naming the plugin and the hooks there are for a third party's, an error for squeezelab's
+    own or a plugin given in-process. Every plugin is checked (pluggy's ``check_pending`` stops at the first)."""
+    known = ", ".join(sorted(n for n in dir(hookspecs) if n.startswith("squeezelab_")))
+    for name in sorted(vars(pm.hook)):
+        caller = getattr(pm.hook, name)
+        if not hasattr(caller, "get_hookimpls") or caller.spec is not None:
+            continue
+        for impl in caller.get_hookimpls():
+            if getattr(impl, "optionalhook", False):
+                continue
+            provider = pm.providers.get(id(impl.plugin)) or pm.get_name(impl.plugin) or "?"
+            what = f"implements a hook squeezelab does not have, {name!r}; it is never called (the hooks are {known})"
+            if id(impl.plugin) not in pm.third_party:
+                raise SceneError(f"plugin {provider}", name, what)
+            print(f"warning: the squeezelab plugin {provider!r} {what}", file=sys.stderr)
+            pm.broken.append(f"{provider} (the unknown hook {name})")
 
 
 _DEFAULT: Registry | None = None

@@ -240,6 +240,7 @@ class Runner(Resumable):
         for c in self.sim.all_components():      # post-processing at the end of the run (e.g. drug loading)
             if hasattr(c, "finish"):
                 c.finish(self.sim)
+        self._final_write = True                 # a signal now waits for the finished file
         self.out.flush("finished")
         return "finished"
 

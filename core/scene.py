@@ -335,6 +335,18 @@ def parse_override(text: str) -> tuple[str, object]:
     return path, value
 
 
+def override_paths(text: str) -> list[str]:
+    """The dotted paths a ``PATH=VALUE`` override sets: PATH, or for an inline table (which merges key by key,
+    ``_merge_table``) the paths of its leaves (``fluid={density=1}`` sets ``fluid.density`` only)."""
+    path, value = parse_override(text)
+
+    def leaves(prefix, v):
+        if isinstance(v, dict) and v:
+            return [p for k, w in v.items() for p in leaves(f"{prefix}.{k}", w)]
+        return [prefix]
+    return leaves(path, value)
+
+
 def set_path(raw: dict, path: str, value):
     """Set the dotted TOML ``path`` of a scene dict in place (tables created as needed); ``None`` removes
     the entry. Sweeps and charts describe their settings as such changes."""
@@ -430,7 +442,7 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     if "fidelity" in raw:                 # [fidelity] mode = "auto": the chart's setting (core/fidelity.py)
         from core.fidelity import resolve, structure_fidelity
         base = None if isinstance(source, dict) else Path(source).resolve().parent
-        raw = resolve(raw, registry, base, keep=[parse_override(t)[0] for t in overrides or []])
+        raw = resolve(raw, registry, base, keep=[p for t in overrides or [] for p in override_paths(t)])
         fidelity = structure_fidelity(raw["fidelity"])
     else:
         from core.fidelity import FidelityConfig

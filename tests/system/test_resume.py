@@ -428,3 +428,21 @@ def test_a_ctrl_c_while_the_interrupted_file_is_written_waits_for_it(registry, t
     assert r.execute() == 130
     assert checkpoint_at(tmp_path / "i.h5") == ("interrupted", "main", "run", 50)
     assert "the run stops once it is complete" in capsys.readouterr().err
+
+
+def test_a_ctrl_c_while_the_finished_file_is_written_waits_for_it(registry, tmp_path, capsys):
+    """The same for the finished file: a second Ctrl-C there raised inside the write, and the run's file then
+    said 'interrupted', with the last good state, though every step had run."""
+    r = Runner(load_scene(CELL, registry), registry, tmp_path / "f.h5", quiet=True)
+    flush = r.out.flush
+
+    def flush_and_press_ctrl_c(status, *args, **kw):
+        if status == "finished":
+            r._stop_requested = True                   # as after a first Ctrl-C in the post-processing
+            os.kill(os.getpid(), signal.SIGINT)
+        return flush(status, *args, **kw)
+
+    r.out.flush = flush_and_press_ctrl_c
+    assert r.execute() == 0
+    with h5py.File(tmp_path / "f.h5") as h5:
+        assert h5.attrs["status"] == "finished" and h5.attrs["steps"] == 200

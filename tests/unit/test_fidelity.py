@@ -77,6 +77,11 @@ def test_auto_applies_the_chosen_changes_and_records_them(registry, chart):
     kept = load_scene(scene_with({"mode": "auto", "tolerance": 0.1, "chart": str(chart)}), registry,
                       ["membrane_model.cell.vertices=1000"])     # --set wins over the chart
     assert kept.raw["membrane_model"]["cell"]["vertices"] == 1000 and kept.raw["fluid"]["precision"] == "f32"
+    # an inline table sets its leaves only (it merges): the chart's fluid.precision still applies beside it
+    # (the whole [fluid] table was kept from the chart, as when an inline table replaced it)
+    merged = load_scene(scene_with({"mode": "auto", "tolerance": 0.1, "chart": str(chart)}), registry,
+                        ["fluid={density=1000.0}", "membrane_model.cell={vertices=1000}"])
+    assert merged.raw["fluid"]["precision"] == "f32" and merged.raw["membrane_model"]["cell"]["vertices"] == 1000
     text = describe(s.raw, registry)
     assert "'cheap'" in text and "b 9.0%" in text and "extrapolation" in text
     plain = load_scene(scene_with({"mode": "as-given", "tolerance": 0.1, "chart": str(chart)}), registry)

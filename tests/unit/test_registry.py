@@ -241,3 +241,30 @@ def test_a_plugin_command_named_like_ours_is_left_out_with_a_warning(tmp_path):
                        env=env, timeout=120)
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
     assert "the command 'check' of the plugin 'sq-cmd' is named like squeezelab's own" in r.stderr
+
+
+def test_an_in_process_plugin_with_a_broken_hook_raises_and_every_plugin_is_checked(tmp_path, monkeypatch):
+    """A plugin given in-process (``extra_plugins``) is the caller's own code: a result that is not a
+    ComponentSpec, or a misspelt hook, raises (a third party's is a warning); the misspelt hook of a plugin
+    registered after a third party's misspelt one is found too (pluggy's check stops at the first)."""
+    from core import hookimpl
+
+    class NotASpec:
+        @hookimpl
+        def squeezelab_components(self):
+            return ["not a spec"]
+
+    with pytest.raises(SceneError, match="not a ComponentSpec"):
+        Registry(plugin_manager(load_entry_points=False, extra_plugins=[NotASpec()]))
+
+    class Misspelt:
+        @hookimpl
+        def squeezelab_scene(self):
+            return {}
+
+    _fake_distribution(tmp_path, "sq-typo", "sq_typo_plugin", PLUGIN_HEAD + (
+        "@hookimpl\ndef squeezelab_component():\n    return []\n"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    with pytest.raises(SceneError, match="squeezelab_scene"):
+        plugin_manager(extra_plugins=[Misspelt()])
