@@ -33,16 +33,19 @@ from core.units import SI_UNIT, UnitSystem
 # Field helpers: units and checks live in the field metadata, so messages and docs can show them.
 
 
-def quantity(default, unit: str | None = None, doc: str = "", check=None, mid_run: bool = False, **kw):
+def quantity(default, unit: str | None = None, doc: str = "", check=None, mid_run: bool = False,
+             file: bool = False, **kw):
     """An attrs field carrying its physical quantity (a key of core.units.DIMENSIONS) and a doc.
 
     ``mid_run``: the setting may change when a run is resumed (``squeezelab run --resume OUT.h5 --set ...``):
-    a stop condition or a failure threshold, never a parameter of the physics or of the schedule."""
+    a stop condition or a failure threshold, never a parameter of the physics or of the schedule.
+    ``file``: a path to a file the scene reads; a relative one is made absolute when the scene is loaded
+    (``_absolute_files``), so that the stored /scene reads the same file from any folder."""
     validators = []
     if check is not None:
         validators.append(check)
     return attrs.field(default=default, validator=validators or None,
-                       metadata={"quantity": unit, "doc": doc, "mid_run": mid_run}, **kw)
+                       metadata={"quantity": unit, "doc": doc, "mid_run": mid_run, "file": file}, **kw)
 
 
 def positive(instance, attribute, value):
@@ -528,5 +531,32 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
             configs[kind] = config_of(kind, chosen_names, table, t)
     full = dict(raw)
     full["components"] = {k: list(v) if isinstance(v, tuple) else v for k, v in components.items()}
-    return Scene(units=core["units"], run=core["run"], output=core["output"], components=components,
-                 configs=configs, source=dump_toml(full), raw=full, fidelity=fidelity)
+    scene = Scene(units=core["units"], run=core["run"], output=core["output"], components=components,
+                  configs=configs, source=dump_toml(full), raw=full, fidelity=fidelity)
+    base = None if isinstance(source, dict) else Path(source).resolve().parent
+    absolute = _absolute_files(scene, base, {p for t in overrides or [] for p in override_paths(t)})
+    if absolute:
+        for path, value in absolute.items():
+            set_path(full, path, value)
+        return load_scene(full, registry)
+    return scene
+
+
+def _absolute_files(scene: Scene, base: Path | None, overridden: set) -> dict:
+    """path -> absolute path of each relative file setting (``quantity(..., file=True)``, e.g. a mesh_file).
+    A path written in the scene file is read from the scene file's folder where the file is there, else from
+    the working folder (as before); one given with --set, or in a scene built as a dict, from the working
+    folder. Before, every relative path was read from the working folder when the run started, so `run
+    --resume` (or a re-run of the stored /scene) from another folder could not find the mesh."""
+    out = {}
+    for path, field, value in _settings(scene):
+        if field is None or not field.metadata.get("file") or not isinstance(value, str) or not value:
+            continue
+        p = Path(value).expanduser()
+        if p.is_absolute():
+            continue
+        if base is not None and path not in overridden and (base / p).exists():
+            out[path] = str((base / p).resolve())
+        else:
+            out[path] = str(p.resolve())
+    return out

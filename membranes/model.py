@@ -108,7 +108,10 @@ class MembraneConfig:
     radius: float = quantity(6e-6, "length", "radius (m); the study's cell: D/2 = 6 um", check=positive)
     center: tuple[float, float, float] = quantity((0.0, 0.0, 0.0), "length", "centre (m)", check=finite)
     mesh_file: str = quantity("", None, "mesh of the relaxed shape (.off; STL, PLY, OBJ, VTK, ... with the extra "
-                                        "'mesh', membranes.mesh.read_mesh); scaled to the radius, moved to center")
+                                        "'mesh', membranes.mesh.read_mesh); scaled to the radius, moved to center. "
+                                        "A relative path is read from the scene file's folder (else the working "
+                                        "folder; from --set, the working folder) and stored absolute",
+                              file=True)
     stretching: float = quantity(7e-4, "surface_tension", "k_s (Eq. 7), Table II: 7e-4 N/m", check=non_negative)
     shear_modulus: float | None = quantity(None, "surface_tension", "G; if given, k_s = 4 G / sqrt(3) (Eq. 12)",
                                            check=optional_positive)

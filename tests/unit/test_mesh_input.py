@@ -122,3 +122,41 @@ def test_each_wing_is_the_edge_of_the_same_index(tmp_path):
         assert np.array_equal(mesh.wings[:, :2], mesh.edges)
         assert np.all(mesh.edges[:, 0] < mesh.edges[:, 1])
         assert len({tuple(e) for e in mesh.edges}) == len(mesh.edges) == 3 * len(mesh.triangles) // 2
+
+
+def test_a_relative_mesh_file_is_read_from_the_scene_folder_and_stored_absolute(tmp_path, registry, monkeypatch):
+    """A scene file's relative mesh_file is read from the scene file's folder, and /scene stores it absolute:
+    the stored scene (what `run --resume` loads) reads the same mesh from another folder. Before, the path was
+    read from the working folder at every load, so a resume elsewhere said 'cannot be read'. A --set path is
+    read from the working folder."""
+    import tomli_w
+
+    from core.runner import Runner
+    from core.scene import load_scene
+    sub = tmp_path / "study"
+    sub.mkdir()
+    write_off(MESH, sub / "cell.off")
+    scene = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+             "components": {"flow_solver": "lbm-d3q19", "geometry": "periodic-box",
+                            "membrane_model": "oif-neohookean", "fluid_coupling": "peskin-ibm"},
+             "geometry": {"length": 16e-6, "width": 16e-6, "depth": 16e-6},
+             "membrane_model": {"cell": {"mesh_file": "cell.off", "radius": 4e-6, "center": [8e-6, 8e-6, 8e-6]}},
+             "run": {"steps": 20, "warmup": {"enabled": False}}}
+    (sub / "s.toml").write_text(tomli_w.dumps(scene))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    loaded = load_scene(sub / "s.toml", registry)
+    assert loaded.raw["membrane_model"]["cell"]["mesh_file"] == str((sub / "cell.off").resolve())
+    out = tmp_path / "out.h5"
+    assert Runner(loaded, registry, out, quiet=True).execute() == 0
+    monkeypatch.chdir(tmp_path)                          # the stored scene, from yet another folder
+    import h5py
+    with h5py.File(out) as h5:
+        text = h5["scene"][()].decode()
+    import tomllib
+    again = load_scene(tomllib.loads(text), registry)
+    assert again.raw["membrane_model"]["cell"]["mesh_file"] == str((sub / "cell.off").resolve())
+    monkeypatch.chdir(sub)                               # --set: the working folder
+    given = load_scene(tmp_path / "study" / "s.toml", registry, ['membrane_model.cell.mesh_file="cell.off"'])
+    assert given.raw["membrane_model"]["cell"]["mesh_file"] == str((sub / "cell.off").resolve())
