@@ -39,6 +39,23 @@ def _changed_paths(a: dict, b: dict, prefix: str = "") -> list[str]:
     return out
 
 
+def _refuse_a_stop_already_passed(changes: list, ck: dict, scene) -> None:
+    """A --set run.steps or run.duration below what the main run ("run" stage) has already done: the resumed
+    run would stop at once with more steps than it was given. Refused, naming what was done."""
+    st = ck["position"].get("stage")
+    if not st or st.get("label") != "run":
+        return
+    done = int(ck["step"]) - int(st["start"])
+    dt = scene.units.time_step
+    for path, _, _, new in changes:
+        if path == "run.steps" and new and new < done:
+            raise SceneError("run.steps", new, f"is below the {done} steps the main run has done: give at least "
+                                               f"{done}, or resume without changing it")
+        if path == "run.duration" and new and new < done * dt * (1 - 1e-12):
+            raise SceneError("run.duration", new, f"is below the {done * dt:.6g} s the main run has done: give at "
+                                                  "least that, or resume without changing it")
+
+
 class Resumable:
     """The checkpoint side of ``core.runner.Runner``: its position, its checkpoints, and ``resume``."""
 
@@ -165,6 +182,7 @@ class Resumable:
                                      "far was computed with the old value; run the scene again with it). Settings "
                                      "that can: " + ", ".join(mid_run_settings(scene)))
                 scene = changed
+            _refuse_a_stop_already_passed(changes, ck, scene)
             runner = cls(scene, registry, out_path if out_path is not None else path, quiet=quiet)
             names = [f"{type(c).__module__}.{type(c).__qualname__}" for c in runner.sim.all_components()]
             if list(ck["components"]) != names:

@@ -446,3 +446,14 @@ def test_a_ctrl_c_while_the_finished_file_is_written_waits_for_it(registry, tmp_
     assert r.execute() == 0
     with h5py.File(tmp_path / "f.h5") as h5:
         assert h5.attrs["status"] == "finished" and h5.attrs["steps"] == 200
+
+
+def test_resume_refuses_a_stop_the_run_has_passed(interrupted, tmp_path, capsys):
+    """`--resume --set run.steps=50` where the main run has done 100 steps finished at once, with 100 steps in
+    a file that says run.steps = 50; it is refused, naming what was done. 150 goes on."""
+    assert main(["run", "--resume", str(interrupted), "-o", str(tmp_path / "r.h5"), "--set", "run.steps=50"]) == 2
+    err = capsys.readouterr().err
+    assert "run.steps = 50: is below the 100 steps the main run has done" in err and "Traceback" not in err
+    assert main(["run", "--resume", str(interrupted), "-o", str(tmp_path / "r.h5"), "--set", "run.steps=150"]) == 0
+    with h5py.File(tmp_path / "r.h5") as h5:
+        assert h5.attrs["steps"] == WARMUP_STEPS + 150
