@@ -368,6 +368,9 @@ def _merge_table(node: dict, key: str, value, path: str) -> None:
     (``--set 'fluid={density=1}'`` changes the density and keeps the viscosity) instead of replacing it."""
     old = node.get(key)
     if isinstance(value, dict) and isinstance(old, dict):
+        if not value:
+            raise SceneError(path, value, "an empty inline table sets nothing (an inline table merges its keys into "
+                                          f"the table): give the keys to change, e.g. --set '{path}={{KEY = VALUE}}'")
         for k, v in value.items():
             _merge_table(old, k, v, f"{path}.{k}")
         return

@@ -212,6 +212,8 @@ def test_an_inline_table_override_merges_and_quoted_keys_are_read_as_toml(regist
         load_scene(study, registry, ["fluid=3"])
     with pytest.raises(SceneError, match=r"no key of a scene holds a dot"):
         load_scene(study, registry, ['"fluid.density"=2000.0'])
+    with pytest.raises(SceneError, match=r"^fluid = \{\}: an empty inline table sets nothing"):
+        load_scene(study, registry, ["fluid={}"])
 
 
 def test_the_stored_scene_reads_back_the_same(registry):
