@@ -112,7 +112,7 @@ class RunConfig:
                                mid_run=True)
     steps: int = quantity(0, None, "time steps of the main run (0: none)", check=non_negative, mid_run=True)
     until_steady: bool = quantity(False, doc="stop the main run when the flow is steady")
-    progress_interval: float = quantity(5.0, None, "seconds of wall time between log lines off a terminal",
+    progress_interval: float = quantity(5.0, "wall_clock", "seconds of wall time between log lines off a terminal",
                                         check=positive, mid_run=True)
     warmup: WarmupConfig = attrs.field(factory=WarmupConfig, metadata={"doc": "warm-up settings"})
     stability_guard: str = quantity("refuse", None, "what a failed limit of the pre-run stability check does: "
@@ -128,7 +128,7 @@ class OutputConfig:
     series_interval: float = quantity(1e-6, "time", "simulated time between two samples of the time series",
                                       check=positive)
     fields: bool = quantity(True, doc="write the final fluid fields (/fluid)")
-    flush_interval: float = quantity(30.0, None, "wall-clock seconds between two complete (atomic) writes",
+    flush_interval: float = quantity(30.0, "wall_clock", "wall-clock seconds between two complete (atomic) writes",
                                      check=positive)
     mesh_interval: float = quantity(0.0, "time", "simulated time between two mesh snapshots (0: only where a "
                                                  "component marks a position, e.g. the squeeze reporter's "

@@ -41,6 +41,7 @@ DIMENSIONS: dict[str, tuple[int, int, int]] = {
     "bending_modulus": (2, -2, 1),
     "friction": (0, -1, 1),
     "diffusivity": (2, -1, 0),
+    "inverse_length": (-1, 0, 0),
 }
 
 SI_UNIT: dict[str, str] = {
@@ -49,7 +50,9 @@ SI_UNIT: dict[str, str] = {
     "density": "kg/m^3", "dynamic_viscosity": "Pa s", "kinematic_viscosity": "m^2/s",
     "force": "N", "force_density": "N/m^3", "pressure": "Pa", "energy": "J",
     "line_tension": "J/m", "surface_tension": "N/m", "bending_modulus": "N m",
-    "friction": "kg/s", "diffusivity": "m^2/s",
+    "friction": "kg/s", "diffusivity": "m^2/s", "inverse_length": "1/m",
+    # shown by `squeezelab plugins` and the docs, never converted (no entry in DIMENSIONS):
+    "wall_clock": "s (wall clock)", "power_law_strength": "N m^(n+1)",
 }
 
 

@@ -347,6 +347,19 @@ class SlabConfig:
                                                                check=finite)
 
 
+def on_the_grid(asked: float, nodes: int, dx: float, path: str) -> float:
+    """The wall-to-wall extent the fluid sees, ``nodes`` spacings (halfway bounce-back puts the walls half a
+    spacing beyond the first and last fluid nodes), said on stderr where it is not the extent asked for. The
+    wall contact takes its planes there too: before, the slab and the duct put them at the extent asked,
+    so at a height of 16.3 um on a 1 um grid a membrane could pass 0.3 um into the fluid's wall before the
+    contact pushed."""
+    on_grid = nodes * dx
+    if abs(on_grid - asked) > 1e-9 * asked:
+        console.warn(f"{path} = {asked:.4g} m is {on_grid:.4g} m on the grid ({nodes} nodes of {dx:g} m): the fluid "
+                     "and the wall contact see that extent")
+    return on_grid
+
+
 def make_slab(config: SlabConfig, context) -> LatticeGeometry:
     dx = context.units.grid_spacing
     path = lambda f: context.path("geometry", f)  # noqa: E731
@@ -359,7 +372,7 @@ def make_slab(config: SlabConfig, context) -> LatticeGeometry:
     for d in range(3):
         wall[d, :, 0, :] = config.lower_wall_velocity[d]
         wall[d, :, -1, :] = config.upper_wall_velocity[d]
-    H = config.height
+    H = on_the_grid(config.height, ny, dx, path("height"))
     walls = WallShape(planes=[(1, 0.0, 1.0), (1, H, -1.0)])
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, 0.5 * dx), solid=solid,
                            wall_velocity=wall, signed_distance=walls.signed_distance, walls=walls,
@@ -387,7 +400,7 @@ def make_duct(config: DuctConfig, context) -> LatticeGeometry:
     solid = np.zeros(shape, bool)
     solid[:, 0, :] = solid[:, -1, :] = True
     solid[:, :, 0] = solid[:, :, -1] = True
-    W, Z = config.width, config.depth
+    W, Z = on_the_grid(config.width, ny, dx, path("width")), on_the_grid(config.depth, nz, dx, path("depth"))
     walls = WallShape(planes=[(1, 0.0, 1.0), (1, W, -1.0), (2, 0.0, 1.0), (2, Z, -1.0)])
     return LatticeGeometry(shape=shape, spacing=dx, origin=(0.5 * dx, -0.5 * dx, -0.5 * dx), solid=solid,
                            wall_velocity=np.zeros((3,) + shape), signed_distance=walls.signed_distance, walls=walls,

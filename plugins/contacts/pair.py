@@ -368,7 +368,7 @@ class MorseConfig:
     """Eq. 17 with Table II's values (SI)."""
 
     epsilon: float = quantity(1e-14, "energy", "well depth eps (Table II: 1e-14 J)", check=positive)
-    alpha: float = quantity(2e6, None, "well width alpha (1/m); Table II's '2e-6 m^-1' is 2 [L]^-1",
+    alpha: float = quantity(2e6, "inverse_length", "well width alpha (1/m); Table II's '2e-6 m^-1' is 2 [L]^-1",
                             check=positive)
     r_min: float = quantity(1e-6, "length", "equilibrium distance r_min (Table II: 1 um)", check=positive)
     r_cut: float = quantity(1e-6, "length", "cut-off (Table II: = r_min, purely repulsive)", check=positive)
@@ -380,7 +380,7 @@ class MorseConfig:
 
 @attrs.frozen(kw_only=True)
 class SoftSpherePairConfig:
-    strength: float = quantity(STUDY_A, None, "a of U = a r^-n (N m^(n+1)); default Eq. 26's 3.15e-26 N m^2.2",
+    strength: float = quantity(STUDY_A, "power_law_strength", "a of U = a r^-n (N m^(n+1)); default Eq. 26's 3.15e-26 N m^2.2",
                                check=positive)
     exponent: float = quantity(1.2, None, "n", check=positive)
     r_cut: float = quantity(3e-7, "length", "cut-off (m)", check=positive)

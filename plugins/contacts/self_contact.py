@@ -36,7 +36,7 @@ class SelfContactConfig:
     """[contact.membrane-self]: the soft-sphere law between a membrane's vertices and its own triangles."""
 
     membrane: str = quantity("cell", None, "the membrane kept from passing through itself")
-    strength: float = quantity(5e-24, None, "a of U = a r^-n (N m^(n+1)); default the PC-3 and study scenes' wall "
+    strength: float = quantity(5e-24, "power_law_strength", "a of U = a r^-n (N m^(n+1)); default the PC-3 and study scenes' wall "
                                             "strength, 158 x Eq. 26", check=positive)
     exponent: float = quantity(1.2, None, "n (Eq. 26's 1.2)", check=positive)
     r_cut: float = quantity(2e-7, "length", "range (m): a vertex closer than this to a sheet of its own membrane "

@@ -90,7 +90,7 @@ def _floor_inside_cutoff(instance, attribute, value):
 
 @attrs.frozen(kw_only=True)
 class SoftSphereWallConfig:
-    strength: float | None = quantity(None, None, "a of U = a r^-n (N m^(n+1), 2.2 for n = 1.2); default "
+    strength: float | None = quantity(None, "power_law_strength", "a of U = a r^-n (N m^(n+1), 2.2 for n = 1.2); default "
                                       "Eq. 26's 0.0005 [F][L]^2.2 = 3.15e-26 N m^2.2",
                                       check=attrs.validators.optional(positive))
     strength_model: float | None = quantity(None, None, "a in the model units [F][L]^(n+1) of [units] (Eq. 26: "

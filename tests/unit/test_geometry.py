@@ -137,3 +137,23 @@ def test_a_square_constriction(registry):
     pts = np.stack([g.origin[k] + g.spacing * a for k, a in enumerate((ix, iy, iz))], -1).reshape(-1, 3)
     d = g.signed_distance(pts).reshape(g.shape)
     assert (d[~g.solid] > 0).all() and (d[g.solid] < 0).all()
+
+
+@pytest.mark.parametrize("kind, table, axis", [("slab", {"length": 4e-6, "height": 16.3e-6, "depth": 4e-6}, 1),
+                                               ("duct", {"length": 4e-6, "width": 16e-6, "depth": 12.3e-6}, 2)])
+def test_the_wall_contact_sees_the_walls_the_fluid_sees(registry, capsys, kind, table, axis):
+    """A plate gap (or duct side) that is not a whole number of spacings: the fluid's halfway bounce-back walls
+    lie at 16 (12) nodes, and the wall contact's planes are now there too, said on stderr. They were at the
+    16.3 (12.3) um asked for, 0.3 um inside the fluid's wall."""
+    from core.scene import load_scene
+    from core.simulation import Simulation
+    scene = {"units": {"time_step": 1e-8, "grid_spacing": 1e-6},
+             "components": {"flow_solver": "lbm-d3q19", "geometry": kind}, "geometry": table}
+    g = Simulation(load_scene(scene, registry), registry).components["flow_solver"].geometry
+    top = 16e-6 if axis == 1 else 12e-6                 # the fluid's wall: 16 (12) nodes of 1 um
+    assert int((~g.solid[0]).sum(axis=axis - 1).max()) == round(top / 1e-6)
+    point = np.array([[2e-6, 8e-6, 6e-6]])
+    point[0, axis] = top - 0.1e-6
+    assert g.signed_distance(point)[0] == pytest.approx(0.1e-6, rel=1e-9)
+    assert g.walls.smallest_distance(np.ascontiguousarray(point), (0.0, 0.0, 0.0), 1.0) == pytest.approx(0.1e-6, rel=1e-9)
+    assert "on the grid" in capsys.readouterr().err
