@@ -78,12 +78,20 @@ def run(args) -> int:
             raise ValueError
     except ValueError:
         raise SceneError("--shape", args.shape, "must be three positive integers NX,NY,NZ") from None
+    if args.steps < 0:
+        raise SceneError("--steps", args.steps, "must be a number of steps >= 1 (or 0: about 0.3 s worth)")
+    if args.repeats < 1:
+        raise SceneError("--repeats", args.repeats, "must be at least 1")
     import math
 
     from flowsolvers.geometry import BYTES_PER_NODE, refuse_beyond_memory
     refuse_beyond_memory("--shape", args.shape, math.prod(shape) * BYTES_PER_NODE,    # as `run` refuses a lattice
                          f"makes {math.prod(shape):.4g} nodes")
     res = measure(shape, args.collision, args.precision, args.steps, args.repeats, args.streaming)
+    if args.steps and res["steps_per_repeat"] != args.steps:
+        import sys
+        print(f"note: --steps {args.steps} is timed as {res['steps_per_repeat']}: an even count, so that the "
+              "in-place pattern's two steps are timed alike", file=sys.stderr)
     if args.json:
         print(json.dumps(res))
     else:

@@ -28,23 +28,23 @@ def add_arguments(p):
 
 
 def measure(scene_path=SCENE, overrides=()) -> dict:
-    import numba
-
     from core.registry import default_registry
     from core.runner import Runner
     from core.scene import load_scene
-    from core.simulation import Simulation
+    from core.threads import partitions
     reg = default_registry()
     scene = load_scene(str(scene_path), reg, list(overrides))
     t0 = time.perf_counter()
-    Simulation(scene, reg).run(steps=2)               # compile (or load from the cache) every kernel
+    with tempfile.TemporaryDirectory() as tmp:
+        _compile_every_kernel(Runner(scene, reg, os.path.join(tmp, "pre.h5"), quiet=True))
     t_compile = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         runner = Runner(scene, reg, os.path.join(tmp, "bench.h5"), quiet=True)
         runner.sim.profile = True
-        t0 = time.perf_counter()
-        code = runner.execute()
-        wall = time.perf_counter() - t0
+        with _CompileWatch() as compiled:
+            t0 = time.perf_counter()
+            code = runner.execute()
+            wall = time.perf_counter() - t0
         attrs = {**runner.sim.derived(), **runner.out.attrs}    # the passages' forces are the protocol's derived
     sim = runner.sim
     stages = [{"stage": label, "steps": n, "seconds": sec} for label, n, sec in runner.stages]
@@ -69,7 +69,10 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
     split["loop"] = max(1e3 * coupled_time / max(coupled_steps, 1) - sum(split.values()), 0.0)
     per_op = {k: 1e3 * v / max(coupled_steps, 1) for k, v in sorted(op.items(), key=lambda kv: -kv[1])}
     return {"scene": str(scene_path), "overrides": list(overrides), "exit_code": code,
-            "threads": numba.get_num_threads(), "compile_seconds": t_compile, "wall_seconds": wall,
+            "threads": partitions(), "threads_fewest_active": attrs.get("threads_fewest_active", partitions()),
+            "threads_changes": int(attrs.get("threads_changes", 0)),
+            "compile_seconds": t_compile, "compiled_in_timed_run_seconds": compiled["seconds"],
+            "compiled_in_timed_run": sorted(compiled["kernels"]), "wall_seconds": wall,
             "stages": stages, "coupled_steps": coupled_steps,
             "coupled_step_ms": 1e3 * coupled_time / max(coupled_steps, 1),
             "fluid_only_step_ms": 1e3 * t_fluid_only, "coupled_step_split_ms": split,
@@ -80,8 +83,66 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
             "lattice": list(sim.components["flow_solver"].geometry.shape)}
 
 
+def _compile_every_kernel(runner) -> None:
+    """Compile (or load from the cache) every kernel the timed run calls, on a throwaway runner: two steps
+    (the fluid and the first step's operations), then every operation twice, in the reverse order of a step,
+    as core/compile_ahead.py's helper does. Two steps alone left out the operations first due later (the
+    membrane check, the pores, the flow checks, the containment) and the runner's own (the series, the good
+    state): on a cold cache their compiling went into the timed warm-up and passage. An operation that fails
+    on this state is left to the timed run."""
+    sim = runner.sim
+    sim.run(steps=2)
+    for _ in range(2):
+        for op in reversed(sim.operations):
+            try:
+                op.action(sim)
+            except Exception:
+                pass
+
+
+class _CompileWatch:
+    """numba's compile events while the timed run runs: what the pre-run did not reach ({'seconds', 'kernels'})."""
+
+    def __enter__(self):
+        from numba.core import event
+        found = {"seconds": 0.0, "kernels": set()}
+        depth = [0]
+        starts = []
+
+        class Listener(event.Listener):
+            def on_start(self, ev):
+                starts.append(time.perf_counter())
+                depth[0] += 1
+
+            def on_end(self, ev):
+                depth[0] -= 1
+                dt = time.perf_counter() - starts.pop()
+                if depth[0] == 0:
+                    found["seconds"] += dt
+                f = ev.data["dispatcher"].py_func
+                found["kernels"].add(f"{f.__module__}.{f.__qualname__}")
+
+        self._listener = Listener()
+        event.register("numba:compile", self._listener)
+        self.found = found
+        return found
+
+    def __exit__(self, *exc):
+        from numba.core import event
+        event.unregister("numba:compile", self._listener)
+        return False
+
+
 def run(args) -> int:
     res = measure(args.scene, args.set)
+    import sys
+    if res["compiled_in_timed_run_seconds"] > 0.05:
+        print(f"warning: {res['compiled_in_timed_run_seconds']:.2f} s of compiling fell into the timed run ("
+              + ", ".join(res["compiled_in_timed_run"]) + "): its figures include it", file=sys.stderr)
+    if res["threads_changes"]:
+        print(f"warning: the run's threads went down to {res['threads_fewest_active']} of {res['threads']} "
+              f"{res['threads_changes']} time(s) (another process was busy, core/threads.py): the figures are "
+              "not those of an idle machine", file=sys.stderr)
     if args.json:
         print(json.dumps(res))
         return 0 if res["exit_code"] == 0 else 3

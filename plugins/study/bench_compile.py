@@ -63,16 +63,15 @@ def probe(argv: list[str]) -> None:
                 outer[0] += dt
 
     event.register("numba:compile", Listener())
-    import numba
-
     from core.cli import main
+    from core.threads import partitions         # the pool the kernels were compiled for, not the active count
     t0 = time.perf_counter()
     code = main(["-q", "run", *argv])
     wall = time.perf_counter() - t0
     kernels = [{"kernel": n, "seconds": t, "compilations": count[n]} for n, t in exclusive.most_common()]
     print(MARK + json.dumps({"exit_code": code, "wall_seconds": wall, "compile_seconds": outer[0],
                              "waited_seconds": WAITED[0],
-                             "threads": numba.get_num_threads(), "kernels": kernels}), file=sys.stderr)
+                             "threads": partitions(), "kernels": kernels}), file=sys.stderr)
 
 
 def measure(scene=str(SCENE), overrides=(), timeout: float | None = 3600.0) -> dict:

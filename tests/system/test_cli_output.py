@@ -105,8 +105,12 @@ def test_bench_lbm_json(tmp_path):
     out = json.loads(r.stdout)
     assert out["shape"] == [8, 4, 4] and out["collision"] == "bgk" and out["precision"] == "f64"
     assert out["mlups"] > 0 and out["threads"] >= 1
+    assert out["steps_per_repeat"] == 4 and "timed as 4" in r.stderr     # an even count, said
     r = squeezelab("bench", "lbm", "--shape", "8,4", cwd=tmp_path)
     assert r.returncode == 2 and "--shape" in r.stderr
+    for option, value in (("--steps", "-4"), ("--repeats", "0")):   # a negative MLUPS, a median of nothing
+        r = squeezelab("bench", "lbm", "--shape", "8,4,4", option, value, cwd=tmp_path)
+        assert r.returncode == 2 and option in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_interrupted_run_leaves_a_readable_file(tmp_path):
@@ -239,6 +243,30 @@ def test_bench_squeeze_reports_the_passages_and_splits_the_coupled_step():
     assert res["passage_body_forces"] == [1.2e8] and len(res["passage_average_velocities"]) == 1
     assert res["coupled_steps"] > 0 and res["coupled_step_ms"] > 0
     assert sum(res["coupled_step_split_ms"].values()) == pytest.approx(res["coupled_step_ms"], rel=1e-6)
+    assert "compiled_in_timed_run_seconds" in res and res["threads_fewest_active"] <= res["threads"]
+
+
+def test_bench_squeeze_calls_every_operation_before_it_times(registry, tmp_path):
+    """The pre-run of `bench squeeze` calls every operation of the run, the runner's own (series, good state)
+    and those first due after many steps (pores, checks, containment) included: before, two steps of a bare
+    Simulation left them out, so on a cold cache their compiling was timed in the warm-up and the passage."""
+    from core.runner import Runner
+    from core.scene import load_scene
+    from plugins.study.bench import SCENE, _compile_every_kernel
+    runner = Runner(load_scene(str(SCENE), registry, ["membrane_model.cell.vertices=200"]), registry,
+                    tmp_path / "pre.h5", quiet=True)
+    import attrs
+    called = set()
+    ops = runner.sim.operations
+    for i, op in enumerate(ops):
+        def counted(sim, name=op.name, action=op.action):
+            called.add(name)
+            return action(sim)
+        ops[i] = attrs.evolve(op, action=counted)
+    _compile_every_kernel(runner)
+    names = {op.name for op in runner.sim.operations}
+    assert {"series", "keep-good-state", "nucleus-containment", "membrane-check", "fluid-stability"} <= names
+    assert called == names
 
 
 def test_bench_compile_charges_every_kernel_of_a_first_run_on_an_empty_cache(tmp_path, monkeypatch):
