@@ -60,6 +60,15 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
         before = cum
     fluid_only_steps = sum(s["steps"] for s in stages if "warm-up" in s["stage"])
     t_fluid_only = sum(s["seconds"] for s in stages if "warm-up" in s["stage"]) / max(fluid_only_steps, 1)
+    # the fluid's own operations within the warm-ups (the warm-up step also holds the series and the checks)
+    warm: dict[str, float] = {}
+    before = {}
+    for (label, _, _), cum in zip(runner.stages, runner.stage_operation_time):
+        if "warm-up" in label:
+            for k, v in cum.items():
+                warm[k] = warm.get(k, 0.0) + v - before.get(k, 0.0)
+        before = cum
+    t_fluid_op = sum(warm.get(n, 0.0) for n in GROUPS["fluid"]) / max(fluid_only_steps, 1)
     split = {}
     for g, names in GROUPS.items():
         split[g] = 1e3 * sum(op.get(n, 0.0) for n in names) / max(coupled_steps, 1)
@@ -75,7 +84,8 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
             "compiled_in_timed_run": sorted(compiled["kernels"]), "wall_seconds": wall,
             "stages": stages, "coupled_steps": coupled_steps,
             "coupled_step_ms": 1e3 * coupled_time / max(coupled_steps, 1),
-            "fluid_only_step_ms": 1e3 * t_fluid_only, "coupled_step_split_ms": split,
+            "fluid_only_step_ms": 1e3 * t_fluid_only, "warmup_fluid_ms": 1e3 * t_fluid_op,
+            "coupled_step_split_ms": split,
             "operation_ms_per_coupled_step": per_op,
             "passage_body_forces": [float(f) for f in attrs.get("passage_body_forces", [])],
             "passage_average_velocities": [float(v) for v in attrs.get("passage_average_velocities", [])],
@@ -156,7 +166,8 @@ def run(args) -> int:
               f"({1e3 * s['seconds'] / max(s['steps'], 1):.3f} ms/step)")
     for f, u in zip(res["passage_body_forces"], res["passage_average_velocities"]):
         print(f"  body force {f:.5g} N/m^3 -> average cell velocity {u:.4g} m/s")
-    print(f"  coupled step {res['coupled_step_ms']:.3f} ms (fluid-only step {res['fluid_only_step_ms']:.3f} ms): "
+    print(f"  coupled step {res['coupled_step_ms']:.3f} ms (a warm-up step {res['fluid_only_step_ms']:.3f} ms, "
+          f"its fluid {res['warmup_fluid_ms']:.3f} ms): "
           + ", ".join(f"{k} {t:.3f}" for k, t in res["coupled_step_split_ms"].items()) + " ms")
     print("  by operation (ms per coupled step): "
           + ", ".join(f"{k} {t:.3f}" for k, t in res["operation_ms_per_coupled_step"].items()))

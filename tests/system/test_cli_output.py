@@ -244,6 +244,7 @@ def test_bench_squeeze_reports_the_passages_and_splits_the_coupled_step():
     assert res["coupled_steps"] > 0 and res["coupled_step_ms"] > 0
     assert sum(res["coupled_step_split_ms"].values()) == pytest.approx(res["coupled_step_ms"], rel=1e-6)
     assert "compiled_in_timed_run_seconds" in res and res["threads_fewest_active"] <= res["threads"]
+    assert 0 < res["warmup_fluid_ms"] < res["fluid_only_step_ms"]      # the fluid's share of a warm-up step
 
 
 def test_bench_squeeze_calls_every_operation_before_it_times(registry, tmp_path):
