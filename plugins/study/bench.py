@@ -33,7 +33,11 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
     from core.scene import load_scene
     from core.threads import partitions
     reg = default_registry()
-    scene = load_scene(str(scene_path), reg, list(overrides))
+    # no periodic flush inside a timed stage (a checkpointed write every output.flush_interval of wall time)
+    # unless the caller sets one: the timed run writes its file once at the start and once at the end
+    quiet_output = [] if any(o.strip().startswith("output.flush_interval") for o in overrides) else \
+        ["output.flush_interval=1e9"]
+    scene = load_scene(str(scene_path), reg, list(overrides) + quiet_output)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         _compile_every_kernel(Runner(scene, reg, os.path.join(tmp, "pre.h5"), quiet=True))
