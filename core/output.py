@@ -413,6 +413,8 @@ class OutputFile:
         self.series = series
         self.meshes = meshes
         self.attrs: dict = {}
+        self.last_status = ""
+        """The status of the last complete write ('' before the first)."""
         self._last_flush = time.monotonic()
         lock_output(self.path)            # one writer per file (a second run on the same -o is refused)
 
@@ -437,6 +439,7 @@ class OutputFile:
             tmp.unlink(missing_ok=True)
             raise
         os.replace(tmp, self.path)
+        self.last_status = status
         if self.meshes:
             write_mesh_xdmf(self.path, self.meshes)
         if grid is not None:

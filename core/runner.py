@@ -45,6 +45,11 @@ WARMUP_ROLES = ("fluid", "reporter")
 before the cell's (core/compile_ahead.py's helper leaves them to the run)."""
 
 
+class WriteGivenUp(BaseException):
+    """The run's last write was given up (a third signal while it was written): its file keeps the state of
+    the write before."""
+
+
 class Runner(Resumable):
     """Builds the simulation and its recorders for one scene and runs it to the end."""
 
@@ -90,7 +95,9 @@ class Runner(Resumable):
         """The position of the checkpoint a resumed run goes on from (core.resume), until its stage is reached."""
         self._stop_requested = False
         self._final_write = False
-        """True while an interrupted or failed run writes its file: further signals wait for it."""
+        """True while the run writes its last file (finished, interrupted or failed): signals wait for it,
+        but the third one gives it up."""
+        self._signals_while_writing = 0
         self._holding_signals = False
         """True while the good state and its position are kept: a second Ctrl-C then waits until both are."""
         self._interrupt_pending = False
@@ -240,9 +247,20 @@ class Runner(Resumable):
         for c in self.sim.all_components():      # post-processing at the end of the run (e.g. drug loading)
             if hasattr(c, "finish"):
                 c.finish(self.sim)
-        self._final_write = True                 # a signal now waits for the finished file
-        self.out.flush("finished")
+        self._write_last("finished")
         return "finished"
+
+    def _write_last(self, status: str, checkpoint: dict | None = None) -> None:
+        """The run's last write (finished, interrupted or failed), signals held (``on_signal``): a third one
+        gives the write up, and the file keeps its last complete state (the write is atomic); WriteGivenUp
+        then says so."""
+        self._final_write = True
+        try:
+            self.out.flush(status, checkpoint=checkpoint)
+        except KeyboardInterrupt:
+            print(f"the write of {self.out_path} was given up: it keeps its last complete state (status "
+                  f"{self.out.last_status!r})", file=sys.stderr)
+            raise WriteGivenUp from None
 
     def has_work(self) -> bool:
         """The scene asks for something to run (the protocol's ``has_work``: a warm-up, a stop condition
@@ -266,8 +284,12 @@ class Runner(Resumable):
         if threading.current_thread() is threading.main_thread():
             def on_signal(signum, frame):
                 if self._final_write:                   # the file that says where the run stopped: finish it
-                    print(f"writing {self.out_path}; the run stops once it is complete", file=sys.stderr,
-                          flush=True)
+                    self._signals_while_writing += 1
+                    if self._signals_while_writing >= 3:    # a write that hangs: give it up (it is atomic)
+                        raise KeyboardInterrupt
+                    print(f"writing {self.out_path}; the run stops once it is complete (Ctrl-C "
+                          f"{3 - self._signals_while_writing} more time(s) gives the write up: the file keeps "
+                          "its last complete state)", file=sys.stderr, flush=True)
                     return
                 stopped_by["signal"] = signum
                 if self._stop_requested:
@@ -287,11 +309,15 @@ class Runner(Resumable):
                 previous[sig] = signal.signal(sig, on_signal)
         try:
             self.run()
+        except WriteGivenUp:
+            return 128 + int(stopped_by["signal"])
         except KeyboardInterrupt:
-            self._final_write = True
             consistent = self._stopped_at == sim.step      # stopped at a step boundary, not inside a step
             checkpoint = self.checkpoint() if consistent else self.good_checkpoint()
-            self.out.flush("interrupted", checkpoint=checkpoint)
+            try:
+                self._write_last("interrupted", checkpoint)
+            except WriteGivenUp:
+                return 128 + int(stopped_by["signal"])
             if checkpoint is None:
                 note = " (no checkpoint: it was interrupted inside a step, after a rewind)"
             else:
@@ -303,14 +329,17 @@ class Runner(Resumable):
                   file=sys.stderr)
             return 128 + int(stopped_by["signal"])
         except SimulationError as e:
-            self._final_write = True
             failed_at = sim.step
             checkpoint = self.good_checkpoint()
             sim.restore(sim.last_good)
             self.out.attrs["failed_at_step"] = failed_at
             self.out.attrs["failure"] = str(e)
             self.out.attrs["failure_outcome"] = e.outcome          # 'blew up' or 'lost physics' (core.errors)
-            self.out.flush("failed", checkpoint=checkpoint)
+            try:
+                self._write_last("failed", checkpoint)
+            except WriteGivenUp:
+                print(f"error: {e}", file=sys.stderr)
+                return 3
             print(f"error: {e}\n{self.out_path} holds the last good state, at step {sim.step} (status 'failed')",
                   file=sys.stderr)
             return 3

@@ -457,3 +457,25 @@ def test_resume_refuses_a_stop_the_run_has_passed(interrupted, tmp_path, capsys)
     assert main(["run", "--resume", str(interrupted), "-o", str(tmp_path / "r.h5"), "--set", "run.steps=150"]) == 0
     with h5py.File(tmp_path / "r.h5") as h5:
         assert h5.attrs["steps"] == WARMUP_STEPS + 150
+
+
+def test_a_write_that_hangs_is_given_up_at_the_third_ctrl_c(registry, tmp_path, capsys):
+    """Signals wait for the last write, but not for ever: the third gives it up, and the file keeps its last
+    complete state (the write is atomic: OUT.h5.tmp, then a rename), the one written when the run started."""
+    r = Interrupting(load_scene(CELL, registry), registry, tmp_path / "i.h5", quiet=True)
+    r.stop = ("run", 50)
+    flush = r.out.flush
+
+    def flush_and_press_ctrl_c_three_times(status, *args, **kw):
+        if status == "interrupted":
+            r._stop_requested = True
+            for _ in range(3):
+                os.kill(os.getpid(), signal.SIGINT)
+        return flush(status, *args, **kw)
+
+    r.out.flush = flush_and_press_ctrl_c_three_times
+    assert r.execute() == 130
+    assert "was given up: it keeps its last complete state (status 'running')" in capsys.readouterr().err
+    with h5py.File(tmp_path / "i.h5") as h5:
+        assert h5.attrs["status"] == "running" and int(h5["checkpoint"].attrs["step"]) == 0
+    assert not (tmp_path / "i.h5.tmp").exists()
