@@ -252,15 +252,9 @@ class Runner(Resumable):
 
     def _write_last(self, status: str, checkpoint: dict | None = None) -> None:
         """The run's last write (finished, interrupted or failed), signals held (``on_signal``): a third one
-        gives the write up, and the file keeps its last complete state (the write is atomic); WriteGivenUp
-        then says so."""
+        raises WriteGivenUp, and the file keeps its last complete state (the write is atomic)."""
         self._final_write = True
-        try:
-            self.out.flush(status, checkpoint=checkpoint)
-        except KeyboardInterrupt:
-            print(f"the write of {self.out_path} was given up: it keeps its last complete state (status "
-                  f"{self.out.last_status!r})", file=sys.stderr)
-            raise WriteGivenUp from None
+        self.out.flush(status, checkpoint=checkpoint)
 
     def has_work(self) -> bool:
         """The scene asks for something to run (the protocol's ``has_work``: a warm-up, a stop condition
@@ -286,7 +280,7 @@ class Runner(Resumable):
                 if self._final_write:                   # the file that says where the run stopped: finish it
                     self._signals_while_writing += 1
                     if self._signals_while_writing >= 3:    # a write that hangs: give it up (it is atomic)
-                        raise KeyboardInterrupt
+                        raise WriteGivenUp
                     print(f"writing {self.out_path}; the run stops once it is complete (Ctrl-C "
                           f"{3 - self._signals_while_writing} more time(s) gives the write up: the file keeps "
                           "its last complete state)", file=sys.stderr, flush=True)
@@ -307,42 +301,43 @@ class Runner(Resumable):
             # SIGTERM (schedulers, `timeout`) and SIGHUP (a closed terminal) stop the run as Ctrl-C does
             for sig in STOP_SIGNALS:
                 previous[sig] = signal.signal(sig, on_signal)
+        failed = False
         try:
-            self.run()
-        except WriteGivenUp:
-            return 128 + int(stopped_by["signal"])
-        except KeyboardInterrupt:
-            consistent = self._stopped_at == sim.step      # stopped at a step boundary, not inside a step
-            checkpoint = self.checkpoint() if consistent else self.good_checkpoint()
             try:
+                self.run()
+            except KeyboardInterrupt:
+                self._final_write = True                   # signals now wait (the checkpoint, then the write)
+                consistent = self._stopped_at == sim.step  # stopped at a step boundary, not inside a step
+                checkpoint = self.checkpoint() if consistent else self.good_checkpoint()
                 self._write_last("interrupted", checkpoint)
-            except WriteGivenUp:
+                if checkpoint is None:
+                    note = " (no checkpoint: it was interrupted inside a step, after a rewind)"
+                else:
+                    note = (" and a checkpoint of it" if consistent else
+                            f" and a checkpoint of the last good state (step {checkpoint['step']})") + \
+                        f": continue with `squeezelab run --resume {self.out_path}`"
+                name = signal.Signals(stopped_by["signal"]).name
+                print(f"interrupted ({name}) at step {sim.step}; {self.out_path} holds the state reached{note}",
+                      file=sys.stderr)
                 return 128 + int(stopped_by["signal"])
-            if checkpoint is None:
-                note = " (no checkpoint: it was interrupted inside a step, after a rewind)"
-            else:
-                note = (" and a checkpoint of it" if consistent else
-                        f" and a checkpoint of the last good state (step {checkpoint['step']})") + \
-                    f": continue with `squeezelab run --resume {self.out_path}`"
-            name = signal.Signals(stopped_by["signal"]).name
-            print(f"interrupted ({name}) at step {sim.step}; {self.out_path} holds the state reached{note}",
-                  file=sys.stderr)
-            return 128 + int(stopped_by["signal"])
-        except SimulationError as e:
-            failed_at = sim.step
-            checkpoint = self.good_checkpoint()
-            sim.restore(sim.last_good)
-            self.out.attrs["failed_at_step"] = failed_at
-            self.out.attrs["failure"] = str(e)
-            self.out.attrs["failure_outcome"] = e.outcome          # 'blew up' or 'lost physics' (core.errors)
-            try:
-                self._write_last("failed", checkpoint)
-            except WriteGivenUp:
+            except SimulationError as e:
+                self._final_write = True                   # signals now wait (the restore, then the write)
+                failed = True
                 print(f"error: {e}", file=sys.stderr)
+                failed_at = sim.step
+                checkpoint = self.good_checkpoint()
+                sim.restore(sim.last_good)
+                self.out.attrs["failed_at_step"] = failed_at
+                self.out.attrs["failure"] = str(e)
+                self.out.attrs["failure_outcome"] = e.outcome      # 'blew up' or 'lost physics' (core.errors)
+                self._write_last("failed", checkpoint)
+                print(f"{self.out_path} holds the last good state, at step {sim.step} (status 'failed')",
+                      file=sys.stderr)
                 return 3
-            print(f"error: {e}\n{self.out_path} holds the last good state, at step {sim.step} (status 'failed')",
-                  file=sys.stderr)
-            return 3
+        except WriteGivenUp:
+            print(f"the write of {self.out_path} was given up: it keeps its last complete state (status "
+                  f"{self.out.last_status!r})", file=sys.stderr)
+            return 3 if failed else 128 + int(stopped_by["signal"])
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
