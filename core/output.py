@@ -444,9 +444,7 @@ class OutputFile:
             write_mesh_xdmf(self.path, self.meshes)
         if grid is not None:
             write_xdmf(self.path, *grid, sim.time)
-        elif fields:
-            pass                                  # a scene without fluid fields: no sidecar was ever written
-        else:
+        elif not fields:
             _drop_stale_sidecar(self.path)
         self._last_flush = time.monotonic()
 

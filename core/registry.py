@@ -150,14 +150,9 @@ class Registry:
             yield (provider, result, impl.plugin) if with_plugin else (provider, result)
 
     def _left_out(self, provider: str, hook_name: str, what: str, plugin):
-        """A third-party plugin's hook that cannot be used: warn, naming the provider, and leave it out (one
-        broken plugin must not break every command). Squeezelab's own, or a plugin given in-process, raises."""
-        third_party = id(plugin) in getattr(self.pm, "third_party", ())
-        text = f"the squeezelab plugin {provider!r}: its hook {hook_name} {what}"
-        if not third_party or provider.lower() == DISTRIBUTION:
-            raise SceneError(f"plugin {provider}", hook_name, what)
-        print(f"warning: {text}; it is left out", file=sys.stderr)
-        self.pm.broken.append(f"{provider} ({hook_name})")
+        """A plugin's hook that cannot be used (``plugin_failed``): a third party's is left out with a warning."""
+        plugin_failed(self.pm, plugin, provider, hook_name, what,
+                      f"the squeezelab plugin {provider!r}: its hook {hook_name} {what}; it is left out")
 
     def _add_named(self, table: dict, what: str, name: str, value, provider: str):
         """Enter a named benchmark, command, chart or scene. A name given twice keeps the first and warns,
@@ -255,10 +250,17 @@ def _check_hook_names(pm: PluginManager) -> None:
                 continue
             provider = pm.providers.get(id(impl.plugin)) or pm.get_name(impl.plugin) or "?"
             what = f"implements a hook squeezelab does not have, {name!r}; it is never called (the hooks are {known})"
-            if id(impl.plugin) not in pm.third_party:
-                raise SceneError(f"plugin {provider}", name, what)
-            print(f"warning: the squeezelab plugin {provider!r} {what}", file=sys.stderr)
-            pm.broken.append(f"{provider} (the unknown hook {name})")
+            plugin_failed(pm, impl.plugin, provider, name, what, f"the squeezelab plugin {provider!r} {what}")
+
+
+def plugin_failed(pm: PluginManager, plugin, provider: str, where: str, what: str, warning: str) -> None:
+    """A plugin that cannot be used as it is: a third party's (loaded from another distribution's entry points)
+    gets ``warning`` on stderr and an entry in ``pm.broken`` (one broken plugin must not break every command);
+    squeezelab's own, or a plugin given in-process, raises a SceneError naming ``where`` and ``what``."""
+    if id(plugin) not in pm.third_party:
+        raise SceneError(f"plugin {provider}", where, what)
+    print(f"warning: {warning}", file=sys.stderr)
+    pm.broken.append(f"{provider} ({where})")
 
 
 _DEFAULT: Registry | None = None

@@ -445,10 +445,11 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
         source = scene_file(source, registry)
     raw = read_toml(source) if not isinstance(source, dict) else copy.deepcopy(source)
     raw = apply_overrides(raw, overrides or [])
+    base = None if isinstance(source, dict) else Path(source).resolve().parent
+    overridden = [p for t in overrides or [] for p in override_paths(t)]
     if "fidelity" in raw:                 # [fidelity] mode = "auto": the chart's setting (core/fidelity.py)
         from core.fidelity import resolve, structure_fidelity
-        base = None if isinstance(source, dict) else Path(source).resolve().parent
-        raw = resolve(raw, registry, base, keep=[p for t in overrides or [] for p in override_paths(t)])
+        raw = resolve(raw, registry, base, keep=overridden)
         fidelity = structure_fidelity(raw["fidelity"])
     else:
         from core.fidelity import FidelityConfig
@@ -536,8 +537,7 @@ def load_scene(source: str | Path | dict, registry, overrides: list[str] | None 
     full["components"] = {k: list(v) if isinstance(v, tuple) else v for k, v in components.items()}
     scene = Scene(units=core["units"], run=core["run"], output=core["output"], components=components,
                   configs=configs, source=dump_toml(full), raw=full, fidelity=fidelity)
-    base = None if isinstance(source, dict) else Path(source).resolve().parent
-    absolute = _absolute_files(scene, base, {p for t in overrides or [] for p in override_paths(t)})
+    absolute = _absolute_files(scene, base, set(overridden))
     if absolute:
         for path, value in absolute.items():
             set_path(full, path, value)

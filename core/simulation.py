@@ -226,24 +226,24 @@ class Simulation:
 
         self.add_operation(Operation("keep-good-state", "reporter", keep or keep_state, interval=interval))
 
-    def component_at(self, index: int) -> tuple[str, str, object]:
-        """(kind, name, component) of ``all_components()[index]``, the numbering of ``snapshot``."""
-        i = 0
+    def _named_components(self):
+        """(kind, scene name, component) of every component, in the order of ``all_components``."""
         for kind, comp in self.components.items():
             many = comp if isinstance(comp, list) else [comp]
             names = self.scene.components.get(kind, ())
             names = list(names) if isinstance(names, tuple) else [names] * len(many)
             for j, c in enumerate(many):
-                if i == index:
-                    return kind, (names[j] if j < len(names) else type(c).__name__), c
-                i += 1
+                yield kind, (names[j] if j < len(names) else type(c).__name__), c
+
+    def component_at(self, index: int) -> tuple[str, str, object]:
+        """(kind, name, component) of ``all_components()[index]``, the numbering of ``snapshot``."""
+        for i, named in enumerate(self._named_components()):
+            if i == index:
+                return named
         raise IndexError(index)
 
     def all_components(self) -> list:
-        out = []
-        for comp in self.components.values():
-            out.extend(comp if isinstance(comp, list) else [comp])
-        return out
+        return [c for _, _, c in self._named_components()]
 
     def observables(self) -> dict[str, Observable]:
         out = {}

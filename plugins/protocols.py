@@ -166,14 +166,13 @@ class SqueezePassage(WarmUpThen):
         for it in range(it0, cfg.max_iterations):
             here = resumed is not None and it == it0          # the checkpoint was taken in this iteration
             if it and not (here and phase0 == "passage"):
+                self.iteration, self.stage_phase = it, "re-warm-up"
                 if not here:
                     f_next = self.next_force(cfg.target_velocity)
                     runner.rewind(self.start)
                     self.solver.scale_flow(f_next / self.passages[0][0])
-                    self.iteration, self.stage_phase = it, "re-warm-up"
                     # the rescaled flow: what a failure or an interruption in the re-warm-up falls back to
                     runner.keep_good_between_stages()
-                self.iteration, self.stage_phase = it, "re-warm-up"
                 runner.warm_up(self.steady(), roles=("fluid",), label=f"re-warm-up {it}")
                 sim.step = self.start["step"]                 # the re-warm-up stands in for the warm-up: same clock
                 runner.series.sample()                        # x_0 again: its sample now holds the rescaled flow

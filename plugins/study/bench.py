@@ -55,23 +55,11 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
     coupled_steps = sum(s["steps"] for s in stages if s["stage"].startswith("passage"))
     coupled_time = sum(s["seconds"] for s in stages if s["stage"].startswith("passage"))
     # each operation's time within the passages (the coupled steps), from the per-stage profile
-    op: dict[str, float] = {}
-    before: dict[str, float] = {}
-    for (label, _, _), cum in zip(runner.stages, runner.stage_operation_time):
-        if label.startswith("passage"):
-            for k, v in cum.items():
-                op[k] = op.get(k, 0.0) + v - before.get(k, 0.0)
-        before = cum
+    op = _operation_time(runner, lambda label: label.startswith("passage"))
     fluid_only_steps = sum(s["steps"] for s in stages if "warm-up" in s["stage"])
     t_fluid_only = sum(s["seconds"] for s in stages if "warm-up" in s["stage"]) / max(fluid_only_steps, 1)
     # the fluid's own operations within the warm-ups (the warm-up step also holds the series and the checks)
-    warm: dict[str, float] = {}
-    before = {}
-    for (label, _, _), cum in zip(runner.stages, runner.stage_operation_time):
-        if "warm-up" in label:
-            for k, v in cum.items():
-                warm[k] = warm.get(k, 0.0) + v - before.get(k, 0.0)
-        before = cum
+    warm = _operation_time(runner, lambda label: "warm-up" in label)
     t_fluid_op = sum(warm.get(n, 0.0) for n in GROUPS["fluid"]) / max(fluid_only_steps, 1)
     split = {}
     for g, names in GROUPS.items():
@@ -95,6 +83,19 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
             "passage_average_velocities": [float(v) for v in attrs.get("passage_average_velocities", [])],
             "vertices": {m.name: m.n for m in sim.components["membrane_model"].membranes},
             "lattice": list(sim.components["flow_solver"].geometry.shape)}
+
+
+def _operation_time(runner, stage_wanted) -> dict[str, float]:
+    """Each operation's seconds within the stages whose label ``stage_wanted`` accepts: the differences of the
+    cumulative per-stage profile (``runner.stage_operation_time``)."""
+    out: dict[str, float] = {}
+    before: dict[str, float] = {}
+    for (label, _, _), cum in zip(runner.stages, runner.stage_operation_time):
+        if stage_wanted(label):
+            for k, v in cum.items():
+                out[k] = out.get(k, 0.0) + v - before.get(k, 0.0)
+        before = cum
+    return out
 
 
 def _compile_every_kernel(runner) -> None:
@@ -138,7 +139,6 @@ class _CompileWatch:
 
         self._listener = Listener()
         event.register("numba:compile", self._listener)
-        self.found = found
         return found
 
     def __exit__(self, *exc):
