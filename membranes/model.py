@@ -19,7 +19,7 @@ from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
 from flowsolvers.wall_distance import smallest_wall_distance
 from membranes import forces as F
-from membranes.mesh import Mesh, ReferenceGeometry, read_mesh, sphere
+from membranes.mesh import Mesh, ReferenceGeometry, read_mesh, sphere, volume_centroid
 
 
 MAX_SPHERE_VERTICES = 200_000
@@ -295,7 +295,12 @@ class Membrane:
         return F.surface_area(self.x, self.triangles)
 
     def centroid(self) -> np.ndarray:
+        """The vertex mean: "the centroid" of every output, as on the study's platform (PyOIF)."""
         return self.x.mean(axis=0)
+
+    def volume_centroid(self) -> np.ndarray:
+        """The centroid of the enclosed volume (membranes.mesh.volume_centroid), lattice coordinates."""
+        return volume_centroid(self.x, self.triangles)
 
 
 def build_mesh(cfg: MembraneConfig, center, path: str) -> Mesh:
@@ -507,6 +512,9 @@ class SpringNetworkMembranes:
                 out[f"{m.name}_centroid_{ax}"] = Observable(
                     (lambda m=m, d=d: float(m.x[:, d].mean() + self.origin[d] / self.units.grid_spacing)),
                     "length", f"{ax} of the {m.name} vertex centroid")
+            out[f"{m.name}_volume_centroid_x"] = Observable(
+                (lambda m=m: float(m.volume_centroid()[0] + self.origin[0] / self.units.grid_spacing)),
+                "length", f"x of the centroid of the volume the {m.name} membrane encloses")
         return out
 
     def areal_strain(self, m: Membrane) -> np.ndarray:

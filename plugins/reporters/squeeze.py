@@ -5,7 +5,9 @@ y, the study's Fig. 1(d)), the smallest vertex-wall distance, and when the centr
 (the constriction's middle) and x_e. The average cell velocity has two readings: "transit", (x_e - x_s)
 over the time between those two crossings, and "passage", the centroid's travel from the passage's start
 (x_0) to the last sample over that time (the study: "the distance passed by the cell during squeezing
-time"). A crossing's time is interpolated between the two samples around it. ``passed()`` reads the study's
+time"). A crossing's time is interpolated between the two samples around it. Beside these, the transit
+velocity of the cell's volume: the same reading by the centroid of the enclosed volume (the centroid above is
+the vertex mean, as on the study's platform; in the slit the vertices on the walls hold it back). ``passed()`` reads the study's
 stop rule: the rearmost cell vertex is past x_e (plus a margin; the state there is the study's x_f).
 
 The reporter only reads. The passage and the velocity targeting that decide when to stop, rewind and
@@ -51,6 +53,9 @@ class SqueezeObservables:
         self.cfg = cfg
         self.cell = self.model.membranes[0]
         self.crossing = {"x_s": None, "x_m": None, "x_e": None}
+        self.volume_crossing = {"x_s": None, "x_e": None}
+        """The same by the centroid of the cell's volume (Membrane.volume_centroid), and its last sample."""
+        self.volume_latest = None
         self.release = None
         """(time s, centroid x lattice) at the passage's start; ``latest``: the same at the last sample."""
         self.latest = None
@@ -79,7 +84,9 @@ class SqueezeObservables:
     def start_passage(self, sim):
         """A passage starts from the state now (x_0): the crossings of a passage before are forgotten."""
         self.crossing = {k: None for k in self.crossing}
+        self.volume_crossing = {k: None for k in self.volume_crossing}
         self.release = self.latest = (sim.time, self.centroid_x())
+        self.volume_latest = (sim.time, float(self.cell.volume_centroid()[0]))
         sim.notify("mark", label="x_0")
 
     def where(self) -> str:
@@ -95,28 +102,39 @@ class SqueezeObservables:
         900 samples at V2 on 0.5 um, only to a sample)."""
         cx = self.centroid_x()
         before, self.latest = self.latest, (sim.time, cx)
-        for key, x in (("x_s", self.x_s), ("x_m", self.x_m), ("x_e", self.x_e)):
-            if self.crossing[key] is None and cx >= x:
-                t = sim.time
-                if before is not None and before[1] < x and sim.time > before[0]:
-                    t = before[0] + (x - before[1]) / (cx - before[1]) * (sim.time - before[0])
-                self.crossing[key] = t
-                sim.notify("mark", label=key)
+        for key in _record_crossings(self.crossing, self._ends(), before, self.latest):
+            sim.notify("mark", label=key)
+        vx = float(self.cell.volume_centroid()[0])
+        before, self.volume_latest = self.volume_latest, (sim.time, vx)
+        _record_crossings(self.volume_crossing, self._ends(), before, self.volume_latest)
         if not np.isfinite(cx):
             raise SimulationError(f"at step {sim.step}: the cell blew up (NaN positions); lower units.time_step "
                                   "or the driving force", BLEW_UP)
 
+    def _ends(self) -> dict:
+        return {"x_s": self.x_s, "x_m": self.x_m, "x_e": self.x_e}
+
     def snapshot(self) -> dict:
         """The crossing times of the passage under way, its start and its last sample."""
-        return {"crossing": dict(self.crossing), "release": self.release, "latest": self.latest}
+        return {"crossing": dict(self.crossing), "release": self.release, "latest": self.latest,
+                "volume_crossing": dict(self.volume_crossing), "volume_latest": self.volume_latest}
 
     def restore(self, snap: dict):
         self.crossing = dict(snap["crossing"])
         self.release, self.latest = snap.get("release"), snap.get("latest")
+        # a checkpoint written before the volume's reading existed has none: it is not measured then
+        self.volume_crossing = dict(snap.get("volume_crossing", {"x_s": None, "x_e": None}))
+        self.volume_latest = snap.get("volume_latest")
 
     def average_velocity(self, reading: str = "transit") -> float:
         """m/s, 0 until measured. "transit": (x_e - x_s) / (time between the centroid passing x_s and x_e);
-        "passage": the centroid's travel from the passage's start to the last sample over that time."""
+        "passage": the centroid's travel from the passage's start to the last sample over that time; "volume":
+        the transit reading by the centroid of the cell's volume."""
+        if reading == "volume":
+            ts, te = self.volume_crossing["x_s"], self.volume_crossing["x_e"]
+            if ts is None or te is None or te <= ts:
+                return 0.0
+            return (self.x_e - self.x_s) * self.units.grid_spacing / (te - ts)
         if reading == "passage":
             if self.release is None or self.latest is None or self.latest[0] <= self.release[0]:
                 return 0.0
@@ -148,6 +166,9 @@ class SqueezeObservables:
         passage = self.average_velocity("passage")
         if passage > 0.0:
             line += f", {passage:.4g} m/s over the passage"
+        volume = self.average_velocity("volume")
+        if volume > 0.0:
+            line += f"; the cell's volume: {volume:.4g} m/s over the constriction (its centroid's transit)"
         return [line]
 
     def derived(self):
@@ -155,10 +176,27 @@ class SqueezeObservables:
         ox = self.geometry.origin[0]
         out = {"x_s": self.x_s * dx + ox, "x_m": self.x_m * dx + ox, "x_e": self.x_e * dx + ox,
                "average_cell_velocity": self.average_velocity(),
-               "passage_average_cell_velocity": self.average_velocity("passage")}
+               "passage_average_cell_velocity": self.average_velocity("passage"),
+               "volume_centroid_average_cell_velocity": self.average_velocity("volume")}
         for k, t in self.crossing.items():
             out[f"time_at_{k}"] = t if t is not None else -1.0   # -1: not reached
         return out
+
+
+def _record_crossings(crossing: dict, ends: dict, before, now) -> list[str]:
+    """Enter in ``crossing`` the time each end in it (x_s, x_m, x_e: lattice x) was first reached, interpolated
+    linearly between the samples ``before`` and ``now`` (time s, position); returns the ends reached now."""
+    reached = []
+    t_now, x_now = now
+    for key in crossing:
+        x = ends[key]
+        if crossing[key] is None and x_now >= x:
+            t = t_now
+            if before is not None and before[1] < x and t_now > before[0]:
+                t = before[0] + (x - before[1]) / (x_now - before[1]) * (t_now - before[0])
+            crossing[key] = t
+            reached.append(key)
+    return reached
 
 
 def make_squeeze(cfg, context):

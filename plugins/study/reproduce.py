@@ -359,6 +359,8 @@ def summarize(name: str, path) -> dict:
                 "pore_area_beyond_data": val("pore_area_beyond_data"),
                 "membrane_thickness_nm": val("membrane_thickness") * 1e9,
                 "passage_velocity_m_s": val("passage_average_cell_velocity"),
+                # the transit reading by the centroid of the cell's volume (not by the vertex mean, the study's)
+                "volume_centroid_velocity_m_s": val("volume_centroid_average_cell_velocity"),
                 "lost_physics": str(a.get("lost_physics", "")),
                 "guard": str(a.get("stability_guard_failures", "")),
                 "guard_warnings": str(a.get("stability_guard_warnings", "")),
@@ -518,7 +520,8 @@ def write_tables(rows: list[dict], out_dir: Path) -> tuple[Path, Path]:
     tmp = csv_path.with_name(csv_path.name + ".tmp")
     with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        extra = ("passage_velocity_m_s", "lost_physics", "guard", "guard_warnings", "fidelity", "loading_duration_s")
+        extra = ("passage_velocity_m_s", "lost_physics", "guard", "guard_warnings", "fidelity", "loading_duration_s",
+                 "volume_centroid_velocity_m_s")
         w.writerow([k for k, _ in COLUMNS] + ["cached", "failure", *extra])
         for r in rows:
             w.writerow([r.get(k, "") for k, _ in COLUMNS] + [r.get("cached", False), r.get("failure", "")]

@@ -97,6 +97,26 @@ def test_passage_follows_the_study_fig6(squeeze_run):
     assert s["min_wall_distance"][:].min() > 0
 
 
+def test_the_volumes_transit_velocity_is_its_centroids_crossings_of_the_constriction(squeeze_run):
+    """The second reading of the transit velocity, by the centroid of the cell's volume: (x_e - x_s) over the
+    time between its crossings of x_s and x_e, interpolated between samples, recomputed here from the recorded
+    series of that centroid (the series and the reporter sample the same steps)."""
+    runner, h5 = squeeze_run
+    s = h5["series"]
+    t, xv = s["time"][:], s["cell_volume_centroid_x"][:]
+    xs, xe = h5.attrs["x_s"], h5.attrs["x_e"]
+    i0 = int(np.searchsorted(t, h5.attrs["warmup_time"]))           # the last passage's samples
+    t, xv = t[i0:], xv[i0:]
+
+    def crossing(x):
+        k = int(np.argmax(xv >= x))
+        return t[k - 1] + (x - xv[k - 1]) / (xv[k] - xv[k - 1]) * (t[k] - t[k - 1])
+    v = (xe - xs) / (crossing(xe) - crossing(xs))
+    assert h5.attrs["volume_centroid_average_cell_velocity"] == pytest.approx(v, rel=1e-6)
+    # the cell's volume reaches x_s before its vertex mean does: the membrane's rear is held back
+    assert h5.attrs["time_at_x_s"] > crossing(xs)
+
+
 def test_mesh_snapshots_at_the_study_positions(squeeze_run):
     runner, h5 = squeeze_run
     labels = [b.decode() if isinstance(b, bytes) else b for b in h5["meshes/label"][:]]
