@@ -161,6 +161,37 @@ def volume(x, tri):
     return surface_and_volume(x, tri)[1]
 
 
+@numba.njit(cache=True, error_model="numpy", fastmath=True)
+def volume_centroid(x, tri):
+    """The centroid of the volume a closed mesh encloses, an array [3]: the sum over the triangles of the
+    signed tetrahedra each makes with a point p (the vertex mean, for round-off), their volumes times their
+    centroids (p + x_i + x_j + x_k) / 4, over the total. It is not the vertex mean, which counts where the
+    vertices crowd (on the walls in the slit). NaN where the mesh encloses no positive volume."""
+    n = x.shape[0]
+    p = np.zeros(3)
+    for i in range(n):
+        for d in range(3):
+            p[d] += x[i, d]
+    p /= n
+    total = 0.0
+    m = np.zeros(3)
+    for t in range(tri.shape[0]):
+        i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
+        ax, ay, az = x[i, 0] - p[0], x[i, 1] - p[1], x[i, 2] - p[2]
+        bx, by, bz = x[j, 0] - p[0], x[j, 1] - p[1], x[j, 2] - p[2]
+        cx, cy, cz = x[k, 0] - p[0], x[k, 1] - p[1], x[k, 2] - p[2]
+        wx, wy, wz = _cross(bx, by, bz, cx, cy, cz)
+        v6 = ax * wx + ay * wy + az * wz                # 6 x the tetrahedron's signed volume
+        total += v6
+        m[0] += v6 * (ax + bx + cx)
+        m[1] += v6 * (ay + by + cy)
+        m[2] += v6 * (az + bz + cz)
+    out = np.empty(3)
+    for d in range(3):
+        out[d] = p[d] + m[d] / (4.0 * total) if total > 0.0 else np.nan
+    return out
+
+
 @numba.njit(cache=True, error_model="numpy")
 def triangle_area(x, i, j, k):
     """Area of the triangle (i, j, k) of the positions ``x``: half the norm of its edges' cross product (exact

@@ -115,20 +115,6 @@ def enclosed_volume(x, triangles) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-def volume_centroid(x, triangles) -> np.ndarray:
-    """The centroid of the volume a closed mesh encloses: the sum over the triangles of the signed tetrahedra
-    each makes with a point p (the vertex mean, for round-off), their volumes times their centroids
-    (p + x_i + x_j + x_k) / 4, over the total. It is not the vertex mean, which counts where the vertices crowd
-    (on the walls in the slit); NaN for a mesh that encloses no positive volume."""
-    p = x.mean(axis=0)
-    a, b, c = (x[triangles[:, k]] - p for k in range(3))
-    six_v = np.einsum("ij,ij->i", a, np.cross(b, c))              # 6 x each tetrahedron's signed volume
-    total = six_v.sum()
-    if not total > 0.0:
-        return np.full(3, np.nan)
-    return p + (six_v[:, None] * (a + b + c)).sum(axis=0) / (4.0 * total)
-
-
 def dihedral_angles(x, wings):
     """Signed angle between the normals of the two triangles of each wing (0 when flat, > 0 convex)."""
     a, b, c, d = (x[wings[:, k]] for k in range(4))

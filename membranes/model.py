@@ -19,7 +19,7 @@ from core.simulation import Observable, Operation
 from core.stability import Limit, upper_limit
 from flowsolvers.wall_distance import smallest_wall_distance
 from membranes import forces as F
-from membranes.mesh import Mesh, ReferenceGeometry, read_mesh, sphere, volume_centroid
+from membranes.mesh import Mesh, ReferenceGeometry, read_mesh, sphere
 
 
 MAX_SPHERE_VERTICES = 200_000
@@ -299,8 +299,8 @@ class Membrane:
         return self.x.mean(axis=0)
 
     def volume_centroid(self) -> np.ndarray:
-        """The centroid of the enclosed volume (membranes.mesh.volume_centroid), lattice coordinates."""
-        return volume_centroid(self.x, self.triangles)
+        """The centroid of the enclosed volume (membranes.forces.volume_centroid), lattice coordinates."""
+        return F.volume_centroid(self.x, self.triangles)
 
 
 def build_mesh(cfg: MembraneConfig, center, path: str) -> Mesh:

@@ -1,8 +1,9 @@
-"""The centroid of a membrane's enclosed volume (membranes.mesh.volume_centroid), against closed forms."""
+"""The centroid of a membrane's enclosed volume (membranes.forces.volume_centroid), against closed forms."""
 import numpy as np
 import pytest
 
-from membranes.mesh import enclosed_volume, sphere, volume_centroid
+from membranes.forces import volume_centroid
+from membranes.mesh import enclosed_volume, sphere
 
 
 def bipyramid(h_top: float, h_bottom: float):
