@@ -1,4 +1,5 @@
-"""Field diagnostics a stencil cannot see: the node-to-node (period-2) velocity mode.
+"""Field diagnostics: the fluid's sums for the series, and what a stencil cannot see: the node-to-node
+(period-2) velocity mode.
 
 A 4-point delta interpolates a period-2 mode (+A, -A, +A, ... from node to node) to zero (Peskin's
 even-odd condition: the weights on even and on odd nodes each sum to 1/2), so membrane vertices stay calm
@@ -89,3 +90,29 @@ def odd_even_amplitude(u, solid):
     if not math.isfinite(s2):
         best = math.nan                 # a field with NaN or Inf has no zig-zag to measure: say so, not a number
     return best, rms, bc, ba, bz, by, bx
+
+
+@numba.njit(cache=True, error_model="numpy", boundscheck=False)
+def field_sums(rho, u, solid):
+    """(sum of u_x over every node, largest |u|^2, sum of rho over the fluid nodes) of the moments rho [z, y, x],
+    u [3, z, y, x] (lattice units) in one pass: the mean velocity, the largest speed and the mass the series
+    read each sample (three numpy reductions and a masked copy before: 0.27 -> 0.03 ms on the study case)."""
+    n = solid.size
+    sf = solid.reshape(-1)
+    rf = rho.reshape(-1)
+    uf = u.reshape(3, n)
+    sx = 0.0
+    m2 = 0.0
+    mass = 0.0
+    for i in range(n):
+        ux, uy, uz = uf[0, i], uf[1, i], uf[2, i]
+        sx += ux
+        q = ux * ux + uy * uy + uz * uz
+        if q > m2:
+            m2 = q
+        elif q != q:                         # NaN stays, as numpy's max gives it: the reader sees it
+            m2 = q
+        if not sf[i]:
+            mass += rf[i]
+    return sx, m2, mass
+

@@ -17,7 +17,7 @@ from core.scene import finite, in_range, one_of, positive, quantity
 from core.simulation import Field, Observable, Operation
 from core.stability import Limit
 from flowsolvers import kernels
-from flowsolvers.diagnostics import odd_even_amplitude
+from flowsolvers.diagnostics import field_sums, odd_even_amplitude
 from flowsolvers.lattice import CS2, lattice_viscosity, relaxation_time, time_step_for
 
 DTYPES = {"f64": np.float64, "f32": np.float32}
@@ -146,6 +146,9 @@ class LatticeBoltzmannSolver:
         self._moments_step = -1
         self._odd_even = None
         """(step, odd_even()) measured on the moments of that step; dropped when they are recomputed."""
+        self._sums = None
+        """(step, field_sums()) of the moments of that step, dropped alike: the mean velocity, largest speed and
+        mass that a series sample and a check of one step read."""
         self._rho = np.ones(solid.shape)
         self._u = np.zeros((3,) + solid.shape)
         d = config.driving
@@ -388,22 +391,28 @@ class LatticeBoltzmannSolver:
                                       self._u, self.parity)
             self._moments_step = self.steps
             self._odd_even = None
+            self._sums = None
         return self._rho, self._u
+
+    def _field_sums(self) -> tuple[float, float, float]:
+        """(sum of u_x, largest |u|^2, fluid mass) of the moments now (flowsolvers.diagnostics.field_sums),
+        once per step."""
+        rho, u = self.moments()                # recomputing the moments drops the cached sums
+        if self._sums is None or self._sums[0] != self.steps:
+            self._sums = (self.steps, field_sums(rho, u, self.solid))
+        return self._sums[1]
 
     def mean_velocity_lattice(self) -> float:
         """Mean x-velocity over the fluid nodes (lattice units)."""
-        rho, u = self.moments()
-        return float(u[0].sum() / self.n_fluid)
+        return float(self._field_sums()[0] / self.n_fluid)
 
     def max_speed_lattice(self) -> float:
         """The largest |u| over the lattice (lattice units): the root of the largest |u|^2, the same number as the
         largest root (the root is monotonic and correctly rounded) without a root per node."""
-        rho, u = self.moments()
-        return math.sqrt(float((u * u).sum(axis=0).max()))
+        return math.sqrt(float(self._field_sums()[1]))
 
     def total_mass_lattice(self) -> float:
-        rho, u = self.moments()
-        return float(rho[~self.solid].sum())
+        return float(self._field_sums()[2])
 
     def odd_even(self) -> dict:
         """The node-to-node (period-2) velocity mode now (flowsolvers.diagnostics.odd_even_amplitude): its

@@ -1,9 +1,10 @@
-"""The node-to-node (period-2) velocity mode: measured on the field, and a run stopped by it."""
+"""The node-to-node (period-2) velocity mode: measured on the field, and a run stopped by it; the fluid's sums
+the series read."""
 import numpy as np
 import pytest
 
 from core.errors import SimulationError
-from flowsolvers.diagnostics import odd_even_amplitude
+from flowsolvers.diagnostics import field_sums, odd_even_amplitude
 
 
 def slit_flow(ny=7, nz=9, nx=12):
@@ -143,3 +144,20 @@ def test_a_field_with_a_nan_measures_nan():
     assert odd_even_amplitude(u, solid)[0] == pytest.approx(0.5)       # the genuine dip at x = 6 alone
     u[0, 4, 3, 4] = np.nan
     assert np.isnan(odd_even_amplitude(u, solid)[0])
+
+
+def test_the_fluid_sums_are_numpys_reductions_and_keep_a_nan():
+    """field_sums against numpy's own: the sum of u_x, the largest |u|^2 (solid nodes included: they hold 0) and
+    the mass over the fluid nodes, to round-off; a NaN anywhere is the largest |u|^2, as numpy's max gives it."""
+    rng = np.random.default_rng(3)
+    u, solid = slit_flow(ny=9, nz=7, nx=11)
+    u = u + 0.01 * rng.standard_normal(u.shape)
+    u[:, solid] = 0.0
+    rho = 1.0 + 0.05 * rng.standard_normal(solid.shape)
+    sx, m2, mass = field_sums(rho, u, solid)
+    assert sx == pytest.approx(u[0].sum(), rel=1e-13)
+    assert m2 == pytest.approx((u * u).sum(axis=0).max(), rel=1e-15)
+    assert mass == pytest.approx(rho[~solid].sum(), rel=1e-13)
+    u[2, 3, 4, 5] = np.nan
+    assert np.isnan(field_sums(rho, u, solid)[1])
+
