@@ -259,6 +259,7 @@ def _verbosity_options(parser, default):
 
 def build_parser():
     from core.registry import default_registry
+    from core.scene import add_override_arguments
     p = argparse.ArgumentParser(
         prog="squeezelab", description="Simulate drug delivery by cell squeezing.",
         epilog="exit codes: 0 done; 1 stability-map found an unstable run the guard passed; 2 bad input (the "
@@ -276,8 +277,7 @@ def build_parser():
     r.add_argument("-o", "--output", help="HDF5 output file (default: <scene name>.h5; with --resume: OUT.h5)")
     r.add_argument("--resume", metavar="OUT.h5", help="continue an interrupted (or failed) run from the "
                    "checkpoint in its output file, with the same NUMBA_NUM_THREADS for a bit-identical result")
-    r.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
-                   help="override a scene value by its TOML path, e.g. --set geometry.constriction_width=4.8e-6")
+    add_override_arguments(r)
     r.add_argument("--overwrite", action="store_true", help="replace an existing output file (and its .xmf "
                    "sidecars); without it an existing file is refused and nothing is written")
     r.add_argument("--force", action="store_true", help="run even when the scene fails its stability check "
@@ -288,8 +288,7 @@ def build_parser():
 
     c = sub.add_parser("check", parents=[common], help="build a scene (nothing run) and check its numerical stability limits")
     c.add_argument("scene", help="scene file, e.g. scenes/study_squeeze.toml")
-    c.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
-                   help="override a scene value by its TOML path, as for run")
+    add_override_arguments(c, "override a scene value by its TOML path, as for run")
     c.add_argument("--json", action="store_true", help="the limits as JSON")
     c.set_defaults(func=cmd_check)
 

@@ -321,9 +321,30 @@ def _override_keys(path: str, value) -> list[str]:
     return keys
 
 
+UNSET_PREFIX = "~"
+"""An override ``~PATH`` (``--unset PATH``) removes the key or table at PATH from the scene."""
+
+
+class _Removed:
+    """The value of a ``~PATH`` override (``REMOVE``): the entry is taken out of the scene."""
+
+    def __repr__(self):
+        return "REMOVE"
+
+
+REMOVE = _Removed()
+
+
 def parse_override(text: str) -> tuple[str, object]:
     """``PATH=VALUE`` -> (path, value); VALUE is read as a TOML value, else taken as a string. The path comes
-    back as its keys joined by dots (quotes around a key dropped, as TOML reads them)."""
+    back as its keys joined by dots (quotes around a key dropped, as TOML reads them). ``~PATH`` (what
+    ``--unset PATH`` passes) -> (path, REMOVE)."""
+    if text.startswith(UNSET_PREFIX):
+        path = text[len(UNSET_PREFIX):].strip()
+        if not path or "=" in path:
+            raise SceneError("--unset", path, "give the dotted TOML path of the key or table to remove, e.g. "
+                                              "--unset membrane_model.nucleus")
+        return ".".join(_override_keys(path, "--unset")), REMOVE
     if "=" not in text:
         raise SceneError(text, text, "an override must read PATH=VALUE, e.g. geometry.constriction_width=4.8e-6")
     path, val = text.split("=", 1)
@@ -342,6 +363,8 @@ def override_paths(text: str) -> list[str]:
     """The dotted paths a ``PATH=VALUE`` override sets: PATH, or for an inline table (which merges key by key,
     ``_merge_table``) the paths of its leaves (``fluid={density=1}`` sets ``fluid.density`` only)."""
     path, value = parse_override(text)
+    if value is REMOVE:
+        return [path]
 
     def leaves(prefix, v):
         if isinstance(v, dict) and v:
@@ -392,12 +415,23 @@ def _merge_table(node: dict, key: str, value, path: str) -> None:
 
 def apply_overrides(raw: dict, overrides: list[str]) -> dict:
     """The scene dict with ``PATH=VALUE`` overrides applied in order (``parse_override``); an inline table
-    merges into the table it names (``_merge_table``)."""
+    merges into the table it names (``_merge_table``); ``~PATH`` removes the entry at PATH, which must be
+    there."""
     raw = copy.deepcopy(raw)
     for text in overrides:
         path, value = parse_override(text)
         node = raw
         keys = path.split(".")
+        if value is REMOVE:
+            for k in keys[:-1]:
+                node = node.get(k) if isinstance(node, dict) else None
+            if not isinstance(node, dict) or keys[-1] not in node:
+                where = ".".join(keys[:-1]) or "the scene"
+                there = f"; {where} has: {', '.join(sorted(node))}" if isinstance(node, dict) and node else ""
+                raise SceneError("--unset", path, "the scene has no such key or table to remove (a default cannot "
+                                                  f"be removed: set a value instead){there}")
+            del node[keys[-1]]
+            continue
         for k in keys[:-1]:
             nxt = node.setdefault(k, {})
             if not isinstance(nxt, dict):
@@ -405,6 +439,16 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
             node = nxt
         _merge_table(node, keys[-1], value, path)
     return raw
+
+
+def add_override_arguments(parser, what: str = "") -> None:
+    """``--set PATH=VALUE`` and ``--unset PATH`` on a command line, both into ``args.set`` in the order given
+    (an ``--unset`` enters as ``~PATH``, ``parse_override``)."""
+    parser.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                        help=what or "override a scene value by its TOML path, e.g. "
+                                     "--set geometry.constriction_width=4.8e-6")
+    parser.add_argument("--unset", action="append", dest="set", metavar="PATH", type=lambda p: UNSET_PREFIX + p,
+                        help="remove a key or table from the scene, e.g. --unset membrane_model.nucleus")
 
 
 def dump_toml(data: dict) -> str:

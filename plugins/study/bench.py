@@ -22,8 +22,9 @@ GROUPS = {"fluid": ("fluid", "fluid-stability"),
 
 
 def add_arguments(p):
+    from core.scene import add_override_arguments
     p.add_argument("scene", nargs="?", default=str(SCENE), help="scene file (default: scenes/study_squeeze.toml)")
-    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override a scene value")
+    add_override_arguments(p, "override a scene value")
     p.add_argument("--json", action="store_true")
 
 

@@ -29,8 +29,9 @@ MARK = "compile-probe: "
 
 
 def add_arguments(p):
+    from core.scene import add_override_arguments
     p.add_argument("scene", nargs="?", default=str(SCENE), help="scene file (default: scenes/study_squeeze.toml)")
-    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE", help="override a scene value")
+    add_override_arguments(p, "override a scene value")
     p.add_argument("--top", type=int, default=15, help="kernels listed (default 15)")
     p.add_argument("--timeout", type=float, default=3600.0, help="seconds the run may take (default 3600)")
     p.add_argument("--json", action="store_true")

@@ -571,7 +571,7 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
     ``quick`` sweep (a looser warm-up and velocity tolerance than any chart row) is not charted, and ``--set``
     changes beyond those paths and the precision are named beside the chart's figures, which do not have them."""
     from core.fidelity import read_chart
-    from core.scene import get_path as get
+    from core.scene import get_path as get, override_paths
     from plugins.plugin import squeezelab_fidelity_charts
     from plugins.study.chart import SETTINGS
     if bundle != "validated":
@@ -580,7 +580,7 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
     if quick:
         loose = ", ".join(f"{k} = {v:g}" for k, v in QUICK.items() if k not in keys)
         return f"not charted (--quick: {loose}, which no chart row has)"
-    given = {str(o).split("=", 1)[0].strip() for o in overrides}
+    given = {p for o in overrides for p in override_paths(str(o))}
     unmatched = sorted(given - set(keys) - {"fluid.precision"})
     also = f"; this run also sets {', '.join(unmatched)}, which the charts do not" if unmatched else ""
     base = tomllib.loads(SCENE.read_text())
@@ -823,6 +823,7 @@ def plot_sweeps(rows: list[dict], out_dir: Path, paths: dict) -> list[Path]:
 
 # ---------------------------------------------------------------------------------------------- command
 def add_arguments(p):
+    from core.scene import add_override_arguments
     p.add_argument("--quick", action="store_true",
                    help="coarse cell (1000 vertices), looser tolerances, no mesh output: a smoke test; with "
                         "--setting, the values the setting names itself (e.g. v3000-dx0.5's grid and 3000 "
@@ -832,8 +833,7 @@ def add_arguments(p):
                    help="run the cases on a Dask distributed cluster (pip install -e '.[cluster]')")
     p.add_argument("-o", "--output", default="reproduction", help="output folder (default ./reproduction)")
     p.add_argument("--cases", default=",".join(CASES), help="comma-separated subset of: " + ", ".join(CASES))
-    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
-                   help="override a scene value in every case, e.g. --set membrane_model.cell.vertices=1000")
+    add_override_arguments(p, "override a scene value in every case, e.g. --set membrane_model.cell.vertices=1000")
     p.add_argument("--setting", default=None, metavar="NAME",
                    help="a setting of the speed-accuracy chart applied to every case (squeezelab chart's names, e.g. "
                         "'v3000-dx0.5-dt7.5ns': the 0.5 um grid and a 3000-vertex cell at a 7.5 ns time step, the "

@@ -226,3 +226,35 @@ def test_the_stored_scene_reads_back_the_same(registry):
     assert tomllib.loads(scene.source) == scene.raw
     raw = {"x": {"s": 'line 1\nline "2"', "t": [1.0, 2e-6], "odd key": 1}}
     assert tomllib.loads(dump_toml(raw)) == raw
+
+
+def test_unset_removes_a_table_in_order_with_set_and_names_what_is_there(registry, capsys):
+    """--unset PATH (an override ~PATH) removes a key or table: the study's cell without its nucleus and Morse
+    contact is the sweep's simple cell (plugins/study/reproduce.py builds it by removing the same entries) and
+    builds one membrane; overrides apply in the order given; a path the scene does not have is refused with
+    the keys that are there, and a command line takes --unset beside --set."""
+    from core.cli import main
+    from core.simulation import Simulation
+    from plugins.study.reproduce import case_scene
+    study = Path(__file__).resolve().parents[2] / "scenes" / "study_squeeze.toml"
+    simple = ["~membrane_model.nucleus", "~contact.morse", 'components.contact=["soft-sphere-wall"]']
+    scene = load_scene(study, registry, simple)
+    want = load_scene(case_scene("simple"), registry).raw
+    for table in ("membrane_model", "contact", "components"):
+        assert scene.raw[table] == want[table]
+    assert [m.name for m in Simulation(scene, registry).components["membrane_model"].membranes] == ["cell"]
+    assert "viscosity" not in load_scene(study, registry, ["fluid.viscosity=2e-3", "~fluid.viscosity"]).raw["fluid"]
+    again = load_scene(study, registry, ["~fluid.viscosity", "fluid.viscosity=2e-3"])
+    assert again.raw["fluid"]["viscosity"] == 2e-3
+    with pytest.raises(SceneError, match=r"^--unset = 'membrane_model.nuclues': the scene has no such key .*"
+                                         r"membrane_model has: cell, .*nucleus$"):
+        load_scene(study, registry, ["~membrane_model.nuclues"])
+    with pytest.raises(SceneError, match=r"^--unset = 'a=b': give the dotted TOML path"):
+        load_scene(study, registry, ["~a=b"])
+    assert main(["check", str(study)]) == 0
+    assert "contact.morse.epsilon" in capsys.readouterr().out            # the Morse contact's limits ...
+    assert main(["check", str(study), "--unset", "membrane_model.nucleus", "--unset", "contact.morse",
+                 "--set", 'components.contact=["soft-sphere-wall"]']) == 0
+    assert "contact.morse" not in capsys.readouterr().out                # ... gone with it
+    assert main(["check", str(study), "--unset", "contact.nope"]) == 2
+    assert "--unset = 'contact.nope'" in capsys.readouterr().err
