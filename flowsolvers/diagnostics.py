@@ -94,25 +94,22 @@ def odd_even_amplitude(u, solid):
 
 @numba.njit(cache=True, error_model="numpy", boundscheck=False)
 def field_sums(rho, u, solid):
-    """(sum of u_x over every node, largest |u|^2, sum of rho over the fluid nodes) of the moments rho [z, y, x],
-    u [3, z, y, x] (lattice units) in one pass: the mean velocity, the largest speed and the mass the series
-    read each sample (three numpy reductions and a masked copy before: 0.27 -> 0.03 ms on the study case)."""
-    n = solid.size
-    sf = solid.reshape(-1)
-    rf = rho.reshape(-1)
-    uf = u.reshape(3, n)
+    """(sum of u_x over every node, largest |u|^2, sum of rho over the fluid nodes) of the moments in one pass,
+    over flat arrays rho [nodes], u [3, nodes], solid [nodes] (lattice units): the mean velocity, the largest
+    speed and the mass the series read each sample (three numpy reductions and a masked copy before: 0.11 ->
+    0.05 ms on the study case). Flat arrays and a tuple: 0.2 s to compile, against 0.7 s with the reshapes in
+    the kernel."""
     sx = 0.0
     m2 = 0.0
     mass = 0.0
-    for i in range(n):
-        ux, uy, uz = uf[0, i], uf[1, i], uf[2, i]
+    for i in range(solid.shape[0]):
+        ux, uy, uz = u[0, i], u[1, i], u[2, i]
         sx += ux
         q = ux * ux + uy * uy + uz * uz
         if q > m2:
             m2 = q
         elif q != q:                         # NaN stays, as numpy's max gives it: the reader sees it
             m2 = q
-        if not sf[i]:
-            mass += rf[i]
+        if not solid[i]:
+            mass += rho[i]
     return sx, m2, mass
-

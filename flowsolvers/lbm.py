@@ -399,7 +399,8 @@ class LatticeBoltzmannSolver:
         once per step."""
         rho, u = self.moments()                # recomputing the moments drops the cached sums
         if self._sums is None or self._sums[0] != self.steps:
-            self._sums = (self.steps, field_sums(rho, u, self.solid))
+            n = self.solid.size
+            self._sums = (self.steps, field_sums(rho.reshape(n), u.reshape(3, n), self.solid.reshape(n)))
         return self._sums[1]
 
     def mean_velocity_lattice(self) -> float:

@@ -163,33 +163,36 @@ def volume(x, tri):
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def volume_centroid(x, tri):
-    """The centroid of the volume a closed mesh encloses, an array [3]: the sum over the triangles of the
-    signed tetrahedra each makes with a point p (the vertex mean, for round-off), their volumes times their
-    centroids (p + x_i + x_j + x_k) / 4, over the total. It is not the vertex mean, which counts where the
-    vertices crowd (on the walls in the slit). NaN where the mesh encloses no positive volume."""
+    """The centroid (x, y, z) of the volume a closed mesh encloses: the sum over the triangles of the signed
+    tetrahedra each makes with a point p (the vertex mean, for round-off), their volumes times their centroids
+    (p + x_i + x_j + x_k) / 4, over the total. It is not the vertex mean, which counts where the vertices crowd
+    (on the walls in the slit). NaN where the mesh encloses no positive volume. (Scalars and a tuple, the
+    cross product written out: 0.4 s to compile, against 1.1 s with arrays and the inlined _cross.)"""
     n = x.shape[0]
-    p = np.zeros(3)
+    px = py = pz = 0.0
     for i in range(n):
-        for d in range(3):
-            p[d] += x[i, d]
-    p /= n
+        px += x[i, 0]
+        py += x[i, 1]
+        pz += x[i, 2]
+    px /= n
+    py /= n
+    pz /= n
     total = 0.0
-    m = np.zeros(3)
+    mx = my = mz = 0.0
     for t in range(tri.shape[0]):
         i, j, k = tri[t, 0], tri[t, 1], tri[t, 2]
-        ax, ay, az = x[i, 0] - p[0], x[i, 1] - p[1], x[i, 2] - p[2]
-        bx, by, bz = x[j, 0] - p[0], x[j, 1] - p[1], x[j, 2] - p[2]
-        cx, cy, cz = x[k, 0] - p[0], x[k, 1] - p[1], x[k, 2] - p[2]
-        wx, wy, wz = _cross(bx, by, bz, cx, cy, cz)
-        v6 = ax * wx + ay * wy + az * wz                # 6 x the tetrahedron's signed volume
+        ax, ay, az = x[i, 0] - px, x[i, 1] - py, x[i, 2] - pz
+        bx, by, bz = x[j, 0] - px, x[j, 1] - py, x[j, 2] - pz
+        cx, cy, cz = x[k, 0] - px, x[k, 1] - py, x[k, 2] - pz
+        v6 = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)   # 6 x its volume
         total += v6
-        m[0] += v6 * (ax + bx + cx)
-        m[1] += v6 * (ay + by + cy)
-        m[2] += v6 * (az + bz + cz)
-    out = np.empty(3)
-    for d in range(3):
-        out[d] = p[d] + m[d] / (4.0 * total) if total > 0.0 else np.nan
-    return out
+        mx += v6 * (ax + bx + cx)
+        my += v6 * (ay + by + cy)
+        mz += v6 * (az + bz + cz)
+    if not total > 0.0:
+        return math.nan, math.nan, math.nan
+    s = 4.0 * total
+    return px + mx / s, py + my / s, pz + mz / s
 
 
 @numba.njit(cache=True, error_model="numpy")

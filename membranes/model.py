@@ -300,7 +300,7 @@ class Membrane:
 
     def volume_centroid(self) -> np.ndarray:
         """The centroid of the enclosed volume (membranes.forces.volume_centroid), lattice coordinates."""
-        return F.volume_centroid(self.x, self.triangles)
+        return np.array(F.volume_centroid(self.x, self.triangles))
 
 
 def build_mesh(cfg: MembraneConfig, center, path: str) -> Mesh:

@@ -147,17 +147,18 @@ def test_a_field_with_a_nan_measures_nan():
 
 
 def test_the_fluid_sums_are_numpys_reductions_and_keep_a_nan():
-    """field_sums against numpy's own: the sum of u_x, the largest |u|^2 (solid nodes included: they hold 0) and
+    """field_sums (over the flat arrays the solver passes) against numpy's own: the sum of u_x, the largest |u|^2 (solid nodes included: they hold 0) and
     the mass over the fluid nodes, to round-off; a NaN anywhere is the largest |u|^2, as numpy's max gives it."""
     rng = np.random.default_rng(3)
     u, solid = slit_flow(ny=9, nz=7, nx=11)
     u = u + 0.01 * rng.standard_normal(u.shape)
     u[:, solid] = 0.0
     rho = 1.0 + 0.05 * rng.standard_normal(solid.shape)
-    sx, m2, mass = field_sums(rho, u, solid)
+    n = solid.size
+    sx, m2, mass = field_sums(rho.reshape(n), u.reshape(3, n), solid.reshape(n))
     assert sx == pytest.approx(u[0].sum(), rel=1e-13)
     assert m2 == pytest.approx((u * u).sum(axis=0).max(), rel=1e-15)
     assert mass == pytest.approx(rho[~solid].sum(), rel=1e-13)
     u[2, 3, 4, 5] = np.nan
-    assert np.isnan(field_sums(rho, u, solid)[1])
+    assert np.isnan(field_sums(rho.reshape(n), u.reshape(3, n), solid.reshape(n))[1])
 

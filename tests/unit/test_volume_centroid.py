@@ -2,8 +2,12 @@
 import numpy as np
 import pytest
 
-from membranes.forces import volume_centroid
+from membranes import forces as F
 from membranes.mesh import enclosed_volume, sphere
+
+
+def volume_centroid(x, tri) -> np.ndarray:
+    return np.array(F.volume_centroid(x, tri))
 
 
 def bipyramid(h_top: float, h_bottom: float):
