@@ -32,7 +32,6 @@ def _alternating_zigzag(uf, fluid_solid, c, n, d, room, sign):
     return min(step_out, sign * (uf[c, n] - uf[c, n1]))
 
 
-@numba.njit(cache=True, error_model="numpy", boundscheck=False)
 def odd_even_amplitude(u, solid):
     """The largest node-to-node zig-zag of the velocity u [3, z, y, x] over fluid nodes.
 
@@ -49,10 +48,17 @@ def odd_even_amplitude(u, solid):
 
     Over flat arrays, and min(|d1|, |d2|) where both have one sign taken without a branch as
     max(min(d1, d2), -max(d1, d2), 0) (0 where the signs differ): in a calm flow the signs are as good as random,
-    and the branch on them cost more than the rest of the pass (the study case's lattice: 0.99 -> 0.62 ms)."""
+    and the branch on them cost more than the rest of the pass (the study case's lattice: 0.99 -> 0.62 ms).
+    The kernel reads flat arrays with the shape given apart: 0.6 s to compile, against 1.1 s with the reshapes
+    inside it."""
     nz, ny, nx = solid.shape
-    sf = solid.reshape(-1)
-    uf = u.reshape(3, nz * ny * nx)
+    n = nz * ny * nx
+    return _odd_even_amplitude(u.reshape(3, n), solid.reshape(n), nz, ny, nx)
+
+
+@numba.njit(cache=True, error_model="numpy", boundscheck=False)
+def _odd_even_amplitude(uf, sf, nz, ny, nx):
+    """odd_even_amplitude over uf [3, nodes], sf [nodes] of a lattice [nz, ny, nx]."""
     best = 0.0
     bc, ba, bz, by, bx = 0, 0, 0, 0, 0
     s2 = 0.0
