@@ -205,8 +205,17 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginMa
     providers = pm.providers
     if load_entry_points:
         only_ours = os.environ.get("SQUEEZELAB_DISABLE_PLUGIN_AUTOLOAD", "") not in ("", "0")
-        for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
+        entry_points = list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
+        own_modules = {ep.value for ep in entry_points
+                       if ep.dist is not None and (ep.dist.metadata["Name"] or "").lower() == DISTRIBUTION}
+        for ep in entry_points:
             dist = ep.dist.metadata["Name"] if ep.dist is not None else None
+            if (dist or "").lower() != DISTRIBUTION and ep.value in own_modules:
+                # another distribution's entry point at one of squeezelab's own plugin modules: listed first,
+                # it registered squeezelab's plugin as that distribution's (its failures then warnings only)
+                print(f"warning: the entry point {ep.name} = {ep.value} of {dist or '?'} names squeezelab's own "
+                      "plugin module; it is left to squeezelab's entry point", file=sys.stderr)
+                continue
             if only_ours and (dist or "").lower() != DISTRIBUTION:
                 continue
             # an entry point's name is unique within its distribution only: keyed by both (a third party's
