@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import atexit
 import errno
+import math
 import os
 import sys
 import time
@@ -78,12 +79,15 @@ class SeriesRecorder:
         return SI_UNIT[self.observables[name].quantity]
 
     def load(self, group, n: int):
-        """Take the first ``n`` samples of an output file's /series (a resumed run)."""
+        """Take the first ``n`` samples of an output file's /series (a resumed run). A series the file does not
+        have (written by a squeezelab before it existed) is NaN up to the resume, with a warning."""
         self.time = group["time"][:n].tolist()
+        missing = [name for name in self.values if name not in group]
         for name in self.values:
-            if name not in group:
-                raise KeyError(f"/series/{name} is missing")
-            self.values[name] = group[name][:n].tolist()
+            self.values[name] = group[name][:n].tolist() if name in group else [math.nan] * len(self.time)
+        if missing:
+            print(f"warning: the file has no /series/{', /series/'.join(missing)} (written by an earlier squeezelab): "
+                  f"NaN in its first {len(self.time)} samples, recorded from the resume on", file=sys.stderr)
 
 
 class MeshRecorder:

@@ -206,11 +206,11 @@ def plugin_manager(load_entry_points: bool = True, extra_plugins=()) -> PluginMa
     if load_entry_points:
         only_ours = os.environ.get("SQUEEZELAB_DISABLE_PLUGIN_AUTOLOAD", "") not in ("", "0")
         entry_points = list(importlib.metadata.entry_points(group=ENTRY_POINT_GROUP))
-        own_modules = {ep.value for ep in entry_points
+        own_modules = {ep.module for ep in entry_points
                        if ep.dist is not None and (ep.dist.metadata["Name"] or "").lower() == DISTRIBUTION}
         for ep in entry_points:
             dist = ep.dist.metadata["Name"] if ep.dist is not None else None
-            if (dist or "").lower() != DISTRIBUTION and ep.value in own_modules:
+            if (dist or "").lower() != DISTRIBUTION and ep.module in own_modules:
                 # another distribution's entry point at one of squeezelab's own plugin modules: listed first,
                 # it registered squeezelab's plugin as that distribution's (its failures then warnings only)
                 print(f"warning: the entry point {ep.name} = {ep.value} of {dist or '?'} names squeezelab's own "

@@ -341,10 +341,14 @@ def parse_override(text: str) -> tuple[str, object]:
     ``--unset PATH`` passes) -> (path, REMOVE)."""
     if text.startswith(UNSET_PREFIX):
         path = text[len(UNSET_PREFIX):].strip()
+        bad = SceneError("--unset", path, "give the dotted TOML path of the key or table to remove, e.g. "
+                                          "--unset membrane_model.nucleus")
         if not path or "=" in path:
-            raise SceneError("--unset", path, "give the dotted TOML path of the key or table to remove, e.g. "
-                                              "--unset membrane_model.nucleus")
-        return ".".join(_override_keys(path, "--unset")), REMOVE
+            raise bad
+        try:
+            return ".".join(_override_keys(path, "--unset")), REMOVE
+        except SceneError:
+            raise bad from None
     if "=" not in text:
         raise SceneError(text, text, "an override must read PATH=VALUE, e.g. geometry.constriction_width=4.8e-6")
     path, val = text.split("=", 1)
@@ -423,10 +427,13 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
         node = raw
         keys = path.split(".")
         if value is REMOVE:
-            for k in keys[:-1]:
-                node = node.get(k) if isinstance(node, dict) else None
-            if not isinstance(node, dict) or keys[-1] not in node:
-                where = ".".join(keys[:-1]) or "the scene"
+            depth = 0                                    # the keys of the path the scene has
+            while depth < len(keys) and isinstance(node, dict) and keys[depth] in node:
+                if depth == len(keys) - 1:
+                    break
+                node, depth = node[keys[depth]], depth + 1
+            if depth < len(keys) - 1 or not isinstance(node, dict) or keys[-1] not in node:
+                where = ".".join(keys[:depth]) or "the scene"
                 there = f"; {where} has: {', '.join(sorted(node))}" if isinstance(node, dict) and node else ""
                 raise SceneError("--unset", path, "the scene has no such key or table to remove (a default cannot "
                                                   f"be removed: set a value instead){there}")

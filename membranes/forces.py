@@ -161,7 +161,7 @@ def volume(x, tri):
     return surface_and_volume(x, tri)[1]
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
+@numba.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})    # no nnan: the guard below
 def volume_centroid(x, tri):
     """The centroid (x, y, z) of the volume a closed mesh encloses: the sum over the triangles of the signed
     tetrahedra each makes with a point p (the vertex mean, for round-off), their volumes times their centroids

@@ -16,6 +16,8 @@ readings (core.protocols.PassageReporter).
 """
 from __future__ import annotations
 
+import math
+
 import attrs
 import numpy as np
 
@@ -122,16 +124,26 @@ class SqueezeObservables:
     def restore(self, snap: dict):
         self.crossing = dict(snap["crossing"])
         self.release, self.latest = snap.get("release"), snap.get("latest")
-        # a checkpoint written before the volume's reading existed has none: it is not measured then
-        self.volume_crossing = dict(snap.get("volume_crossing", {"x_s": None, "x_e": None}))
-        self.volume_latest = snap.get("volume_latest")
+        if "volume_crossing" in snap:
+            self.volume_crossing = dict(snap["volume_crossing"])
+            self.volume_latest = snap.get("volume_latest")
+        else:
+            # a checkpoint written before the volume's reading existed: an end its centroid has passed already
+            # was crossed unrecorded (NaN: the reading is not measured in this passage); the others are to come
+            vx = float(self.cell.volume_centroid()[0])
+            ends = self._ends()
+            self.volume_crossing = {k: (math.nan if vx >= ends[k] else None) for k in ("x_s", "x_e")}
+            self.volume_latest = None
 
     def average_velocity(self, reading: str = "transit") -> float:
         """m/s, 0 until measured. "transit": (x_e - x_s) / (time between the centroid passing x_s and x_e);
         "passage": the centroid's travel from the passage's start to the last sample over that time; "volume":
-        the transit reading by the centroid of the cell's volume."""
+        the transit reading by the centroid of the cell's volume (NaN where a run resumed from a checkpoint
+        written before that reading existed had its volume's centroid past x_s or x_e already)."""
         if reading == "volume":
             ts, te = self.volume_crossing["x_s"], self.volume_crossing["x_e"]
+            if (ts is not None and math.isnan(ts)) or (te is not None and math.isnan(te)):
+                return math.nan              # resumed from a checkpoint without it, past an end (restore)
             if ts is None or te is None or te <= ts:
                 return 0.0
             return (self.x_e - self.x_s) * self.units.grid_spacing / (te - ts)
@@ -169,6 +181,9 @@ class SqueezeObservables:
         volume = self.average_velocity("volume")
         if volume > 0.0:
             line += f"; the cell's volume: {volume:.4g} m/s over the constriction (its centroid's transit)"
+        elif math.isnan(volume):
+            line += ("; the cell's volume: not measured (resumed from a checkpoint written before that reading, "
+                     "its centroid past x_s)")
         return [line]
 
     def derived(self):

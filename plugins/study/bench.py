@@ -36,7 +36,8 @@ def measure(scene_path=SCENE, overrides=()) -> dict:
     reg = default_registry()
     # no periodic flush inside a timed stage (a checkpointed write every output.flush_interval of wall time)
     # unless the caller sets one: the timed run writes its file once at the start and once at the end
-    quiet_output = [] if any(o.strip().startswith("output.flush_interval") for o in overrides) else \
+    from core.scene import override_paths
+    quiet_output = [] if any("output.flush_interval" in override_paths(o) for o in overrides) else \
         ["output.flush_interval=1e9"]
     scene = load_scene(str(scene_path), reg, list(overrides) + quiet_output)
     t0 = time.perf_counter()

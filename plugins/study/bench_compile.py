@@ -21,6 +21,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from core.scene import UNSET_PREFIX
 from plugins import SCENE_DIR
 
 SCENE = SCENE_DIR / "study_squeeze.toml"
@@ -83,7 +84,9 @@ def measure(scene=str(SCENE), overrides=(), timeout: float | None = 3600.0) -> d
         root = Path(__file__).resolve().parents[2]
         if (root / "core").is_dir():               # a source checkout: the child imports this code
             env["PYTHONPATH"] = str(root) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        argv = [scene, "-o", str(Path(tmp) / "run.h5")] + [a for kv in overrides for a in ("--set", kv)]
+        argv = [scene, "-o", str(Path(tmp) / "run.h5")] + [
+            a for kv in overrides for a in (("--unset", kv[len(UNSET_PREFIX):]) if kv.startswith(UNSET_PREFIX)
+                                            else ("--set", kv))]
         code = ("import sys; from plugins.study.bench_compile import probe; probe(sys.argv[1:])")
         try:
             proc = subprocess.run([sys.executable, "-c", code, *argv], env=env, capture_output=True, text=True,

@@ -582,7 +582,7 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
         return f"not charted (--quick: {loose}, which no chart row has)"
     given = {p for o in overrides for p in override_paths(str(o))}
     unmatched = sorted(given - set(keys) - {"fluid.precision"})
-    also = f"; this run also sets {', '.join(unmatched)}, which the charts do not" if unmatched else ""
+    also = f"; this run also changes {', '.join(unmatched)}, which the charts do not" if unmatched else ""
     base = tomllib.loads(SCENE.read_text())
     charts = squeezelab_fidelity_charts()
     want = tuple(get(scene, k) for k in keys)
@@ -598,7 +598,7 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
                              and math.isclose(row.get(k, get(base, k)), w, rel_tol=1e-9))]
             moved += sorted(p for p in given & set(row) if p not in moved)
             rest = [p for p in unmatched if p not in row]
-            also = f"; this run also sets {', '.join(rest)}, which the charts do not" if rest else ""
+            also = f"; this run also changes {', '.join(rest)}, which the charts do not" if rest else ""
             if moved:
                 return (f"not charted (setting {setting!r} with {', '.join(moved)} set apart from its chart row)"
                         + also)
@@ -862,8 +862,13 @@ def run(args) -> int:
     from core.registry import default_registry
     from core.scene import load_scene
     reg = default_registry()
+    from core.errors import SceneError
     for n in cases:          # bad input is reported before anything runs
-        load_scene(case_scene(n, args.quick, args.bundle, args.setting), reg, list(args.set))
+        try:
+            load_scene(case_scene(n, args.quick, args.bundle, args.setting), reg, list(args.set))
+        except SceneError as e:
+            raise SceneError(e.path, e.value, e.allowed, "; ".join(
+                x for x in (e.hint, f"in the case {n}; --cases picks the cases") if x)) from None
     try:
         rows = run_sweep(out_dir, cases, args.quick, args.jobs, args.scheduler, args.set, log, args.bundle,
                          args.setting)

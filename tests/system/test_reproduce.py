@@ -134,7 +134,7 @@ def test_every_case_states_its_fidelity_from_the_chart():
     assert quick.startswith("not charted (--quick:") and "protocol.velocity_tolerance = 0.06" in quick
     sets = ["membrane_model.cell.stretching=1.4e-3", "fluid.precision=f32"]
     told = R.case_fidelity(apply_overrides(R.case_scene("V2-L2-W2"), sets), overrides=sets)
-    assert "%" in told and told.endswith("this run also sets membrane_model.cell.stretching, which the charts do not")
+    assert "%" in told and told.endswith("this run also changes membrane_model.cell.stretching, which the charts do not")
 
 
 def test_a_case_on_the_grid_ladder_states_its_distance_from_the_finest_grid_run():
@@ -426,7 +426,7 @@ def test_a_setting_beyond_the_grid_and_mesh_is_referred_to_its_chart_row():
     assert "components.collision" in R.case_fidelity(undone, setting="bgk",
                                                      overrides=['components.collision="trt"']).split("set apart")[0]
     told = R.case_fidelity(R.case_scene("V2-L2-W2", setting="bgk"), setting="bgk", overrides=["fluid.density=1000"])
-    assert "the chart's row of that setting" in told and told.endswith("this run also sets fluid.density, which the "
+    assert "the chart's row of that setting" in told and told.endswith("this run also changes fluid.density, which the "
                                                                        "charts do not")
     assert "reference" in R.case_fidelity(R.case_scene("V3", setting="v3000-dx0.5"), setting="v3000-dx0.5")
 

@@ -31,7 +31,8 @@ def squeeze_run(registry, tmp_path_factory):
     scene = tomllib.loads(SCENE.read_text())
     scene["membrane_model"]["cell"]["vertices"] = 500           # coarse cell (250-vertex nucleus)
     scene["protocol"].update(target_velocity=0.44, velocity_tolerance=0.04)
-    scene["output"].update(mesh_interval=0.0, fields=False, fluid_snapshots=True)
+    scene["output"].update(mesh_interval=0.0, fields=False, fluid_snapshots=True, series_interval=1e-7)
+    scene["reporter"] = {"sample_interval": 1e-7}               # the series and the crossings on the same steps
     out = tmp_path_factory.mktemp("squeeze") / "squeeze.h5"
     runner = Runner(load_scene(scene, registry), registry, out, quiet=True)
     assert runner.execute() == 0

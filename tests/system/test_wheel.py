@@ -13,10 +13,16 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def wheel_install(tmp_path_factory):
-    """The wheel built from this checkout, installed (without dependencies) into a folder of its own."""
+    """The wheel built from a copy of this checkout, installed (without dependencies) into a folder of its own.
+    (A build in the checkout itself rewrites its squeezelab.egg-info, which the tests' other workers read the
+    entry points from.)"""
+    import shutil
     tmp = tmp_path_factory.mktemp("wheel")
+    source = tmp / "source"
+    shutil.copytree(REPO, source, ignore=shutil.ignore_patterns(".git", "__pycache__", "*.egg-info", "build",
+                                                                 ".pytest_cache", "*.h5"))
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(tmp / "dist"),
-                            str(REPO)], capture_output=True, text=True, timeout=300)
+                            str(source)], capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stderr[-3000:]
     wheels = list((tmp / "dist").glob("squeezelab-*.whl"))
     assert len(wheels) == 1

@@ -205,13 +205,14 @@ def test_a_third_party_entry_point_named_like_ours_hides_nothing(tmp_path, monke
     assert "squeeze" in reg.names("reporter") and "squeeze-passage" in reg.names("protocol")
 
 
-def test_a_third_party_entry_point_at_our_own_module_leaves_it_ours(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("value", ["plugins.plugin", "plugins.plugin [extra]"])
+def test_a_third_party_entry_point_at_our_own_module_leaves_it_ours(tmp_path, monkeypatch, capsys, value):
     """Another distribution's entry point at one of squeezelab's plugin modules, listed before ours, registered
     it as that distribution's plugin (so its errors would have been a third party's warnings); now it is left
     to squeezelab's own entry point, with a warning."""
     _fake_distribution(tmp_path, "sq-bar", "sq_bar_unused", "", entry="theirs")
     info = next(tmp_path.glob("sq_bar-*.dist-info"))
-    (info / "entry_points.txt").write_text("[squeezelab]\ntheirs = plugins.plugin\n")
+    (info / "entry_points.txt").write_text(f"[squeezelab]\ntheirs = {value}\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     importlib.invalidate_caches()
     pm = plugin_manager()
