@@ -427,14 +427,12 @@ def apply_overrides(raw: dict, overrides: list[str]) -> dict:
         node = raw
         keys = path.split(".")
         if value is REMOVE:
-            depth = 0                                    # the keys of the path the scene has
-            while depth < len(keys) and isinstance(node, dict) and keys[depth] in node:
-                if depth == len(keys) - 1:
-                    break
+            depth = 0                                    # down the tables of the path the scene has
+            while depth < len(keys) - 1 and isinstance(node.get(keys[depth]), dict):
                 node, depth = node[keys[depth]], depth + 1
-            if depth < len(keys) - 1 or not isinstance(node, dict) or keys[-1] not in node:
+            if depth < len(keys) - 1 or keys[-1] not in node:
                 where = ".".join(keys[:depth]) or "the scene"
-                there = f"; {where} has: {', '.join(sorted(node))}" if isinstance(node, dict) and node else ""
+                there = f"; {where} has: {', '.join(sorted(node))}" if node else ""
                 raise SceneError("--unset", path, "the scene has no such key or table to remove (a default cannot "
                                                   f"be removed: set a value instead){there}")
             del node[keys[-1]]
