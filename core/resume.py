@@ -178,9 +178,9 @@ class Resumable:
                 changes = changed_settings(scene, changed)
                 refused = [c[0] for c in changes if not c[1]]
                 if refused:
-                    raise SceneError("--set/--unset", ", ".join(refused), "cannot change when a run is resumed (its state so "
-                                     "far was computed with the old value; run the scene again with it). Settings "
-                                     "that can: " + ", ".join(mid_run_settings(scene)))
+                    raise SceneError("--set/--unset", ", ".join(refused), "cannot change when a run is resumed "
+                                     "(its state so far was computed with the old value; run the scene again with "
+                                     "it). Settings that can: " + ", ".join(mid_run_settings(scene)))
                 scene = changed
             _refuse_a_stop_already_passed(changes, ck, scene)
             runner = cls(scene, registry, out_path if out_path is not None else path, quiet=quiet)

@@ -7,8 +7,9 @@ over the time between those two crossings, and "passage", the centroid's travel 
 (x_0) to the last sample over that time (the study: "the distance passed by the cell during squeezing
 time"). A crossing's time is interpolated between the two samples around it. Beside these, the transit
 velocity of the cell's volume: the same reading by the centroid of the enclosed volume (the centroid above is
-the vertex mean, as on the study's platform; in the slit the vertices on the walls hold it back). ``passed()`` reads the study's
-stop rule: the rearmost cell vertex is past x_e (plus a margin; the state there is the study's x_f).
+the vertex mean, as on the study's platform; in the slit the vertices on the walls hold it back).
+``passed()`` reads the study's stop rule: the rearmost cell vertex is past x_e (plus a margin; the state
+there is the study's x_f).
 
 The reporter only reads. The passage and the velocity targeting that decide when to stop, rewind and
 rescale the force are the run protocol ``squeeze-passage`` (plugins/protocols.py), which uses these

@@ -147,8 +147,9 @@ def test_a_field_with_a_nan_measures_nan():
 
 
 def test_the_fluid_sums_are_numpys_reductions_and_keep_a_nan():
-    """field_sums (over the flat arrays the solver passes) against numpy's own: the sum of u_x, the largest |u|^2 (solid nodes included: they hold 0) and
-    the mass over the fluid nodes, to round-off; a NaN anywhere is the largest |u|^2, as numpy's max gives it."""
+    """field_sums (over the flat arrays the solver passes) against numpy's own: the sum of u_x, the largest
+    |u|^2 (solid nodes included: they hold 0) and the mass over the fluid nodes, to round-off; a NaN anywhere is
+    the largest |u|^2, as numpy's max gives it."""
     rng = np.random.default_rng(3)
     u, solid = slit_flow(ny=9, nz=7, nx=11)
     u = u + 0.01 * rng.standard_normal(u.shape)
@@ -161,4 +162,3 @@ def test_the_fluid_sums_are_numpys_reductions_and_keep_a_nan():
     assert mass == pytest.approx(rho[~solid].sum(), rel=1e-13)
     u[2, 3, 4, 5] = np.nan
     assert np.isnan(field_sums(rho.reshape(n), u.reshape(3, n), solid.reshape(n))[1])
-
