@@ -582,7 +582,10 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
         return f"not charted (--quick: {loose}, which no chart row has)"
     given = {p for o in overrides for p in override_paths(str(o))}
     unmatched = sorted(given - set(keys) - {"fluid.precision"})
-    also = f"; this run also changes {', '.join(unmatched)}, which the charts do not" if unmatched else ""
+
+    def changed_beyond(paths):          # the run's other changes, which no chart row has
+        return f"; this run also changes {', '.join(paths)}, which the charts do not" if paths else ""
+    also = changed_beyond(unmatched)
     base = tomllib.loads(SCENE.read_text())
     charts = squeezelab_fidelity_charts()
     want = tuple(get(scene, k) for k in keys)
@@ -598,7 +601,7 @@ def case_fidelity(scene: dict, bundle: str = "validated", setting: str | None = 
                              and math.isclose(row.get(k, get(base, k)), w, rel_tol=1e-9))]
             moved += sorted(p for p in given & set(row) if p not in moved)
             rest = [p for p in unmatched if p not in row]
-            also = f"; this run also changes {', '.join(rest)}, which the charts do not" if rest else ""
+            also = changed_beyond(rest)
             if moved:
                 return (f"not charted (setting {setting!r} with {', '.join(moved)} set apart from its chart row)"
                         + also)
